@@ -1,0 +1,1 @@
+griplab_add_layer(griplab_common common PUBLIC Eigen3::Eigen nlohmann_json::nlohmann_json)

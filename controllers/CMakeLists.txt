@@ -1,0 +1,1 @@
+griplab_add_layer(griplab_controllers controllers PUBLIC griplab_common)

@@ -1,0 +1,13 @@
+// Placeholder until the command lands (not a finished command).
+#include <cstdio>
+
+#include "experiments/cli.hpp"
+
+namespace griplab {
+
+int cmd_compare(int, char**) {
+  std::fprintf(stderr, "griplab compare: not implemented yet\n");
+  return 1;
+}
+
+}  // namespace griplab

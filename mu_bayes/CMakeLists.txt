@@ -1,0 +1,1 @@
+griplab_add_layer(griplab_mu_bayes mu_bayes PUBLIC griplab_common griplab_tire)

@@ -1,0 +1,1 @@
+griplab_add_layer(griplab_tire tire PUBLIC griplab_common)

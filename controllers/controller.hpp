@@ -1,0 +1,218 @@
+// The control stack: ABS, TCS and ESC arbitrated with the driver.
+//
+// Inputs are the common/ signal frames only (SensorFrame, TireForceEstimate,
+// FrictionBelief, DriverCommand); the output is an Actuation: per-wheel brake
+// pressure commands (Pa, in [0, max_pressure]) through the plant's modulator,
+// the total drive torque at the driven axle (N m) and the steering-wheel angle
+// passed through. Units SI, wheels fl, fr, rl, rr. Sign conventions are those
+// of common/frames.hpp: slip ratio kappa < 0 when braking; the belief's
+// kappa_peak is a positive magnitude.
+//
+// Modes (SPEC "The scenario file", key `controller`):
+//   abs: off | baseline | peak_aware | oracle
+//   tcs, esc: off | baseline | estimator_aware | oracle
+// - baseline: wheel speeds (and brake pressures) only, production-style rules
+//   (controllers/abs_baseline.hpp, tcs.hpp, esc.hpp).
+// - peak_aware / estimator_aware: use the EKBF's TireForceEstimate and the
+//   FrictionBelief; fall back to the baseline law while the belief is not
+//   confident or the estimate is not valid and healthy.
+// - oracle: the same law as peak_aware / estimator_aware, fed by the runner
+//   with a belief and an estimate it builds from truth (true friction, the
+//   plant tire's true optimal slip and peak force, true vx, vy). The
+//   controller itself never sees a TruthFrame: for the oracle modes the runner
+//   simply passes truth-derived frames in ControlInputs (see
+//   make_oracle_inputs), and the fallback is disabled (the oracle is always
+//   "confident").
+//
+// Arbitration, per wheel w (ControlStack::step):
+//   demand_w = driver.brake_pressure + esc_w        (ESC only adds)
+//   pressure_w = min(demand_w, abs_w(demand_w))     (ABS only lowers)
+//   rear select-low and front yaw-moment build-up delay (abs_baseline.hpp)
+//   pressure_w += tcs_w                             (TCS brake on a spinning driven wheel,
+//                                                    only while the driver does not brake)
+//   drive_torque = min(throttle * max_drive_torque, tcs torque limit), and 0
+//   while ABS regulates.
+// Every output is finite and clamped; step() allocates nothing.
+#pragma once
+
+#include <memory>
+#include <string>
+
+#include "common/frames.hpp"
+#include "common/json_io.hpp"
+#include "common/vehicle_params.hpp"
+#include "common/wheel.hpp"
+
+namespace griplab {
+
+enum class AbsMode { kOff, kBaseline, kPeakAware, kOracle };
+enum class TcsMode { kOff, kBaseline, kEstimatorAware, kOracle };
+enum class EscMode { kOff, kBaseline, kEstimatorAware, kOracle };
+
+// Name <-> mode. A bad name throws InputError listing the valid names;
+// `where` is prefixed to the message (e.g. "scenario.json: controller.abs").
+AbsMode parse_abs_mode(const std::string& name, const std::string& where = "");
+TcsMode parse_tcs_mode(const std::string& name, const std::string& where = "");
+EscMode parse_esc_mode(const std::string& name, const std::string& where = "");
+const char* to_string(AbsMode m);
+const char* to_string(TcsMode m);
+const char* to_string(EscMode m);
+inline bool is_oracle(AbsMode m) { return m == AbsMode::kOracle; }
+inline bool is_oracle(TcsMode m) { return m == TcsMode::kOracle; }
+inline bool is_oracle(EscMode m) { return m == EscMode::kOracle; }
+
+// Every threshold and gain, with its default. JSON key in brackets (the
+// scenario's "controller" object); docs/controllers.md says where each comes
+// from.
+struct ControllerParams {
+  AbsMode abs = AbsMode::kOff;  // [abs]
+  TcsMode tcs = TcsMode::kOff;  // [tcs]
+  EscMode esc = EscMode::kOff;  // [esc]
+
+  // --- baseline ABS (Bosch-style cycle: thresholds on the wheel's circumferential
+  //     acceleration R*domega/dt and on slip against a reference speed) ---
+  double abs_decel_threshold = 16.0;      // -a: wheel deceleration that stops the build, m/s^2 [abs_decel_threshold_mps2]
+  double abs_accel_threshold = 10.0;      // +a: wheel re-acceleration that ends the dump/hold, m/s^2 [abs_accel_threshold_mps2]
+  double abs_accel_high_threshold = 60.0; // +A: strong re-acceleration (high friction): rebuild fast, m/s^2 [abs_accel_high_threshold_mps2]
+  double abs_slip_threshold = 0.12;       // lambda_1: slip (vs reference speed) that starts the dump [abs_slip_threshold]
+  double abs_slip_offset = 0.5;           // speed dead band added to lambda_1 * v_ref, m/s [abs_slip_offset_mps]
+  double abs_slow_build_rate = 250e5;     // stepped (slow) re-build rate, Pa/s [abs_slow_build_rate_bar_per_s]
+  double abs_fast_build_rate = 1200e5;    // fast re-build after +A, Pa/s [abs_fast_build_rate_bar_per_s]
+  double abs_dump_rate = 2500e5;          // dump rate, Pa/s [abs_dump_rate_bar_per_s]
+  double abs_min_speed = 2.0;             // ABS off below this reference speed, m/s [abs_min_speed_mps]
+  double abs_accel_filter = 0.004;        // time constant of the wheel acceleration filter, s [abs_accel_filter_s]
+  // Reference speed: max of the wheel speeds, slew-limited.
+  double ref_decel_max = 13.0;            // largest extrapolation deceleration, m/s^2 [ref_decel_max_mps2]
+  double ref_decel_min = 2.0;             // smallest extrapolation deceleration, m/s^2 [ref_decel_min_mps2]
+  double ref_decel_margin = 3.0;          // margin over the learnt vehicle deceleration, m/s^2 [ref_decel_margin_mps2]
+  double ref_decel_filter = 0.1;          // time constant of the learnt deceleration, s [ref_decel_filter_s]
+  double ref_accel_max = 5.0;             // largest rise of the reference while braking, m/s^2 [ref_accel_max_mps2]
+  // Axle logic (all ABS modes).
+  bool rear_select_low = true;            // rear axle gets the lower of its two pressures [rear_select_low]
+  double yaw_moment_delay_rate = 150e5;   // front left-right pressure difference may grow at most this fast on split friction, Pa/s [yaw_moment_delay_rate_bar_per_s]
+  double yaw_moment_delay_initial = 20e5; // difference allowed at once, Pa [yaw_moment_delay_initial_bar]
+
+  // --- peak-aware / oracle ABS (slip regulation at the belief's peak) ---
+  double abs_target_slip_fraction = 0.95; // target |kappa| = fraction * kappa_peak [abs_target_slip_fraction]
+  double abs_speed_gain = 60.0;           // wheel-speed feedback bandwidth K, 1/s: T += K*I*(omega - omega*) [abs_speed_gain_per_s]
+  double abs_integral_gain = 600.0;       // integral feedback, 1/s^2 (torque per I per rad/s per s) [abs_integral_gain_per_s2]
+  double abs_integral_limit = 0.5;        // integral torque at most this fraction of R*F_peak [abs_integral_limit]
+  double abs_activation_slip = 0.03;      // peak-aware regulation engages once |kappa| exceeds this... [abs_activation_slip]
+  double abs_activation_fraction = 0.7;   // ...and demand exceeds this fraction of the feed-forward pressure [abs_activation_fraction]
+
+  // --- TCS ---
+  double tcs_slip_threshold = 0.08;       // baseline: spin (driven vs non-driven speed) threshold as a fraction of speed [tcs_slip_threshold]
+  double tcs_slip_offset = 0.7;           // baseline spin dead band, m/s [tcs_slip_offset_mps]
+  double tcs_torque_gain = 600.0;         // torque reduction per m/s of excess spin, N m/(m/s) [tcs_torque_gain_Nm_per_mps]
+  double tcs_torque_integral_gain = 3000.0; // N m/(m/s)/s [tcs_torque_integral_gain_Nm_per_mps_s]
+  double tcs_brake_gain = 40e5;           // brake pressure per m/s of left-right spin difference, Pa/(m/s) [tcs_brake_gain_bar_per_mps]
+  double tcs_brake_threshold = 1.0;       // left-right driven wheel speed difference that starts brake intervention, m/s [tcs_brake_threshold_mps]
+  double tcs_target_slip_fraction = 0.9;  // estimator-aware: target slip = fraction * kappa_peak [tcs_target_slip_fraction]
+  double tcs_speed_gain = 30.0;           // estimator-aware wheel-speed feedback, 1/s [tcs_speed_gain_per_s]
+  double tcs_min_speed = 0.5;             // below this the slip is computed against this speed, m/s [tcs_min_speed_mps]
+
+  // --- ESC ---
+  double esc_cornering_stiffness_front = 80000.0; // nominal front axle cornering stiffness, N/rad [esc_cornering_stiffness_front_N_per_rad]
+  double esc_cornering_stiffness_rear = 100000.0; // nominal rear axle cornering stiffness, N/rad [esc_cornering_stiffness_rear_N_per_rad]
+  double esc_mu_nominal = 1.0;            // friction the baseline assumes [esc_mu_nominal]
+  double esc_yaw_bound_factor = 0.85;     // |r_ref| <= factor * mu g / vx [esc_yaw_bound_factor]
+  double esc_yaw_deadband = 0.035;        // yaw-rate error dead band, rad/s [esc_yaw_deadband_radps]
+  double esc_yaw_gain = 8000.0;           // yaw moment per yaw-rate error, N m/(rad/s) [esc_yaw_gain_Nm_per_radps]
+  double esc_sideslip_gain = 30000.0;     // yaw moment per sideslip beyond the limit, N m/rad [esc_sideslip_gain_Nm_per_rad]
+  double esc_sideslip_rate_gain = 5000.0; // yaw moment per sideslip rate beyond the limit, N m/(rad/s) [esc_sideslip_rate_gain_Nm_per_radps]
+  double esc_sideslip_limit_coeff = 0.02; // beta_max = atan(coeff * mu g) (Rajamani), s^2/m [esc_sideslip_limit_coeff]
+  double esc_min_speed = 5.0;             // ESC off below, m/s [esc_min_speed_mps]
+  double esc_max_pressure = 150e5;        // largest ESC pressure on one wheel, Pa [esc_max_pressure_bar]
+  double esc_torque_reduction = 0.5;      // drive torque scale while ESC brakes [esc_torque_reduction]
+};
+
+// Reads the scenario's "controller" object: abs, tcs, esc names and the tuning
+// keys in brackets above (unit-suffixed; bar and bar/s converted to Pa and
+// Pa/s); rejects unknown keys (calls j.finish()) and out-of-range values with
+// an InputError naming the key.
+void parse_controller_keys(JsonObject& j, ControllerParams* p);
+
+// What the stack reads each control step. Pointers must stay valid for the
+// call; `estimate` and `belief` may be null (then the estimator-aware modes
+// use their baseline fallback). For the oracle modes the runner passes a
+// truth-derived estimate and belief here (make_oracle_inputs).
+struct ControlInputs {
+  const SensorFrame* sensors = nullptr;
+  const TireForceEstimate* estimate = nullptr;
+  const FrictionBelief* belief = nullptr;
+  DriverCommand driver{};
+  double t = 0.0;   // s
+  double dt = 0.0;  // s since the previous step (the control period)
+};
+
+// What the stack did in the last step (for logs and tests).
+struct ControlStatus {
+  PerWheel<bool> abs_active{};      // ABS lowered the pressure of the wheel
+  PerWheel<bool> abs_peak_law{};    // ... with the peak-aware law (false: baseline law)
+  PerWheel<int> abs_phase{};        // baseline phase (AbsPhase in abs_baseline.hpp)
+  double v_ref = 0.0;               // baseline reference speed, m/s
+  bool tcs_active = false;
+  bool esc_active = false;
+  double r_ref = 0.0;               // ESC reference yaw rate, rad/s
+  double esc_yaw_moment = 0.0;      // requested corrective yaw moment, N m (positive left)
+  double tcs_torque_limit = 0.0;    // N m
+};
+
+class BaselineAbs;
+class PeakAwareAbs;
+class Tcs;
+class Esc;
+
+// The arbiter. Holds the state of each component; step() is the only
+// mutating call and allocates nothing.
+class ControlStack {
+ public:
+  ControlStack(const VehicleParams& vehicle, const ControllerParams& params, AbsMode abs, TcsMode tcs,
+               EscMode esc);
+  // Uses the modes in params.
+  ControlStack(const VehicleParams& vehicle, const ControllerParams& params);
+  ~ControlStack();
+  ControlStack(const ControlStack&) = delete;
+  ControlStack& operator=(const ControlStack&) = delete;
+
+  Actuation step(const ControlInputs& in);
+  void reset();
+  const ControlStatus& status() const { return status_; }
+
+  AbsMode abs_mode() const { return abs_mode_; }
+  TcsMode tcs_mode() const { return tcs_mode_; }
+  EscMode esc_mode() const { return esc_mode_; }
+
+ private:
+  struct Impl;
+  VehicleParams vehicle_;
+  ControllerParams params_;
+  AbsMode abs_mode_;
+  TcsMode tcs_mode_;
+  EscMode esc_mode_;
+  std::unique_ptr<Impl> impl_;  // allocated once, in the constructor
+  ControlStatus status_;
+};
+
+// For the oracle: a belief and an estimate from true values the runner
+// extracts from its TruthFrame and the plant tire (true friction under each
+// wheel, the tire's true peak force at the current normal load and its slip
+// and slip angle of peak). The runner fills an OracleTruth (no plant types),
+// and passes the result in ControlInputs. This is the only place truth
+// enters the controllers, and only for the oracle modes.
+struct OracleTruth {
+  double t = 0.0;
+  double vx = 0.0, vy = 0.0, r = 0.0;  // true CG velocity (vehicle frame), yaw rate
+  PerWheel<double> omega{};            // true wheel speeds, rad/s
+  PerWheel<double> mu{};               // true road friction under each wheel
+  PerWheel<double> fz{};               // true normal loads, N
+  PerWheel<double> fx{}, fy{};         // true tire forces, N
+  PerWheel<double> kappa{}, alpha{};   // true slips
+  PerWheel<double> fx_peak{};          // true peak longitudinal force at fz and mu (positive), N
+  PerWheel<double> fy_peak{};          // true peak lateral force (positive), N
+  PerWheel<double> kappa_peak{};       // |kappa| of the true peak braking force
+  PerWheel<double> alpha_peak{};       // |alpha| of the true peak lateral force, rad
+};
+void make_oracle_inputs(const OracleTruth& truth, TireForceEstimate* estimate, FrictionBelief* belief);
+
+}  // namespace griplab

@@ -16,3 +16,5 @@ griplab_warnings(griplab)
 install(TARGETS griplab_experiments EXPORT griplabTargets ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR})
 install(TARGETS griplab RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
 install(DIRECTORY ${CMAKE_CURRENT_SOURCE_DIR}/ DESTINATION ${CMAKE_INSTALL_INCLUDEDIR}/griplab/experiments FILES_MATCHING PATTERN "*.hpp")
+# The plot script of `griplab plot`, found next to the installed binary.
+install(PROGRAMS ${CMAKE_CURRENT_SOURCE_DIR}/plot/griplab_plot.py DESTINATION ${CMAKE_INSTALL_DATADIR}/griplab/plot)

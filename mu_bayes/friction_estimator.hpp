@@ -1,0 +1,184 @@
+// Bayesian road-friction identification from EKBF tire-force estimates
+// (Ray, "Real-time estimation of road coefficient of friction", ACC 1995;
+// Ray, Automatica 33(10) 1997, section 5): a bank of road-friction hypotheses
+// mu_h; under each, the nominal Magic Formula tire on the road road_for_mu(mu_h)
+// predicts the force at the estimated slip, slip angle and normal load; the
+// residual against the EKBF force is scored by a Gaussian likelihood and the
+// posterior over the bank is updated recursively, per wheel.
+//
+//   r_h  = F_est - F_h(kappa, alpha, Fz)                      (x and y, per wheel)
+//   s2_h = var(F_est) + (dF_h/dslip)^2 var(slip) + (F_h/Fz)^2 var(Fz)
+//          + (e_model F_h)^2 + (e_stiff slip dF_h/dslip)^2 + sigma_floor^2
+//   l_h  = -1/2 (r_h^2 / s2_h + ln s2_h)
+//   log p_h(t) = g log p_h(t-dt) + w l_h,  g = exp(-dt / memory_s),
+//                w = min(1, dt / correlation_time_s)            (tempered, forgetting)
+//   p_h >= floor = transition_rate_hz dt / N                    (surface changes)
+//
+// w is an effective-sample exponent: the EKBF forces at 200 Hz are correlated
+// over about correlation_time_s, so a plain product of likelihoods would count
+// the same information many times and give intervals far too narrow. g bounds
+// the memory (at most memory_s / correlation_time_s effective samples), which
+// bounds the confidence a persistent model error can build and lets the
+// posterior follow a change of surface. Where all hypotheses predict the same
+// force within s2 (linear region, coasting) the l_h are equal and the
+// posterior does not sharpen. docs/mu_bayes.md gives the derivation, every
+// key and its default, and measured figures.
+//
+// Units: N, rad, s; mu is the road friction factor (SPEC: 1.0 = the road the
+// tire file was measured on). Lateral: per wheel with the EKBF's normal-load
+// partition of the axle force (so split-friction sides stay independent).
+// Per-step path (update): fixed-size arrays, no allocation, no I/O, no virtual
+// calls; the nominal tire is only evaluated in the constructor (tables).
+#pragma once
+
+#include <array>
+#include <functional>
+#include <memory>
+#include <vector>
+
+#include "common/frames.hpp"
+#include "common/json_io.hpp"
+#include "tire/magic_formula.hpp"
+
+namespace griplab {
+
+// Largest number of friction hypotheses (mu_min..mu_max by mu_step).
+inline constexpr int kMaxFrictionHypotheses = 128;
+
+struct FrictionParams {
+  // Hypothesis grid (dimensionless road friction factors).
+  double mu_min = 0.05;
+  double mu_max = 1.30;
+  double mu_step = 0.025;
+  // Recursion.
+  double memory_s = 1.0;             // forgetting time constant of the log posterior; 0 = none
+  double correlation_time_s = 0.05;  // correlation time of the EKBF force errors (tempering)
+  double transition_rate_hz = 0.5;   // rate of surface changes: probability floor rate*dt/N; 0 = none
+  // Likelihood variance terms.
+  double model_error_rel = 0.08;     // relative error of the nominal force (peak friction, load model)
+  double stiffness_error_rel = 0.30; // relative error of the nominal slip stiffness
+  double force_sigma_floor_n = 50.0; // smallest force standard deviation, N
+  double min_load_n = 300.0;         // below this normal load a wheel gives no evidence, N
+  bool use_longitudinal = true;
+  bool use_lateral = true;
+  // Output.
+  double confident_width = 0.15;     // 90 % interval narrower than this ...
+  double min_excitation = 3.0;       // ... and recent evidence (nats) above this -> confident
+};
+
+// Reads the scenario's "friction" object (keys as in docs/mu_bayes.md, e.g.
+// "mu_step", "memory_s"); keys not given keep their defaults; an unknown key
+// or an inconsistent value is an InputError naming the key.
+void parse_friction_keys(JsonObject& j, FrictionParams* p);
+// Checks a FrictionParams (grid size within kMaxFrictionHypotheses, positive
+// terms); throws InputError naming the field.
+void validate_friction_params(const FrictionParams& p);
+
+// The nominal tire model the bank tabulates, as plain functions of
+// (mu, Fz, slip). Only called while the tables are built.
+struct NominalModel {
+  double fz_nominal = 4000.0;  // N, centre of the load grid
+  // Pure-slip forces on a road of friction factor mu, N (ISO-W, kappa < 0 braking).
+  std::function<double(double mu, double fz, double kappa)> fx0;
+  std::function<double(double mu, double fz, double alpha, bool mirror)> fy0;
+  // Combined-slip weights Fx/Fx0 and Fy/Fy0 (Pacejka 4.E50-4.E67: their
+  // coefficients carry no friction factor, so one table serves every mu).
+  std::function<double(double fz, double kappa, double alpha)> gxa;
+  std::function<double(double fz, double kappa, double alpha)> gyk;
+  // Peaks of the pure-slip curves: force N, |kappa| or |alpha| rad.
+  std::function<MagicFormula::Peak(double mu, double fz)> peak_fx;
+  std::function<MagicFormula::Peak(double mu, double fz)> peak_fy;
+  bool tyreside_left = true;  // the file's TYRESIDE: right wheels use the mirrored curve
+};
+
+// The road family of the plant: hypothesis mu uses RoadScale road_for_mu(mu).
+NominalModel nominal_from_magic_formula(const MagicFormula& tire);
+
+// Precomputed tables of the hypothesis bank (constant; share between runs).
+// Normalised pure-slip curves F/Fz per hypothesis on a grid of loads and of
+// slips u = s / (|s| + s0) (dense near zero slip, where the peaks of
+// low-friction roads are), stored [load][slip][hypothesis] so that one wheel's
+// update reads contiguous rows.
+class HypothesisBank {
+ public:
+  HypothesisBank(const NominalModel& model, const FrictionParams& p);
+
+  int size() const { return n_; }                   // number of hypotheses
+  double mu(int h) const { return mu_[h]; }
+  double mu_step() const { return step_; }
+
+  // Pure-slip normalised force F/Fz of hypothesis h and its slope d(F/Fz)/dslip
+  // (bilinear in load and slip). Longitudinal: side ignored; lateral: side
+  // 0 = left wheel, 1 = right wheel.
+  void fx_row(double fz, double kappa, float* f, float* dfds) const;     // (size() x 1) each
+  void fy_row(int side, double fz, double alpha, float* f, float* dfds) const;
+  double gxa(double kappa, double alpha) const;
+  double gyk(double kappa, double alpha) const;
+  // Peak force (N) and slip of peak at friction mu (interpolated between
+  // hypotheses) and load fz.
+  MagicFormula::Peak peak_fx(double mu, double fz) const;
+  MagicFormula::Peak peak_fy(double mu, double fz) const;
+
+  static constexpr int kLoads = 12;    // load grid nodes
+  static constexpr int kSlips = 97;    // slip grid nodes (kappa and alpha)
+  static constexpr double kKappaMax = 1.0, kKappa0 = 0.08;  // kappa grid: |kappa| <= 1
+  static constexpr double kAlphaMax = 0.6, kAlpha0 = 0.06;  // alpha grid, rad
+
+ private:
+  struct Axis {  // u-grid of one slip variable
+    double s0 = 0.1, umax = 0.9, du = 0.01;
+    std::array<double, kSlips> node{};  // slip at each node
+    void locate(double s, int* i, double* t) const;
+  };
+  void locate_load(double fz, int* l, double* t) const;
+  void row(const std::vector<float>& tab, const Axis& ax, double fz, double s, float* f,
+           float* dfds) const;
+  MagicFormula::Peak peak(const std::vector<float>& force, const std::vector<float>& slip,
+                          double mu, double fz) const;
+
+  int n_ = 0;      // hypotheses
+  int stride_ = 0; // padded row length
+  double step_ = 0.05;
+  std::array<double, kMaxFrictionHypotheses> mu_{};
+  double fz0_ = 0.0, dfz_ = 0.0;
+  Axis kx_, ay_;
+  std::vector<float> fx_;              // [load][kappa][h]
+  std::array<std::vector<float>, 2> fy_;  // [side][load][alpha][h]
+  std::vector<float> gxa_, gyk_;       // [kappa][alpha]
+  std::vector<float> pfx_, pkx_, pfy_, pay_;  // peaks per [load][h]: F/Fz and slip
+};
+
+class FrictionEstimator {
+ public:
+  // Builds the tables for this tire (a few tens of ms).
+  FrictionEstimator(const MagicFormula& nominal_tire, const FrictionParams& p);
+  // Shares prebuilt tables (campaigns: build once, run many).
+  FrictionEstimator(std::shared_ptr<const HypothesisBank> bank, const FrictionParams& p);
+
+  // One recursive Bayes step of all four wheels with the estimate at est.t;
+  // dt is the time since the previous update, s. An estimate that is not
+  // valid, or not healthy, gives no evidence (the posterior only forgets).
+  const FrictionBelief& update(const TireForceEstimate& est, double dt);
+  const FrictionBelief& belief() const { return belief_; }
+  // Back to the uniform prior.
+  void reset();
+
+  // Posterior probabilities of wheel w over the bank (size() entries).
+  const double* posterior(int wheel) const { return p_[wheel].data(); }
+  // Recent evidence of wheel w (nats, forgotten with memory_s).
+  double excitation(int wheel) const { return excitation_[wheel]; }
+  const HypothesisBank& bank() const { return *bank_; }
+  const FrictionParams& params() const { return params_; }
+
+ private:
+  void fill_wheel(int w, double fz);
+
+  std::shared_ptr<const HypothesisBank> bank_;
+  FrictionParams params_;
+  PerWheel<std::array<double, kMaxFrictionHypotheses>> lp_{};  // log posterior (normalised)
+  PerWheel<std::array<double, kMaxFrictionHypotheses>> p_{};   // posterior
+  PerWheel<double> excitation_{};
+  FrictionBelief belief_{};
+};
+
+}  // namespace griplab

@@ -84,6 +84,13 @@ struct TruthFrame {
   PerWheel<double> pressure{};         // wheel brake pressures, Pa
   PerWheel<double> brake_torque{};     // applied brake torque capacity, N m
   PerWheel<double> drive_torque{};     // N m
+  // Added by the plant (additive): vx, vy, ax, ay above are in the
+  // yaw-aligned horizontal frame (ISO intermediate axes); p, q, r are the
+  // body-frame angular velocity components.
+  double z = 0.0, vz = 0.0, az = 0.0;  // CG height above the road, vertical velocity, acceleration (no gravity)
+  double pdot = 0.0, qdot = 0.0, rdot = 0.0;  // body-frame angular accelerations, rad/s^2
+  PerWheel<double> suspension_travel{};  // wheel centre up relative to the chassis, from static, m
+  PerWheel<double> pad_friction{};       // pad friction factor (1 = nominal) of each brake
 };
 
 // Number of states of the 21-state estimator (seed): vx, vy, r, p, phi,

@@ -301,7 +301,7 @@ def plot_run(d, written):
 
     # Friction belief with its 90 % band against the truth.
     fig, axes = wheel_grid("Road friction under each wheel: belief (90 % credible band) against truth: " + title)
-    got_any = False
+    got_any = False  # only a belief makes the plot: the truth alone is the scenario's road
     for w in WHEELS:
         ax = axes[w]
         got = False
@@ -313,13 +313,12 @@ def plot_run(d, written):
         if t.has(est):
             ax.plot(time, t.num(est), color=WHEEL_COLORS[w], lw=1.5, label="estimate mu_%s_est" % w)
             got = True
-        if t.has(tru):
+        if got and t.has(tru):
             ax.plot(time, t.num(tru), color="k", lw=1.5, ls="--", label="true mu_%s_true" % w)
-            got = True
         if got:
             ax.set_ylim(bottom=0.0)
         else:
-            no_data(ax, "friction columns")
+            no_data(ax, "friction belief")
         got_any = got_any or got
     finish_grid(fig, axes, "road friction factor mu (-)")
     if got_any:

@@ -1,0 +1,150 @@
+// The 8-DOF estimation model of Ray (1995 IEEE TCST 3(1), 1997 Automatica
+// 33(10)), augmented with the tire forces as random walks: 21 states.
+// Written once, templated on the scalar, so that the filter gets its
+// Jacobians by automatic differentiation (Eigen AutoDiffScalar).
+//
+// State x (21), SI:
+//   0 vx, 1 vy (CG velocity, vehicle frame, m/s), 2 r (yaw rate), 3 p (roll
+//   rate, rad/s), 4 phi (roll angle, rad), 5..8 omega_w (wheel speeds, rad/s),
+//   9..12 Fx_w (N, wheel frame), 13..16 dFx_w/dt (N/s), 17..18 Fy_axle
+//   (N, front, rear; wheel frame), 19..20 dFy_axle/dt (N/s).
+// Input u (EstInput): road-wheel steer from the steering wheel, brake torque
+//   capacity and drive torque per wheel.
+//
+// Steer of wheel w (axle a): delta_w = delta0_w + rs_a phi + cs_a Fy_a.
+// Wheel w carries Fy_w = Fy_a / 2 inside the model (per-axle states); its
+// force in the vehicle frame: X_w = Fx_w cos d - Fy_w sin d, Y_w = Fx_w sin d + Fy_w cos d.
+// Chassis (yaw plane + roll about the roll axis, h' = roll_arm):
+//   m (dvx/dt - r vy)                  = sum X_w - c_d vx |vx|
+//   m (dvy/dt + r vx) - m_s h' dp/dt   = sum Y_w
+//   Iz dr/dt                           = sum (x_w Y_w - y_w X_w)
+//   (Ixx + m_s h'^2) dp/dt - m_s h' (dvy/dt + r vx) = m_s g h' sin phi - K_phi phi - C_phi p
+//   dphi/dt = p
+// (the two roll-coupled equations are solved for dp/dt and dvy/dt exactly).
+// Wheels: Iw domega_w/dt = -R Fx_w - T_b,w tanh(omega_w / omega_s) + T_d,w.
+// Forces (second-order random walks): dF/dt = dF, d(dF)/dt = w (white noise).
+//
+// Measurements z (10): specific force at the IMU (position rho from the CG)
+//   ax = a_x - dr/dt rho_y - r^2 rho_x + r p rho_z - g sin(theta_q)
+//   ay = (a_y + dr/dt rho_x - dp/dt rho_z - (r^2 + p^2) rho_y) cos phi + g sin phi
+//   with a_x = dvx/dt - r vy, a_y = dvy/dt + r vx, and theta_q = pitch_gain a_x
+//   the quasi-static pitch (springs only), r, p, omega_w, and the ground speed
+//   at its sensor: vx - r gss_y, vy + r gss_x.
+#pragma once
+
+#include <Eigen/Core>
+
+#include <cmath>
+
+#include "common/units.hpp"
+#include "common/wheel.hpp"
+#include "estimation/estimator_params.hpp"
+
+namespace griplab {
+
+struct EstInput {
+  PerWheel<double> steer0{};        // road-wheel steer from the steering wheel (ratio, Ackermann), rad
+  PerWheel<double> brake_torque{};  // brake torque capacity at the constant pad friction, N m (>= 0)
+  PerWheel<double> drive_torque{};  // N m
+};
+
+class EstimationModel {
+ public:
+  static constexpr int kN = kEstimatorStates;  // 21
+  static constexpr int kM = kEstMeasurements;  // 10
+  // Rows 0..kDenseRows-1 of the Jacobian F are general; the others are the
+  // integrator chains of the random walks (chain_source).
+  static constexpr int kDenseRows = 9;
+  static constexpr int kGroups = kEstGroups;
+  using Input = EstInput;
+  template <class S>
+  using StateT = Eigen::Matrix<S, kN, 1>;
+  template <class S>
+  using MeasT = Eigen::Matrix<S, kM, 1>;
+
+  enum : int { kVx = 0, kVy = 1, kR = 2, kP = 3, kPhi = 4, kOmega = 5, kFx = 9, kDFx = 13, kFy = 17, kDFy = 19 };
+
+  explicit EstimationModel(const EstimatorParams& p) : p_(p) {
+    const double ms = p.sprung_mass, h = p.roll_arm;
+    roll_den_ = p.roll_inertia + ms * h * h - ms * ms * h * h / p.mass;
+  }
+  const EstimatorParams& params() const { return p_; }
+
+  // For i >= kDenseRows: dx_i/dt = x[chain_source(i)] (or 0 when -1).
+  static constexpr int chain_source(int i) {
+    return (i >= kFx && i < kDFx) ? i + 4 : (i >= kFy && i < kDFy) ? i + 2 : -1;
+  }
+  static constexpr int group_of(int channel) {
+    return channel <= kZAy ? kGroupAccel : channel <= kZP ? kGroupGyro : channel < kZVx ? kGroupWheels : kGroupGroundSpeed;
+  }
+
+  // Road-wheel steer of each wheel from the held input and the state.
+  template <class S>
+  void steer(const StateT<S>& x, const Input& u, PerWheel<S>* delta) const {
+    for (int w = 0; w < kNumWheels; ++w) {
+      const int a = axle_of(w);
+      (*delta)[w] = S(u.steer0[w]) + p_.roll_steer[a] * x(kPhi) + p_.compliance_steer[a] * x(kFy + a);
+    }
+  }
+
+  // xdot = f(x, u); z = h(x, u) (z may be null).
+  template <class S>
+  void evaluate(const StateT<S>& x, const Input& u, StateT<S>* xdot, MeasT<S>* z) const {
+    using std::cos;
+    using std::sin;
+    using std::tanh;
+    using std::abs;
+    PerWheel<S> delta;
+    steer(x, u, &delta);
+    S X = -p_.drag * x(kVx) * abs(x(kVx));
+    S Y(0.0), N(0.0);
+    for (int w = 0; w < kNumWheels; ++w) {
+      const int a = axle_of(w);
+      const S c = cos(delta[w]), s = sin(delta[w]);
+      const S fx = x(kFx + w), fy = 0.5 * x(kFy + a);
+      const S Xw = fx * c - fy * s, Yw = fx * s + fy * c;
+      const double xw = a == kFront ? p_.a : -p_.b;
+      const double yw = side_sign(w) * 0.5 * p_.track[a];
+      X += Xw;
+      Y += Yw;
+      N += xw * Yw - yw * Xw;
+    }
+    const double m = p_.mass, ms = p_.sprung_mass, h = p_.roll_arm;
+    const S roll_moment = ms * kGravity * h * sin(x(kPhi)) - p_.roll_stiffness * x(kPhi) - p_.roll_damping * x(kP);
+    const S pdot = (roll_moment + ms * h * Y / m) / roll_den_;
+    const S ay_cg = (Y + ms * h * pdot) / m;  // dvy/dt + r vx
+    const S ax_cg = X / m;                    // dvx/dt - r vy
+    const S rdot = N / p_.yaw_inertia;
+    StateT<S>& d = *xdot;
+    d(kVx) = ax_cg + x(kR) * x(kVy);
+    d(kVy) = ay_cg - x(kR) * x(kVx);
+    d(kR) = rdot;
+    d(kP) = pdot;
+    d(kPhi) = x(kP);
+    for (int w = 0; w < kNumWheels; ++w)
+      d(kOmega + w) = (-p_.wheel_radius * x(kFx + w) - u.brake_torque[w] * tanh(x(kOmega + w) / p_.omega_smooth) +
+                       u.drive_torque[w]) / p_.wheel_inertia;
+    for (int i = kDenseRows; i < kN; ++i) {
+      const int src = chain_source(i);
+      d(i) = src >= 0 ? x(src) : S(0.0);
+    }
+    if (!z) return;
+    MeasT<S>& y = *z;
+    const S r = x(kR), pr = x(kP);
+    const S theta = p_.pitch_gain * ax_cg;
+    y(kZAx) = ax_cg - rdot * p_.imu_y - r * r * p_.imu_x + r * pr * p_.imu_z - kGravity * sin(theta);
+    y(kZAy) = (ay_cg + rdot * p_.imu_x - pdot * p_.imu_z - (r * r + pr * pr) * p_.imu_y) * cos(x(kPhi)) +
+              kGravity * sin(x(kPhi));
+    y(kZR) = r;
+    y(kZP) = pr;
+    for (int w = 0; w < kNumWheels; ++w) y(kZOmegaFL + w) = x(kOmega + w);
+    y(kZVx) = x(kVx) - r * p_.gss_y;
+    y(kZVy) = x(kVy) + r * p_.gss_x;
+  }
+
+ private:
+  EstimatorParams p_;
+  double roll_den_ = 1.0;  // Ixx + m_s h'^2 - m_s^2 h'^2 / m
+};
+
+}  // namespace griplab

@@ -1,0 +1,152 @@
+#include "estimation/estimator_params.hpp"
+
+#include <cmath>
+#include <string>
+
+#include "common/error.hpp"
+#include "common/units.hpp"
+
+namespace griplab {
+
+EstimatorParams estimator_params_from_vehicle(const VehicleParams& v) {
+  EstimatorParams p;
+  p.mass = v.mass;
+  p.sprung_mass = v.sprung_mass();
+  p.yaw_inertia = v.yaw_inertia;
+  p.roll_inertia = v.roll_inertia;
+  p.a = v.a;
+  p.b = v.b;
+  p.cg_height = v.cg_height;
+  p.track = v.track;
+  p.roll_center_height = v.roll_center_height;
+  const double L = v.wheelbase();
+  const double h_axis = (v.b * v.roll_center_height[kFront] + v.a * v.roll_center_height[kRear]) / L;
+  p.roll_arm = v.cg_height - h_axis;
+  PerAxle<double> k{};
+  for (int a = 0; a < kNumAxles; ++a) k[a] = 0.5 * v.spring[a] * v.track[a] * v.track[a] + v.antiroll[a];
+  p.roll_stiffness = k[kFront] + k[kRear];
+  p.roll_stiffness_share = {k[kFront] / p.roll_stiffness, k[kRear] / p.roll_stiffness};
+  p.roll_damping = 0.5 * (v.damper[kFront] * v.track[kFront] * v.track[kFront] + v.damper[kRear] * v.track[kRear] * v.track[kRear]);
+  p.wheel_radius = v.wheel_radius;
+  p.wheel_inertia = v.wheel_inertia;
+  p.brake_gain = v.brake_gain;
+  p.steering_ratio = v.steering_ratio;
+  p.ackermann = v.ackermann;
+  p.roll_steer = v.roll_steer;
+  p.compliance_steer = v.compliance_steer;
+  p.drag = 0.5 * v.air_density * v.drag_area;
+  // Quasi-static pitch on the springs, pitch centre at the ground:
+  // K_theta = 2 (k_f a^2 + k_r b^2), theta = -m_s h a_x / K_theta (nose down when braking).
+  const double k_theta = 2.0 * (v.spring[kFront] * v.a * v.a + v.spring[kRear] * v.b * v.b);
+  p.pitch_gain = -p.sprung_mass * v.cg_height / k_theta;
+  p.imu_x = v.imu_x;
+  p.imu_y = v.imu_y;
+  p.imu_z = v.imu_z;
+  p.tierod_cz = v.tierod_cz;
+  p.tierod_cy = v.tierod_cy;
+  p.tierod_cm = v.tierod_cm;
+  return p;
+}
+
+void parse_estimator_keys(JsonObject& est, EstimatorParams* p) {
+  const std::string form = est.string_or("form", "kalman_bucy");
+  if (form == "kalman_bucy") p->form = FilterForm::kKalmanBucy;
+  else if (form == "continuous_discrete") p->form = FilterForm::kContinuousDiscrete;
+  else est.fail("form", "expected \"kalman_bucy\" or \"continuous_discrete\", got \"" + form + "\"");
+
+  // Model errors: the estimator believes these, the plant does not.
+  const double mass_scale = est.positive_or("mass_scale", 1.0);
+  p->mass *= mass_scale;
+  p->sprung_mass *= mass_scale;
+  p->yaw_inertia *= est.positive_or("yaw_inertia_scale", 1.0);
+  p->roll_inertia *= est.positive_or("roll_inertia_scale", 1.0);
+  const double pad = est.positive_or("pad_friction_scale", 1.0);
+  p->brake_gain[kFront] *= pad;
+  p->brake_gain[kRear] *= pad;
+
+  p->max_substep = est.positive_or("max_substep_s", p->max_substep);
+  p->q_v = est.nonnegative_or("q_v_m2_per_s3", p->q_v);
+  p->q_r = est.nonnegative_or("q_r_rad2_per_s3", p->q_r);
+  p->q_phi = est.nonnegative_or("q_phi_rad2_per_s", p->q_phi);
+  p->q_omega = est.nonnegative_or("q_omega_rad2_per_s3", p->q_omega);
+  p->q_dfx = est.positive_or("q_dfx_N2_per_s3", p->q_dfx);
+  p->q_dfy = est.positive_or("q_dfy_N2_per_s3", p->q_dfy);
+  p->q_f = est.nonnegative_or("q_f_N2_per_s", p->q_f);
+  p->sigma_ax = est.positive_or("sigma_ax_mps2", p->sigma_ax);
+  p->sigma_ay = est.positive_or("sigma_ay_mps2", p->sigma_ay);
+  p->sigma_r = est.positive_or("sigma_r_radps", p->sigma_r);
+  p->sigma_p = est.positive_or("sigma_p_radps", p->sigma_p);
+  p->sigma_omega = est.positive_or("sigma_omega_radps", p->sigma_omega);
+  p->sigma_vx = est.positive_or("sigma_vx_mps", p->sigma_vx);
+  p->sigma_vy = est.positive_or("sigma_vy_mps", p->sigma_vy);
+  p->gss_x = est.number_or("gss_x_m", p->gss_x);
+  p->gss_y = est.number_or("gss_y_m", p->gss_y);
+  p->gating = est.boolean_or("gating", p->gating);
+  p->gate_probability = est.number_or("gate_probability", p->gate_probability);
+  if (!(p->gate_probability > 0.5 && p->gate_probability < 1.0))
+    est.fail("gate_probability", "expected a probability between 0.5 and 1 (exclusive)");
+  p->max_reject_time = est.positive_or("max_reject_time_s", p->max_reject_time);
+  p->reject_inflation = est.number_or("reject_inflation", p->reject_inflation);
+  if (p->reject_inflation < 1.0) est.fail("reject_inflation", "expected a factor >= 1");
+  est.finish();
+}
+
+namespace {
+
+// Regularised lower incomplete gamma P(a, x) (Numerical Recipes 6.2).
+double gamma_p(double a, double x) {
+  if (x <= 0.0) return 0.0;
+  const double gln = std::lgamma(a);
+  if (x < a + 1.0) {
+    double ap = a, sum = 1.0 / a, del = sum;
+    for (int n = 0; n < 500; ++n) {
+      ap += 1.0;
+      del *= x / ap;
+      sum += del;
+      if (std::abs(del) < std::abs(sum) * 1e-15) break;
+    }
+    return sum * std::exp(-x + a * std::log(x) - gln);
+  }
+  double b = x + 1.0 - a, c = 1.0 / 1e-300, d = 1.0 / b, h = d;
+  for (int i = 1; i < 500; ++i) {
+    const double an = -i * (i - a);
+    b += 2.0;
+    d = an * d + b;
+    if (std::abs(d) < 1e-300) d = 1e-300;
+    c = b + an / c;
+    if (std::abs(c) < 1e-300) c = 1e-300;
+    d = 1.0 / d;
+    const double del = d * c;
+    h *= del;
+    if (std::abs(del - 1.0) < 1e-15) break;
+  }
+  return 1.0 - std::exp(-x + a * std::log(x) - gln) * h;
+}
+
+}  // namespace
+
+double chi_square_quantile(int dof, double prob) {
+  const double k = dof;
+  // Wilson-Hilferty start, with the normal quantile by Acklam's rational approximation's tail form.
+  const double t = std::sqrt(-2.0 * std::log(prob > 0.5 ? 1.0 - prob : prob));
+  double zq = t - (2.515517 + 0.802853 * t + 0.010328 * t * t) / (1.0 + 1.432788 * t + 0.189269 * t * t + 0.001308 * t * t * t);
+  if (prob < 0.5) zq = -zq;
+  const double c = 2.0 / (9.0 * k);
+  double x = k * std::pow(std::max(1.0 - c + zq * std::sqrt(c), 0.01), 3);
+  // Newton on P(k/2, x/2) = prob; density of chi-square(k) at x.
+  for (int i = 0; i < 50; ++i) {
+    const double f = gamma_p(0.5 * k, 0.5 * x) - prob;
+    const double pdf = std::exp((0.5 * k - 1.0) * std::log(x) - 0.5 * x - 0.5 * k * std::log(2.0) - std::lgamma(0.5 * k));
+    const double step = f / pdf;
+    double xn = x - step;
+    if (xn <= 0.0) xn = 0.5 * x;
+    if (std::abs(xn - x) < 1e-12 * x) {
+      x = xn;
+      break;
+    }
+    x = xn;
+  }
+  return x;
+}
+
+}  // namespace griplab

@@ -1,0 +1,116 @@
+// Parameters of the 8-DOF estimation model and of the 21-state EKBF
+// (Ray 1995 IEEE TCST 3(1); Ray 1997 Automatica 33(10)).
+//
+// The estimator has its own parameter set, derived from a VehicleParams but
+// free to differ from the plant's (a real engineer knows the vehicle only
+// approximately): the scenario's "estimator" object can scale mass, inertias
+// and pad friction to study a wrong model. All fields SI (kg, m, s, N, rad).
+#pragma once
+
+#include <array>
+
+#include "common/json_io.hpp"
+#include "common/vehicle_params.hpp"
+#include "common/wheel.hpp"
+
+namespace griplab {
+
+enum class FilterForm {
+  kKalmanBucy,          // continuous-time EKBF: x and Riccati ODE integrated (RK4) between samples (the seed's form)
+  kContinuousDiscrete,  // continuous-discrete EKF: x integrated, P through Phi = exp(F dt) (2nd-order) and Q_d (Van Loan, 2nd-order)
+};
+
+// Measurement channels of the estimation model, in the order of the
+// measurement vector z (size kEstMeasurements).
+enum EstChannel : int {
+  kZAx = 0, kZAy = 1, kZR = 2, kZP = 3,
+  kZOmegaFL = 4,  // + wheel index
+  kZVx = 8, kZVy = 9,
+};
+inline constexpr int kEstMeasurements = 10;
+
+// Channel groups gated together by the chi-square test on their normalised
+// innovation: accelerometers (ax, ay), gyros (r, p), wheel speeds (4),
+// ground speed (vx, vy).
+enum EstGroup : int { kGroupAccel = 0, kGroupGyro = 1, kGroupWheels = 2, kGroupGroundSpeed = 3 };
+inline constexpr int kEstGroups = 4;
+
+struct EstimatorParams {
+  // --- 8-DOF model (Ray 1997, section 2) ---
+  double mass = 0.0;           // total mass m, kg
+  double sprung_mass = 0.0;    // m_s, kg
+  double yaw_inertia = 0.0;    // Izz, kg m^2
+  double roll_inertia = 0.0;   // Ixx of the sprung mass about its own CG, kg m^2
+  double a = 0.0, b = 0.0;     // CG to front / rear axle, m
+  double cg_height = 0.0;      // m
+  double roll_arm = 0.0;       // h': sprung CG above the roll axis at the CG (cg_height - roll-axis height), m
+  double roll_stiffness = 0.0; // K_phi: springs 0.5 k t^2 per axle + anti-roll bars, N m/rad
+  double roll_damping = 0.0;   // C_phi: dampers 0.5 c t^2 per axle, N m s/rad
+  PerAxle<double> track{};     // m
+  PerAxle<double> roll_stiffness_share{};  // front/rear share of K_phi (for the lateral load transfer), sums to 1
+  PerAxle<double> roll_center_height{};    // m
+  double wheel_radius = 0.0;   // R, m
+  double wheel_inertia = 0.0;  // Iw, kg m^2
+  PerAxle<double> brake_gain{};  // brake torque per wheel pressure at a CONSTANT pad friction, N m/Pa
+  double steering_ratio = 16.0;  // steering-wheel angle / road-wheel angle
+  double ackermann = 1.0;        // 1 = full Ackermann, 0 = parallel
+  PerAxle<double> roll_steer{};        // rad/rad of the estimated roll angle
+  PerAxle<double> compliance_steer{};  // rad/N of the estimated axle lateral force
+  double pitch_gain = 0.0;       // quasi-static pitch per longitudinal acceleration, -m_s h / K_theta, rad/(m/s^2)
+  double drag = 0.0;             // 0.5 rho Cd A, N s^2/m^2
+  double imu_x = 0.0, imu_y = 0.0, imu_z = 0.0;  // IMU position from the CG, m
+  double gss_x = 0.0, gss_y = 0.0;               // ground-speed sensor position from the CG, m
+  double tierod_cz = 0.02, tierod_cy = 0.08, tierod_cm = 7.0;  // seed eq. (1, 2): F_tierod = cz Fz + cy Fy + cm Mz
+  double omega_smooth = 1.0;     // rad/s: sign(omega) of the brake torque is tanh(omega / omega_smooth)
+
+  // --- filter ---
+  FilterForm form = FilterForm::kKalmanBucy;
+  double max_substep = 0.002;    // s: longer sample intervals are split into sub-steps
+  // Process-noise intensities (spectral densities) of the model states.
+  double q_v = 0.05;             // vx, vy, (m/s^2)^2 s  [0.05]
+  double q_r = 0.01;             // r, p, (rad/s^2)^2 s  [0.01]
+  double q_phi = 1e-6;           // phi, rad^2/s  [1e-6]
+  double q_omega = 1.0;          // wheel speeds, (rad/s^2)^2 s  [1.0]
+  double q_dfx = 1.0e10;         // second-order random walk: d(dFx/dt)/dt, N^2/s^3  [1e10]
+  double q_dfy = 1.0e10;         // same for the axle Fy, N^2/s^3  [1e10]
+  double q_f = 1.0e4;            // small direct noise on the forces themselves, N^2/s  [1e4]
+  // Measurement noise standard deviations (converted to variances in the filter).
+  double sigma_ax = 0.05, sigma_ay = 0.05;  // m/s^2
+  double sigma_r = 0.002, sigma_p = 0.002;  // rad/s
+  double sigma_omega = 0.1;                 // rad/s
+  double sigma_vx = 0.05, sigma_vy = 0.05;  // m/s
+  // Initial standard deviations.
+  double p0_v = 0.5, p0_rate = 0.02, p0_phi = 0.01, p0_omega = 0.5, p0_force = 2000.0, p0_dforce = 2.0e4;
+  // Innovation gating: a channel group is rejected when its NIS exceeds the
+  // chi-square quantile of `gate_probability` for its dof; after
+  // `max_reject_time` of consecutive rejections the group is re-accepted and
+  // P inflated by `reject_inflation` (recovery after a fault or dropout).
+  double gate_probability = 0.9999;
+  double max_reject_time = 0.05;  // s
+  double reject_inflation = 10.0;
+  bool gating = true;
+};
+
+// Estimator parameters of a vehicle, at its nominal values (no errors).
+EstimatorParams estimator_params_from_vehicle(const VehicleParams& v);
+
+// Applies the scenario's "estimator" object to *p. Keys (all optional):
+//   form: "kalman_bucy" | "continuous_discrete"            ["kalman_bucy"]
+//   mass_scale, yaw_inertia_scale, roll_inertia_scale, pad_friction_scale  [1]
+//   max_substep_s [0.002]
+//   q_v_m2_per_s3, q_r_rad2_per_s3, q_phi_rad2_per_s, q_omega_rad2_per_s3,
+//   q_dfx_N2_per_s3, q_dfy_N2_per_s3, q_f_N2_per_s         (defaults above)
+//   sigma_ax_mps2, sigma_ay_mps2, sigma_r_radps, sigma_p_radps,
+//   sigma_omega_radps, sigma_vx_mps, sigma_vy_mps          (defaults above)
+//   gss_x_m, gss_y_m                                       [0, 0]
+//   gating (bool) [true], gate_probability [0.9999], max_reject_time_s [0.05],
+//   reject_inflation [10]
+// Unknown key -> InputError naming it. Calls est.finish().
+void parse_estimator_keys(JsonObject& est, EstimatorParams* p);
+
+// The chi-square quantile for `dof` degrees of freedom (1..10) at
+// probability `prob` (Wilson-Hilferty approximation, refined by Newton on the
+// regularised incomplete gamma function).
+double chi_square_quantile(int dof, double prob);
+
+}  // namespace griplab

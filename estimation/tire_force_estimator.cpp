@@ -1,0 +1,271 @@
+#include "estimation/tire_force_estimator.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+
+#include "common/units.hpp"
+
+namespace griplab {
+
+namespace {
+
+using Model = EstimationModel;
+using Filter = Ekbf<EstimationModel>;
+
+Filter::Config filter_config(const EstimatorParams& p) {
+  Filter::Config c;
+  c.form = p.form;
+  c.max_substep = p.max_substep;
+  c.q.setZero();
+  c.q(Model::kVx) = c.q(Model::kVy) = p.q_v;
+  c.q(Model::kR) = c.q(Model::kP) = p.q_r;
+  c.q(Model::kPhi) = p.q_phi;
+  for (int w = 0; w < kNumWheels; ++w) {
+    c.q(Model::kOmega + w) = p.q_omega;
+    c.q(Model::kFx + w) = p.q_f;
+    c.q(Model::kDFx + w) = p.q_dfx;
+  }
+  for (int a = 0; a < kNumAxles; ++a) {
+    c.q(Model::kFy + a) = p.q_f;
+    c.q(Model::kDFy + a) = p.q_dfy;
+  }
+  c.r(kZAx) = p.sigma_ax * p.sigma_ax;
+  c.r(kZAy) = p.sigma_ay * p.sigma_ay;
+  c.r(kZR) = p.sigma_r * p.sigma_r;
+  c.r(kZP) = p.sigma_p * p.sigma_p;
+  for (int w = 0; w < kNumWheels; ++w) c.r(kZOmegaFL + w) = p.sigma_omega * p.sigma_omega;
+  c.r(kZVx) = p.sigma_vx * p.sigma_vx;
+  c.r(kZVy) = p.sigma_vy * p.sigma_vy;
+  c.gating = p.gating;
+  c.gate_probability = p.gate_probability;
+  c.max_reject_time = p.max_reject_time;
+  c.reject_inflation = p.reject_inflation;
+  return c;
+}
+
+// SensorFrame channels -> measurement vector and its valid mask.
+std::uint32_t measurement(const SensorFrame& s, Filter::MeasVec* z) {
+  z->setZero();
+  std::uint32_t m = 0;
+  auto put = [&](std::uint32_t bit, int ch, double v) {
+    if (s.has(bit)) {
+      (*z)(ch) = v;
+      m |= 1u << ch;
+    }
+  };
+  put(kHasAx, kZAx, s.ax);
+  put(kHasAy, kZAy, s.ay);
+  put(kHasR, kZR, s.r);
+  put(kHasP, kZP, s.p);
+  for (int w = 0; w < kNumWheels; ++w) put(omega_bit(w), kZOmegaFL + w, s.omega[w]);
+  put(kHasVx, kZVx, s.vx);
+  put(kHasVy, kZVy, s.vy);
+  return m;
+}
+
+constexpr double kSlipSpeedFloor = 0.5;  // m/s: slips are computed with |v| at least this
+
+}  // namespace
+
+TireForceEstimator::TireForceEstimator(const EstimatorParams& params)
+    : params_(params), filter_(EstimationModel(params), filter_config(params)) {
+  est_.mz_front = {std::numeric_limits<double>::quiet_NaN(), std::numeric_limits<double>::quiet_NaN()};
+}
+
+EstInput TireForceEstimator::input_from(const SensorFrame& s) const {
+  EstInput u = u_;  // channels not in this frame are held
+  if (s.has(kHasSteer)) {
+    const double d = s.steer_sw / params_.steering_ratio;
+    const double L = params_.a + params_.b, t = params_.track[kFront];
+    const double td = std::tan(d);
+    for (int w = 0; w < 2; ++w) {
+      // Ackermann: inner wheel steers more; blended with parallel steer.
+      const double ack = std::atan2(L * td, L - side_sign(w) * 0.5 * t * td);
+      u.steer0[w] = (1.0 - params_.ackermann) * d + params_.ackermann * ack;
+    }
+    u.steer0[kRL] = u.steer0[kRR] = 0.0;
+  }
+  if (s.has(kHasPressure))
+    for (int w = 0; w < kNumWheels; ++w) u.brake_torque[w] = params_.brake_gain[axle_of(w)] * std::max(s.pbrake[w], 0.0);
+  if (s.has(kHasDriveTorque)) u.drive_torque = s.drive_torque;
+  return u;
+}
+
+const TireForceEstimate& TireForceEstimator::update(const SensorFrame& s) {
+  seen_ |= s.valid;
+  Filter::MeasVec z;
+  const std::uint32_t mask = measurement(s, &z);
+  const EstInput u_new = input_from(s);
+  if (!started_) {
+    const EstimatorParams& p = params_;
+    Filter::StateVec x0 = Filter::StateVec::Zero();
+    double vx = 0.0;
+    if (s.has(kHasVx)) {
+      vx = s.vx;
+    } else {
+      int n = 0;
+      for (int w = 0; w < kNumWheels; ++w)
+        if (s.has(omega_bit(w))) vx += s.omega[w] * p.wheel_radius, ++n;
+      vx = n ? vx / n : 0.0;
+    }
+    x0(Model::kVx) = vx;
+    x0(Model::kVy) = s.has(kHasVy) ? s.vy : 0.0;
+    x0(Model::kR) = s.has(kHasR) ? s.r : 0.0;
+    x0(Model::kP) = s.has(kHasP) ? s.p : 0.0;
+    for (int w = 0; w < kNumWheels; ++w)
+      x0(Model::kOmega + w) = s.has(omega_bit(w)) ? s.omega[w] : vx / p.wheel_radius;
+    const double ax = s.has(kHasAx) ? s.ax : 0.0, ay = s.has(kHasAy) ? s.ay : 0.0;
+    const double L = p.a + p.b;
+    for (int w = 0; w < kNumWheels; ++w) x0(Model::kFx + w) = 0.25 * p.mass * ax;
+    x0(Model::kFy + kFront) = p.mass * ay * p.b / L;
+    x0(Model::kFy + kRear) = p.mass * ay * p.a / L;
+    Filter::StateVec sd;
+    sd << p.p0_v, p.p0_v, p.p0_rate, p.p0_rate, p.p0_phi, p.p0_omega, p.p0_omega, p.p0_omega, p.p0_omega, p.p0_force,
+        p.p0_force, p.p0_force, p.p0_force, p.p0_dforce, p.p0_dforce, p.p0_dforce, p.p0_dforce, p.p0_force, p.p0_force,
+        p.p0_dforce, p.p0_dforce;
+    filter_.reset(s.t, x0, sd.cwiseProduct(sd).asDiagonal());
+    started_ = true;
+  } else {
+    filter_.predict(s.t, u_);
+  }
+  u_ = u_new;
+  if (mask) filter_.update(z, mask, u_);
+  fill_estimate(s);
+  return est_;
+}
+
+void TireForceEstimator::fill_estimate(const SensorFrame& s) {
+  const EstimatorParams& p = params_;
+  const Filter::StateVec& x = filter_.x();
+  const Filter::StateMat& P = filter_.P();
+  TireForceEstimate& e = est_;
+  e.t = s.t;
+  e.valid = true;
+  e.vx = x(Model::kVx);
+  e.vy = x(Model::kVy);
+  e.r = x(Model::kR);
+  e.p = x(Model::kP);
+  e.phi = x(Model::kPhi);
+  e.vx_var = P(Model::kVx, Model::kVx);
+  e.vy_var = P(Model::kVy, Model::kVy);
+  for (int w = 0; w < kNumWheels; ++w) {
+    e.omega[w] = x(Model::kOmega + w);
+    e.fx[w] = x(Model::kFx + w);
+    e.fx_var[w] = P(Model::kFx + w, Model::kFx + w);
+  }
+  for (int a = 0; a < kNumAxles; ++a) {
+    e.fy_axle[a] = x(Model::kFy + a);
+    e.fy_axle_var[a] = P(Model::kFy + a, Model::kFy + a);
+  }
+
+  // Accelerations at the CG: measured where available (Ray 1997 sec. 4),
+  // else the model's; the yaw and roll accelerations are the model's.
+  Filter::StateVec xdot;
+  Filter::MeasVec zp;
+  filter_.model().evaluate(x, u_, &xdot, &zp);
+  const double rdot = xdot(Model::kR), pdot = xdot(Model::kP), r = e.r, pr = e.p, phi = e.phi;
+  const double ax_m = s.has(kHasAx) ? s.ax : zp(kZAx);
+  const double ay_m = s.has(kHasAy) ? s.ay : zp(kZAy);
+  double ax = (ax_m + rdot * p.imu_y + r * r * p.imu_x - r * pr * p.imu_z) / (1.0 - kGravity * p.pitch_gain);
+  double ay = (ay_m - kGravity * std::sin(phi)) / std::cos(phi) - rdot * p.imu_x + pdot * p.imu_z + (r * r + pr * pr) * p.imu_y;
+
+  // Normal loads by static load transfer.
+  const double m = p.mass, g = kGravity, L = p.a + p.b, h = p.cg_height;
+  const double roll_moment = p.roll_stiffness * phi + p.roll_damping * pr;  // carried by the springs, bars, dampers
+  PerAxle<double> fy_inertial = {m * ay * p.b / L + p.yaw_inertia * rdot / L, m * ay * p.a / L - p.yaw_inertia * rdot / L};
+  const double dlong = -m * ax * h / (2.0 * L);  // per front wheel (+ when braking)
+  const double var_ax = p.sigma_ax * p.sigma_ax, var_ay = p.sigma_ay * p.sigma_ay;
+  for (int a = 0; a < kNumAxles; ++a) {
+    const double stat = 0.5 * m * g * (a == kFront ? p.b : p.a) / L;
+    const double dlat = (fy_inertial[a] * p.roll_center_height[a] + p.roll_stiffness_share[a] * roll_moment) / p.track[a];
+    const double dl = a == kFront ? dlong : -dlong;
+    // d dlat / d ay, d dlat / d phi, d dlat / d p, d dlong / d ax (for the variance)
+    const double j_ay = m * (a == kFront ? p.b : p.a) / L * p.roll_center_height[a] / p.track[a];
+    const double j_phi = p.roll_stiffness_share[a] * p.roll_stiffness / p.track[a];
+    const double j_p = p.roll_stiffness_share[a] * p.roll_damping / p.track[a];
+    const double j_ax = m * h / (2.0 * L);
+    const double var = j_ax * j_ax * var_ax + j_ay * j_ay * var_ay + j_phi * j_phi * P(Model::kPhi, Model::kPhi) +
+                       j_p * j_p * P(Model::kP, Model::kP) + 2.0 * j_phi * j_p * P(Model::kPhi, Model::kP);
+    const int wl = wheel_of(a, true), wr = wheel_of(a, false);
+    e.fz[wl] = std::max(stat + dl - dlat, 0.0);
+    e.fz[wr] = std::max(stat + dl + dlat, 0.0);
+    e.fz_var[wl] = e.fz_var[wr] = var;
+    // Per-wheel Fy by normal-load partition.
+    const double sum = e.fz[wl] + e.fz[wr];
+    const double sl = sum > 0.0 ? e.fz[wl] / sum : 0.5;
+    e.fy[wl] = sl * e.fy_axle[a];
+    e.fy[wr] = (1.0 - sl) * e.fy_axle[a];
+    e.fy_var[wl] = sl * sl * e.fy_axle_var[a];
+    e.fy_var[wr] = (1.0 - sl) * (1.0 - sl) * e.fy_axle_var[a];
+  }
+
+  // Slip kinematics, with first-order variances over (vx, vy, r, omega).
+  PerWheel<double> delta;
+  filter_.model().steer(x, u_, &delta);
+  for (int w = 0; w < kNumWheels; ++w) {
+    const int a = axle_of(w);
+    const double xw = a == kFront ? p.a : -p.b, yw = side_sign(w) * 0.5 * p.track[a];
+    const double c = std::cos(delta[w]), sn = std::sin(delta[w]);
+    const double vxw = e.vx - r * yw, vyw = e.vy + r * xw;
+    const double vl = vxw * c + vyw * sn, vt = -vxw * sn + vyw * c;
+    const double den = std::max(std::abs(vl), kSlipSpeedFloor);
+    const double wR = e.omega[w] * p.wheel_radius;
+    e.kappa[w] = (wR - vl) / den;
+    e.alpha[w] = std::atan(vt / den);
+    // Gradients w.r.t. (vx, vy, r, omega_w).
+    Eigen::Vector4d dvl(c, sn, -yw * c + xw * sn, 0.0), dvt(-sn, c, yw * sn + xw * c, 0.0);
+    Eigen::Vector4d jk = -dvl / den;
+    if (std::abs(vl) > kSlipSpeedFloor) jk -= (wR - vl) / (den * den) * (vl > 0 ? 1.0 : -1.0) * dvl;
+    jk(3) = p.wheel_radius / den;
+    const double q = 1.0 / (1.0 + (vt / den) * (vt / den));
+    Eigen::Vector4d ja = q * dvt / den;
+    if (std::abs(vl) > kSlipSpeedFloor) ja -= q * vt / (den * den) * (vl > 0 ? 1.0 : -1.0) * dvl;
+    const int idx[4] = {Model::kVx, Model::kVy, Model::kR, Model::kOmega + w};
+    Eigen::Matrix4d Pk;
+    for (int i = 0; i < 4; ++i)
+      for (int j = 0; j < 4; ++j) Pk(i, j) = P(idx[i], idx[j]);
+    e.kappa_var[w] = jk.dot(Pk * jk);
+    e.alpha_var[w] = ja.dot(Pk * ja);
+  }
+
+  // Aligning moments of the front wheels from the tie rods (seed eq. 1, 2).
+  for (int side = 0; side < 2; ++side) {
+    const int w = side == 0 ? kFL : kFR;
+    e.mz_front[side] = s.has(kHasTierod) && p.tierod_cm != 0.0
+                           ? (s.tierod[side] - p.tierod_cz * e.fz[w] - p.tierod_cy * e.fy[w]) / p.tierod_cm
+                           : std::numeric_limits<double>::quiet_NaN();
+  }
+
+  const auto& info = filter_.last_update();
+  e.nis = info.nis;
+  e.nis_dof = info.dof;
+  e.healthy = info.rejected == 0;
+  e.P = P;
+}
+
+std::string TireForceEstimator::observability_note() const {
+  const std::uint32_t s = seen_;
+  std::string out;
+  auto add = [&](const std::string& line) { out += line + "\n"; };
+  int wheels = 0;
+  for (int w = 0; w < kNumWheels; ++w)
+    if (s & omega_bit(w)) ++wheels;
+  if (wheels == 0) add("no wheel speeds: per-wheel Fx not observable (only their sum, through ax); wheel speeds integrated open loop");
+  else if (wheels < kNumWheels)
+    for (int w = 0; w < kNumWheels; ++w)
+      if (!(s & omega_bit(w))) add("no omega_" + std::string(kWheelNames[w]) + ": Fx_" + std::string(kWheelNames[w]) + " observable only through ax (with the other wheels)");
+  if (!(s & kHasAx)) add("no ax: total Fx observable only through the wheel equations (relies on the brake/drive torque model)");
+  if (!(s & kHasAy)) add("no ay: the sum of the axle Fy observable only through yaw and roll dynamics (weakly)");
+  if (!(s & kHasR)) add("no r: yaw rate and the front/rear split of Fy weakly observable");
+  if (!(s & kHasP)) add("no p: roll rate and roll angle observable only through gravity in ay (weakly); load transfer less accurate");
+  if (!(s & kHasVx)) add("no vx: vx and the slip ratios not observable (vx integrated from the forces; drifts)");
+  if (!(s & kHasVy)) add("no vy: vy and the slip angles not observable (vy integrated from the forces; drifts)");
+  if (!(s & kHasSteer)) add("no steer: road-wheel steer taken as 0 (only roll and compliance steer)");
+  if (!(s & kHasPressure)) add("no brake pressure: brake torque taken as 0 (Fx biased while braking)");
+  if (!(s & kHasTierod)) add("no tie-rod forces: aligning moments not estimated (NaN)");
+  if (out.empty()) out = "all states observable with this sensor set\n";
+  return out;
+}
+
+}  // namespace griplab

@@ -1,0 +1,65 @@
+// The 21-state tire-force estimator of Ray (1995 IEEE TCST 3(1); 1997
+// Automatica 33(10)): the 8-DOF estimation model (estimation_model.hpp)
+// augmented with per-wheel Fx and per-axle Fy and their first derivatives as
+// second-order random walks, filtered by the generic EKBF (ekbf.hpp), then
+// post-processed (Ray 1997, section 4; seed eq. 1, 2):
+//   normal loads  Fz_w = static + longitudinal and lateral load transfer from
+//                 measured ax, ay, the roll angle and the estimated yaw and roll
+//                 accelerations;
+//   per-wheel Fy  by normal-load partition of the axle Fy;
+//   slips         kappa = (omega R - v_wx) / |v_wx|, alpha = atan(v_wy / |v_wx|)
+//                 from the wheel-centre velocity resolved in the wheel frame;
+//   aligning moment of fl, fr from the tie-rod forces when measured:
+//                 Mz = (F_tierod - cz Fz - cy Fy) / cm, else NaN.
+// Units SI. Offline use over a log is the same sequence of update() calls.
+//
+// Per-step path: no heap allocation, no I/O, no virtual calls.
+#pragma once
+
+#include <cstdint>
+#include <string>
+
+#include "common/frames.hpp"
+#include "estimation/ekbf.hpp"
+#include "estimation/estimation_model.hpp"
+#include "estimation/estimator_params.hpp"
+
+namespace griplab {
+
+class TireForceEstimator {
+ public:
+  explicit TireForceEstimator(const EstimatorParams& params);
+
+  // Feeds one SensorFrame. Uses only the channels whose valid bit is set;
+  // propagates the model from the last time to s.t (inputs held from the
+  // previous frame, i.e. zero-order hold), then fuses. The first call
+  // initialises (vx from the ground-speed sensor if valid, else from the
+  // wheel speeds; forces from the measured accelerations).
+  const TireForceEstimate& update(const SensorFrame& s);
+  const TireForceEstimate& estimate() const { return est_; }
+
+  // After the first update: which states lose observability with the
+  // channels seen so far (one line per finding; "all states observable" if none).
+  std::string observability_note() const;
+
+  // Channels (SensorBit mask) seen valid at least once.
+  std::uint32_t channels_seen() const { return seen_; }
+  const EstimatorParams& params() const { return params_; }
+  const EstimationModel& model() const { return filter_.model(); }
+  const Ekbf<EstimationModel>& filter() const { return filter_; }
+  // Number of updates in which a channel group was rejected by the gate.
+  const std::array<long, kEstGroups>& rejections() const { return filter_.rejections(); }
+
+ private:
+  EstInput input_from(const SensorFrame& s) const;
+  void fill_estimate(const SensorFrame& s);
+
+  EstimatorParams params_;
+  Ekbf<EstimationModel> filter_;
+  EstInput u_{};           // inputs held since the last frame
+  TireForceEstimate est_{};
+  std::uint32_t seen_ = 0;
+  bool started_ = false;
+};
+
+}  // namespace griplab

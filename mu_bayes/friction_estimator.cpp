@@ -1,0 +1,456 @@
+// Bayesian road-friction identification (Ray, ACC 1995; Automatica 33(10)
+// 1997). See friction_estimator.hpp for the equations and docs/mu_bayes.md
+// for the reasoning behind each term.
+#include "mu_bayes/friction_estimator.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <cstdint>
+#include <cstring>
+#include <string>
+
+#include "common/error.hpp"
+
+namespace griplab {
+
+namespace {
+
+int hypothesis_count(const FrictionParams& p) {
+  return static_cast<int>(std::floor((p.mu_max - p.mu_min) / p.mu_step + 1e-9)) + 1;
+}
+
+// exp(x) for x <= 0 in float, branch-free so that the loop over hypotheses
+// vectorises: 2^t = 2^k 2^f, f in [0, 1), 2^f = sqrt(2) 2^(f - 1/2) by its
+// Taylor series to degree 6 (relative error < 2e-7). Deterministic.
+inline float exp_nonpositive(float x) {
+  x = std::max(x, -87.0f);
+  const float t = x * 1.44269504f;                     // log2(e)
+  const int k = static_cast<int>(t + 128.0f) - 128;   // floor(t), t > -128
+  const float g = (t - static_cast<float>(k)) - 0.5f;  // in [-1/2, 1/2)
+  const float y = g * 0.69314718f;
+  const float e2f = 1.41421356f *
+      (1.0f + y * (1.0f + y * (0.5f + y * (1.0f / 6 + y * (1.0f / 24 + y * (1.0f / 120 + y * (1.0f / 720)))))));
+  const std::int32_t bits = (k + 127) << 23;
+  float scale;
+  std::memcpy(&scale, &bits, sizeof scale);
+  return e2f * scale;
+}
+
+double finite_or(double x, double def) { return std::isfinite(x) ? x : def; }
+
+}  // namespace
+
+// ---------------------------------------------------------------------------
+// Parameters
+
+void validate_friction_params(const FrictionParams& p) {
+  auto bad = [](const char* key, const std::string& what) { throw_input_error("", std::string("friction.") + key, what); };
+  if (!(p.mu_min > 0.0)) bad("mu_min", "expected a friction factor > 0");
+  if (!(p.mu_max > p.mu_min)) bad("mu_max", "expected a friction factor > mu_min");
+  if (!(p.mu_step > 0.0)) bad("mu_step", "expected a step > 0");
+  const int n = hypothesis_count(p);
+  if (n < 3 || n > kMaxFrictionHypotheses)
+    bad("mu_step", "expected between 3 and " + std::to_string(kMaxFrictionHypotheses) +
+                       " hypotheses from mu_min to mu_max, got " + std::to_string(n));
+  if (!(p.memory_s >= 0.0)) bad("memory_s", "expected a time >= 0 (0: no forgetting)");
+  if (!(p.correlation_time_s > 0.0)) bad("correlation_time_s", "expected a time > 0");
+  if (!(p.transition_rate_hz >= 0.0)) bad("transition_rate_hz", "expected a rate >= 0");
+  if (!(p.model_error_rel >= 0.0)) bad("model_error_rel", "expected a fraction >= 0");
+  if (!(p.stiffness_error_rel >= 0.0)) bad("stiffness_error_rel", "expected a fraction >= 0");
+  if (!(p.force_sigma_floor_n > 0.0)) bad("force_sigma_floor_n", "expected a force > 0");
+  if (!(p.min_load_n >= 0.0)) bad("min_load_n", "expected a force >= 0");
+  if (!(p.confident_width > 0.0)) bad("confident_width", "expected a width > 0");
+  if (!(p.min_excitation >= 0.0)) bad("min_excitation", "expected nats >= 0");
+}
+
+void parse_friction_keys(JsonObject& j, FrictionParams* p) {
+  p->mu_min = j.positive_or("mu_min", p->mu_min);
+  p->mu_max = j.positive_or("mu_max", p->mu_max);
+  p->mu_step = j.positive_or("mu_step", p->mu_step);
+  p->memory_s = j.nonnegative_or("memory_s", p->memory_s);
+  p->correlation_time_s = j.positive_or("correlation_time_s", p->correlation_time_s);
+  p->transition_rate_hz = j.nonnegative_or("transition_rate_hz", p->transition_rate_hz);
+  p->model_error_rel = j.nonnegative_or("model_error_rel", p->model_error_rel);
+  p->stiffness_error_rel = j.nonnegative_or("stiffness_error_rel", p->stiffness_error_rel);
+  p->force_sigma_floor_n = j.positive_or("force_sigma_floor_n", p->force_sigma_floor_n);
+  p->min_load_n = j.nonnegative_or("min_load_n", p->min_load_n);
+  p->use_longitudinal = j.boolean_or("use_longitudinal", p->use_longitudinal);
+  p->use_lateral = j.boolean_or("use_lateral", p->use_lateral);
+  p->confident_width = j.positive_or("confident_width", p->confident_width);
+  p->min_excitation = j.nonnegative_or("min_excitation", p->min_excitation);
+  j.finish();
+  try {
+    validate_friction_params(*p);
+  } catch (const InputError& e) {
+    throw InputError(format_location(j.file(), "", e.what()));
+  }
+}
+
+// ---------------------------------------------------------------------------
+// Nominal model from the Magic Formula
+
+NominalModel nominal_from_magic_formula(const MagicFormula& tire) {
+  NominalModel m;
+  m.fz_nominal = tire.fz_nominal();
+  m.tyreside_left = tire.file().tyreside_left;
+  const double vx = tire.longvl() > 1.0 ? tire.longvl() : 16.7;
+  const MagicFormula* t = &tire;  // the functions are used only while the bank is built
+  m.fx0 = [t, vx](double mu, double fz, double kappa) {
+    return t->eval_d(fz, kappa, 0.0, 0.0, vx, road_for_mu(mu)).fx;
+  };
+  m.fy0 = [t, vx](double mu, double fz, double alpha, bool mirror) {
+    return t->eval_d(fz, 0.0, alpha, 0.0, vx, road_for_mu(mu), mirror).fy;
+  };
+  // Weights at |slip| >= 0.01 so that the ratio is well defined near zero
+  // slip (the weights depend weakly and evenly on the slip they divide by).
+  m.gxa = [t, vx](double fz, double kappa, double alpha) {
+    const double k = kappa >= 0.0 ? std::max(kappa, 0.01) : std::min(kappa, -0.01);
+    const double f0 = t->eval_d(fz, k, 0.0, 0.0, vx).fx;
+    const double f = t->eval_d(fz, k, alpha, 0.0, vx).fx;
+    return std::abs(f0) > 1e-6 * fz ? std::clamp(f / f0, 0.0, 1.5) : 1.0;
+  };
+  m.gyk = [t, vx](double fz, double kappa, double alpha) {
+    const double a = alpha >= 0.0 ? std::max(alpha, 0.01) : std::min(alpha, -0.01);
+    const double f0 = t->eval_d(fz, 0.0, a, 0.0, vx).fy;
+    const double f = t->eval_d(fz, kappa, a, 0.0, vx).fy;
+    return std::abs(f0) > 1e-6 * fz ? std::clamp(f / f0, 0.0, 1.5) : 1.0;
+  };
+  m.peak_fx = [t](double mu, double fz) { return t->peak_fx(fz, road_for_mu(mu)); };
+  m.peak_fy = [t](double mu, double fz) { return t->peak_fy(fz, road_for_mu(mu)); };
+  return m;
+}
+
+// ---------------------------------------------------------------------------
+// Hypothesis bank
+
+void HypothesisBank::Axis::locate(double s, int* i, double* t) const {
+  const double u = s / (std::abs(s) + s0);
+  double pos = (std::clamp(u, -umax, umax) + umax) / du;
+  int k = static_cast<int>(pos);
+  k = std::clamp(k, 0, kSlips - 2);
+  *i = k;
+  *t = std::clamp(pos - k, 0.0, 1.0);
+}
+
+void HypothesisBank::locate_load(double fz, int* l, double* t) const {
+  double pos = std::max(0.0, (fz - fz0_) / dfz_);
+  int k = std::min(static_cast<int>(pos), kLoads - 2);
+  *l = k;
+  *t = std::clamp(pos - k, 0.0, 1.0);
+}
+
+HypothesisBank::HypothesisBank(const NominalModel& model, const FrictionParams& p) {
+  validate_friction_params(p);
+  n_ = hypothesis_count(p);
+  stride_ = (n_ + 7) / 8 * 8;
+  step_ = p.mu_step;
+  for (int h = 0; h < n_; ++h) mu_[h] = p.mu_min + h * p.mu_step;
+
+  const double fnom = model.fz_nominal > 0.0 ? model.fz_nominal : 4000.0;
+  fz0_ = 0.1 * fnom;
+  dfz_ = (2.5 * fnom - fz0_) / (kLoads - 1);
+
+  auto make_axis = [](double smax, double s0) {
+    Axis a;
+    a.s0 = s0;
+    a.umax = smax / (smax + s0);
+    a.du = 2.0 * a.umax / (kSlips - 1);
+    for (int i = 0; i < kSlips; ++i) {
+      const double u = -a.umax + i * a.du;
+      a.node[i] = s0 * u / (1.0 - std::abs(u));
+    }
+    return a;
+  };
+  kx_ = make_axis(kKappaMax, kKappa0);
+  ay_ = make_axis(kAlphaMax, kAlpha0);
+
+  const std::size_t plane = static_cast<std::size_t>(kSlips) * stride_;
+  fx_.assign(kLoads * plane, 0.0f);
+  for (auto& t : fy_) t.assign(kLoads * plane, 0.0f);
+  pfx_.assign(kLoads * stride_, 0.0f);
+  pkx_ = pfx_;
+  pfy_ = pfx_;
+  pay_ = pfx_;
+  for (int l = 0; l < kLoads; ++l) {
+    const double fz = fz0_ + l * dfz_;
+    for (int h = 0; h < n_; ++h) {
+      const double mu = mu_[h];
+      for (int i = 0; i < kSlips; ++i) {
+        const std::size_t at = l * plane + static_cast<std::size_t>(i) * stride_ + h;
+        fx_[at] = static_cast<float>(model.fx0(mu, fz, kx_.node[i]) / fz);
+        // Left wheels use the file's curve when the file is a left tire, right
+        // wheels its mirror image (and the other way round).
+        fy_[0][at] = static_cast<float>(model.fy0(mu, fz, ay_.node[i], !model.tyreside_left) / fz);
+        fy_[1][at] = static_cast<float>(model.fy0(mu, fz, ay_.node[i], model.tyreside_left) / fz);
+      }
+      const auto px = model.peak_fx(mu, fz);
+      const auto py = model.peak_fy(mu, fz);
+      pfx_[l * stride_ + h] = static_cast<float>(px.force / fz);
+      pkx_[l * stride_ + h] = static_cast<float>(px.slip);
+      pfy_[l * stride_ + h] = static_cast<float>(py.force / fz);
+      pay_[l * stride_ + h] = static_cast<float>(py.slip);
+    }
+  }
+  gxa_.assign(kSlips * kSlips, 1.0f);
+  gyk_.assign(kSlips * kSlips, 1.0f);
+  if (model.gxa && model.gyk) {
+    for (int i = 0; i < kSlips; ++i)
+      for (int j = 0; j < kSlips; ++j) {
+        gxa_[i * kSlips + j] = static_cast<float>(model.gxa(fnom, kx_.node[i], ay_.node[j]));
+        gyk_[i * kSlips + j] = static_cast<float>(model.gyk(fnom, kx_.node[i], ay_.node[j]));
+      }
+  }
+}
+
+void HypothesisBank::row(const std::vector<float>& tab, const Axis& ax, double fz, double s, float* f,
+                         float* dfds) const {
+  int l, i;
+  double tl, ts;
+  locate_load(fz, &l, &tl);
+  ax.locate(s, &i, &ts);
+  const std::size_t plane = static_cast<std::size_t>(kSlips) * stride_;
+  const float* a0 = tab.data() + l * plane + static_cast<std::size_t>(i) * stride_;  // load l, slip i
+  const float* a1 = a0 + stride_;                                                      // load l, slip i+1
+  const float* b0 = a0 + plane;                                                        // load l+1
+  const float* b1 = b0 + stride_;
+  const float wl1 = static_cast<float>(tl), wl0 = 1.0f - wl1;
+  const float ws1 = static_cast<float>(ts), ws0 = 1.0f - ws1;
+  const float inv_ds = static_cast<float>(1.0 / (ax.node[i + 1] - ax.node[i]));
+  for (int h = 0; h < stride_; ++h) {
+    const float lo = ws0 * a0[h] + ws1 * a1[h];
+    const float hi = ws0 * b0[h] + ws1 * b1[h];
+    f[h] = wl0 * lo + wl1 * hi;
+    dfds[h] = (wl0 * (a1[h] - a0[h]) + wl1 * (b1[h] - b0[h])) * inv_ds;
+  }
+}
+
+void HypothesisBank::fx_row(double fz, double kappa, float* f, float* dfds) const {
+  row(fx_, kx_, fz, kappa, f, dfds);
+}
+
+void HypothesisBank::fy_row(int side, double fz, double alpha, float* f, float* dfds) const {
+  row(fy_[side != 0 ? 1 : 0], ay_, fz, alpha, f, dfds);
+}
+
+double HypothesisBank::gxa(double kappa, double alpha) const {
+  int i, j;
+  double ti, tj;
+  kx_.locate(kappa, &i, &ti);
+  ay_.locate(alpha, &j, &tj);
+  const float* g = gxa_.data() + i * kSlips + j;
+  return (1 - ti) * ((1 - tj) * g[0] + tj * g[1]) + ti * ((1 - tj) * g[kSlips] + tj * g[kSlips + 1]);
+}
+
+double HypothesisBank::gyk(double kappa, double alpha) const {
+  int i, j;
+  double ti, tj;
+  kx_.locate(kappa, &i, &ti);
+  ay_.locate(alpha, &j, &tj);
+  const float* g = gyk_.data() + i * kSlips + j;
+  return (1 - ti) * ((1 - tj) * g[0] + tj * g[1]) + ti * ((1 - tj) * g[kSlips] + tj * g[kSlips + 1]);
+}
+
+MagicFormula::Peak HypothesisBank::peak(const std::vector<float>& force, const std::vector<float>& slip,
+                                        double mu, double fz) const {
+  int l;
+  double tl;
+  locate_load(fz, &l, &tl);
+  const double pos = std::clamp((mu - mu_[0]) / step_, 0.0, static_cast<double>(n_ - 1));
+  const int h = std::min(static_cast<int>(pos), n_ - 2);
+  const double th = pos - h;
+  auto bil = [&](const std::vector<float>& t) {
+    const float* a = t.data() + l * stride_ + h;
+    const float* b = a + stride_;
+    return (1 - tl) * ((1 - th) * a[0] + th * a[1]) + tl * ((1 - th) * b[0] + th * b[1]);
+  };
+  return MagicFormula::Peak{std::max(fz, 0.0) * bil(force), bil(slip)};
+}
+
+MagicFormula::Peak HypothesisBank::peak_fx(double mu, double fz) const { return peak(pfx_, pkx_, mu, fz); }
+MagicFormula::Peak HypothesisBank::peak_fy(double mu, double fz) const { return peak(pfy_, pay_, mu, fz); }
+
+// ---------------------------------------------------------------------------
+// Estimator
+
+FrictionEstimator::FrictionEstimator(const MagicFormula& nominal_tire, const FrictionParams& p)
+    : FrictionEstimator(std::make_shared<const HypothesisBank>(nominal_from_magic_formula(nominal_tire), p), p) {}
+
+FrictionEstimator::FrictionEstimator(std::shared_ptr<const HypothesisBank> bank, const FrictionParams& p)
+    : bank_(std::move(bank)), params_(p) {
+  validate_friction_params(p);
+  if (!bank_ || bank_->size() != hypothesis_count(p) || std::abs(bank_->mu(0) - p.mu_min) > 1e-12 ||
+      std::abs(bank_->mu_step() - p.mu_step) > 1e-12)
+    throw InputError("friction: the hypothesis bank was built for another mu grid");
+  reset();
+}
+
+void FrictionEstimator::reset() {
+  const int n = bank_->size();
+  for (int w = 0; w < kNumWheels; ++w) {
+    lp_[w].fill(0.0);
+    p_[w].fill(0.0);
+    const double lu = -std::log(static_cast<double>(n));
+    for (int h = 0; h < n; ++h) {
+      lp_[w][h] = lu;
+      p_[w][h] = 1.0 / n;
+    }
+    excitation_[w] = 0.0;
+  }
+  belief_ = FrictionBelief{};
+  for (int w = 0; w < kNumWheels; ++w) fill_wheel(w, 0.0);
+}
+
+namespace {
+
+// Adds one direction's log-likelihood to ll (size stride). The variance is
+// pooled over the hypotheses with the current posterior p as weights (the
+// predictive variance), so that it is the same for every hypothesis: the
+// likelihood then differs between hypotheses only through their predicted
+// forces and is exactly flat where those coincide (docs/mu_bayes.md).
+void add_direction(int n, const float* f, const float* dfds, const double* p, double fz, double g,
+                   double f_est, double f_var, double slip, double slip_var, double fz_var,
+                   const FrictionParams& prm, float* ll) {
+  double ef2 = 0.0, es2 = 0.0;
+  for (int h = 0; h < n; ++h) {
+    ef2 += p[h] * (static_cast<double>(f[h]) * f[h]);
+    es2 += p[h] * (static_cast<double>(dfds[h]) * dfds[h]);
+  }
+  const double k = fz * g;  // normalised curve -> force
+  const double sf = prm.force_sigma_floor_n;
+  const double v = f_var + sf * sf + fz_var * g * g * ef2 +
+                   (slip_var + prm.stiffness_error_rel * prm.stiffness_error_rel * slip * slip) * k * k * es2 +
+                   prm.model_error_rel * prm.model_error_rel * k * k * ef2;
+  const float half_inv = static_cast<float>(0.5 / v);
+  const float fk = static_cast<float>(k), fe = static_cast<float>(f_est);
+  for (int h = 0; h < n; ++h) {
+    const float r = fe - fk * f[h];
+    ll[h] -= half_inv * r * r;
+  }
+}
+
+}  // namespace
+
+const FrictionBelief& FrictionEstimator::update(const TireForceEstimate& est, double dt) {
+  const HypothesisBank& bank = *bank_;
+  const int n = bank.size();
+  const bool step_ok = std::isfinite(dt) && dt > 0.0;
+  const double gamma = (step_ok && params_.memory_s > 0.0) ? std::exp(-dt / params_.memory_s) : 1.0;
+  const double w_eff = step_ok ? std::min(1.0, dt / params_.correlation_time_s) : 0.0;
+  const double floor_p = step_ok ? params_.transition_rate_hz * dt / n : 0.0;
+  const double log_floor = floor_p > 0.0 ? std::log(floor_p) : -1e300;
+  const bool evidence = step_ok && est.valid && est.healthy;
+
+  alignas(32) std::array<float, kMaxFrictionHypotheses> f, dfds, ll;
+  for (int w = 0; w < kNumWheels; ++w) {
+    std::fill(ll.begin(), ll.end(), 0.0f);
+    double* lp = lp_[w].data();
+    double* p = p_[w].data();
+    const double fz = finite_or(est.fz[w], 0.0);
+    bool used = false;
+    if (evidence && fz >= params_.min_load_n) {
+      const double kappa = est.kappa[w], alpha = est.alpha[w];
+      const double fz_var = std::max(finite_or(est.fz_var[w], 0.0), 0.0);
+      if (std::isfinite(kappa) && std::isfinite(alpha)) {
+        if (params_.use_longitudinal && std::isfinite(est.fx[w])) {
+          bank.fx_row(fz, kappa, f.data(), dfds.data());
+          add_direction(n, f.data(), dfds.data(), p, fz, bank.gxa(kappa, alpha), est.fx[w],
+                        std::max(finite_or(est.fx_var[w], 0.0), 0.0), kappa,
+                        std::max(finite_or(est.kappa_var[w], 0.0), 0.0), fz_var, params_, ll.data());
+          used = true;
+        }
+        if (params_.use_lateral && std::isfinite(est.fy[w])) {
+          bank.fy_row(is_left(w) ? 0 : 1, fz, alpha, f.data(), dfds.data());
+          add_direction(n, f.data(), dfds.data(), p, fz, bank.gyk(kappa, alpha), est.fy[w],
+                        std::max(finite_or(est.fy_var[w], 0.0), 0.0), alpha,
+                        std::max(finite_or(est.alpha_var[w], 0.0), 0.0), fz_var, params_, ll.data());
+          used = true;
+        }
+      }
+    }
+    double contrast = 0.0;
+    if (used) {
+      float lmax = ll[0], lmin = ll[0];
+      for (int h = 1; h < n; ++h) {
+        lmax = std::max(lmax, ll[h]);
+        lmin = std::min(lmin, ll[h]);
+      }
+      contrast = w_eff * (static_cast<double>(lmax) - lmin);
+    }
+    excitation_[w] = gamma * excitation_[w] + contrast;
+
+    // log p <- gamma log p + w l, then normalise (Ray 1995: recursive Bayes;
+    // gamma and w as in the header).
+    double m = -1e300;
+    for (int h = 0; h < n; ++h) {
+      lp[h] = gamma * lp[h] + w_eff * ll[h];
+      m = std::max(m, lp[h]);
+    }
+    double s = 0.0;
+    for (int h = 0; h < n; ++h) {
+      p[h] = exp_nonpositive(static_cast<float>(lp[h] - m));
+      s += p[h];
+    }
+    // Floor: every hypothesis keeps at least the probability that the surface
+    // changed to it during dt, so that a new surface is picked up at once.
+    double s2 = 0.0;
+    const double inv_s = 1.0 / s;
+    for (int h = 0; h < n; ++h) {
+      p[h] = std::max(p[h] * inv_s, floor_p);
+      s2 += p[h];
+    }
+    const double inv_s2 = 1.0 / s2, shift = m + std::log(s), log_s2 = std::log(s2);
+    for (int h = 0; h < n; ++h) {
+      p[h] *= inv_s2;
+      lp[h] = std::max(lp[h] - shift, log_floor) - log_s2;
+    }
+    fill_wheel(w, fz);
+  }
+  belief_.t = est.t;
+  return belief_;
+}
+
+void FrictionEstimator::fill_wheel(int w, double fz) {
+  const HypothesisBank& bank = *bank_;
+  const int n = bank.size();
+  const double* p = p_[w].data();
+  const double* lp = lp_[w].data();
+  const double step = bank.mu_step();
+  WheelFriction& o = belief_.wheel[w];
+
+  double mean = 0.0;
+  int hmax = 0;
+  for (int h = 0; h < n; ++h) {
+    mean += p[h] * bank.mu(h);
+    if (p[h] > p[hmax]) hmax = h;
+  }
+  // MAP refined by a parabola through the log posterior at the neighbours.
+  double mu_map = bank.mu(hmax);
+  if (hmax > 0 && hmax < n - 1) {
+    const double a = lp[hmax - 1], b = lp[hmax], c = lp[hmax + 1];
+    const double den = a - 2.0 * b + c;
+    if (den < 0.0) mu_map += std::clamp(0.5 * (a - c) / den, -0.5, 0.5) * step;
+  }
+  // Quantiles of the piecewise-uniform density (each hypothesis owns a bin
+  // of width mu_step centred on it).
+  auto quantile = [&](double q) {
+    double c = 0.0;
+    for (int h = 0; h < n; ++h) {
+      if (c + p[h] >= q) return bank.mu(h) - 0.5 * step + step * (q - c) / std::max(p[h], 1e-300);
+      c += p[h];
+    }
+    return bank.mu(n - 1) + 0.5 * step;
+  };
+  o.mu_map = mu_map;
+  o.mu_mean = mean;
+  o.mu_lo = quantile(0.05);
+  o.mu_hi = quantile(0.95);
+  const auto px = bank.peak_fx(mean, fz);
+  const auto py = bank.peak_fy(mean, fz);
+  o.fx_peak = px.force;
+  o.kappa_peak = px.slip;
+  o.fy_peak = py.force;
+  o.alpha_peak = py.slip;
+  o.confident = (o.mu_hi - o.mu_lo) <= params_.confident_width && excitation_[w] >= params_.min_excitation;
+}
+
+}  // namespace griplab

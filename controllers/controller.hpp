@@ -20,9 +20,9 @@
 //   with a belief and an estimate it builds from truth (true friction, the
 //   plant tire's true optimal slip and peak force, true vx, vy). The
 //   controller itself never sees a TruthFrame: for the oracle modes the runner
-//   simply passes truth-derived frames in ControlInputs (see
-//   make_oracle_inputs), and the fallback is disabled (the oracle is always
-//   "confident").
+//   simply passes truth-derived frames in ControlInputs::oracle_estimate and
+//   oracle_belief (see make_oracle_inputs), which are always valid and
+//   confident, so the oracle never falls back.
 //
 // Arbitration, per wheel w (ControlStack::step):
 //   demand_w = driver.brake_pressure + esc_w        (ESC only adds)
@@ -81,6 +81,9 @@ struct ControllerParams {
   double abs_dump_rate = 2500e5;          // dump rate, Pa/s [abs_dump_rate_bar_per_s]
   double abs_min_speed = 2.0;             // ABS off below this reference speed, m/s [abs_min_speed_mps]
   double abs_accel_filter = 0.004;        // time constant of the wheel acceleration filter, s [abs_accel_filter_s]
+  double abs_hold_time = 0.008;           // shortest hold between two dump pulses, s [abs_hold_time_s]
+  double abs_rebuild_fraction = 0.8;      // re-build quickly up to this fraction of the pressure at the last dump, then slowly [abs_rebuild_fraction]
+  double abs_exit_time = 0.3;             // ABS exits after this long at the driver's demand without a new cycle, s [abs_exit_time_s]
   // Reference speed: max of the wheel speeds, slew-limited.
   double ref_decel_max = 13.0;            // largest extrapolation deceleration, m/s^2 [ref_decel_max_mps2]
   double ref_decel_min = 2.0;             // smallest extrapolation deceleration, m/s^2 [ref_decel_min_mps2]
@@ -97,25 +100,25 @@ struct ControllerParams {
   double abs_speed_gain = 60.0;           // wheel-speed feedback bandwidth K, 1/s: T += K*I*(omega - omega*) [abs_speed_gain_per_s]
   double abs_integral_gain = 600.0;       // integral feedback, 1/s^2 (torque per I per rad/s per s) [abs_integral_gain_per_s2]
   double abs_integral_limit = 0.5;        // integral torque at most this fraction of R*F_peak [abs_integral_limit]
-  double abs_activation_slip = 0.03;      // peak-aware regulation engages once |kappa| exceeds this... [abs_activation_slip]
-  double abs_activation_fraction = 0.7;   // ...and demand exceeds this fraction of the feed-forward pressure [abs_activation_fraction]
 
   // --- TCS ---
   double tcs_slip_threshold = 0.08;       // baseline: spin (driven vs non-driven speed) threshold as a fraction of speed [tcs_slip_threshold]
   double tcs_slip_offset = 0.7;           // baseline spin dead band, m/s [tcs_slip_offset_mps]
-  double tcs_torque_gain = 600.0;         // torque reduction per m/s of excess spin, N m/(m/s) [tcs_torque_gain_Nm_per_mps]
-  double tcs_torque_integral_gain = 3000.0; // N m/(m/s)/s [tcs_torque_integral_gain_Nm_per_mps_s]
-  double tcs_brake_gain = 40e5;           // brake pressure per m/s of left-right spin difference, Pa/(m/s) [tcs_brake_gain_bar_per_mps]
-  double tcs_brake_threshold = 1.0;       // left-right driven wheel speed difference that starts brake intervention, m/s [tcs_brake_threshold_mps]
+  double tcs_torque_gain = 300.0;         // baseline: torque reduction per m/s of mean excess spin, N m/(m/s) [tcs_torque_gain_Nm_per_mps]
+  double tcs_torque_integral_gain = 1500.0; // baseline: N m/(m/s)/s [tcs_torque_integral_gain_Nm_per_mps_s]
+  double tcs_brake_gain = 30e5;           // baseline: brake pressure per m/s of left-right spin difference, Pa/(m/s) [tcs_brake_gain_bar_per_mps]
+  double tcs_brake_integral_gain = 150e5; // baseline: Pa/(m/s)/s [tcs_brake_integral_gain_bar_per_mps_s]
+  double tcs_brake_threshold = 1.0;       // baseline: left-right driven wheel speed difference that starts brake intervention, m/s [tcs_brake_threshold_mps]
   double tcs_target_slip_fraction = 0.9;  // estimator-aware: target slip = fraction * kappa_peak [tcs_target_slip_fraction]
-  double tcs_speed_gain = 30.0;           // estimator-aware wheel-speed feedback, 1/s [tcs_speed_gain_per_s]
+  double tcs_engine_speed_gain = 4.0;     // estimator-aware wheel-speed feedback through the (slow) engine, 1/s [tcs_engine_speed_gain_per_s]
+  double tcs_brake_speed_gain = 40.0;     // estimator-aware wheel-speed feedback through the brake, 1/s [tcs_brake_speed_gain_per_s]
   double tcs_min_speed = 0.5;             // below this the slip is computed against this speed, m/s [tcs_min_speed_mps]
 
   // --- ESC ---
   double esc_cornering_stiffness_front = 80000.0; // nominal front axle cornering stiffness, N/rad [esc_cornering_stiffness_front_N_per_rad]
   double esc_cornering_stiffness_rear = 100000.0; // nominal rear axle cornering stiffness, N/rad [esc_cornering_stiffness_rear_N_per_rad]
   double esc_mu_nominal = 1.0;            // friction the baseline assumes [esc_mu_nominal]
-  double esc_yaw_bound_factor = 0.85;     // |r_ref| <= factor * mu g / vx [esc_yaw_bound_factor]
+  double esc_yaw_bound_factor = 1.0;      // |r_ref| <= factor * mu g / vx [esc_yaw_bound_factor]
   double esc_yaw_deadband = 0.035;        // yaw-rate error dead band, rad/s [esc_yaw_deadband_radps]
   double esc_yaw_gain = 8000.0;           // yaw moment per yaw-rate error, N m/(rad/s) [esc_yaw_gain_Nm_per_radps]
   double esc_sideslip_gain = 30000.0;     // yaw moment per sideslip beyond the limit, N m/rad [esc_sideslip_gain_Nm_per_rad]
@@ -135,11 +138,16 @@ void parse_controller_keys(JsonObject& j, ControllerParams* p);
 // What the stack reads each control step. Pointers must stay valid for the
 // call; `estimate` and `belief` may be null (then the estimator-aware modes
 // use their baseline fallback). For the oracle modes the runner passes a
-// truth-derived estimate and belief here (make_oracle_inputs).
+// truth-derived estimate and belief (make_oracle_inputs) in oracle_estimate
+// and oracle_belief.
 struct ControlInputs {
   const SensorFrame* sensors = nullptr;
   const TireForceEstimate* estimate = nullptr;
   const FrictionBelief* belief = nullptr;
+  // Oracle modes read these when set (else estimate / belief), so that an
+  // oracle ABS can run beside an estimator-aware TCS on one step.
+  const TireForceEstimate* oracle_estimate = nullptr;
+  const FrictionBelief* oracle_belief = nullptr;
   DriverCommand driver{};
   double t = 0.0;   // s
   double dt = 0.0;  // s since the previous step (the control period)

@@ -1,0 +1,226 @@
+#include "controllers/abs_baseline.hpp"
+
+#include <algorithm>
+#include <cmath>
+
+#include "common/units.hpp"
+
+namespace griplab {
+
+void WheelKinematics::step(const SensorFrame& s, State* st) const {
+  for (int w = 0; w < kNumWheels; ++w) {
+    if (!s.has(omega_bit(w)) || !std::isfinite(s.omega[w])) continue;
+    if (!st->seen[w]) {
+      st->seen[w] = true;
+      st->omega[w] = s.omega[w];
+      st->t_last[w] = s.t;
+      st->accel[w] = 0.0;
+      continue;
+    }
+    const double h = s.t - st->t_last[w];
+    if (!(h > 0.0)) continue;
+    const double raw = radius_ * (s.omega[w] - st->omega[w]) / h;
+    st->accel[w] += (h / (tau_ + h)) * (raw - st->accel[w]);
+    st->omega[w] = s.omega[w];
+    st->t_last[w] = s.t;
+  }
+}
+
+double ReferenceSpeed::extrapolation_decel(const State& st) const {
+  return std::clamp(st.decel_learnt + p_.ref_decel_margin, p_.ref_decel_min, p_.ref_decel_max);
+}
+
+double ReferenceSpeed::rise_limit(bool braking) const {
+  // Off the brakes the vehicle may accelerate (and the reference follows a
+  // spinning wheel no faster than a strong car accelerates, 1 g).
+  return braking ? p_.ref_accel_max : std::max(p_.ref_accel_max, kGravity);
+}
+
+void ReferenceSpeed::step(const PerWheel<double>& v_wheel, bool braking, double dt, State* st) const {
+  double vmax = v_wheel[0];
+  for (int w = 1; w < kNumWheels; ++w) vmax = std::max(vmax, v_wheel[w]);
+  if (!std::isfinite(vmax)) vmax = st->v_ref;
+  if (!st->initialized) {
+    st->v_ref = std::max(0.0, vmax);
+    st->decel_learnt = 0.0;
+    st->initialized = true;
+    return;
+  }
+  const double lo = st->v_ref - extrapolation_decel(*st) * dt;
+  const double hi = st->v_ref + rise_limit(braking) * dt;
+  const double v_new = std::max(0.0, std::clamp(vmax, lo, hi));
+  st->extrapolating = vmax < lo;
+  if (!st->extrapolating && dt > 0.0) {
+    const double slope_decel = std::max(0.0, (st->v_ref - v_new) / dt);
+    st->decel_learnt += (dt / (p_.ref_decel_filter + dt)) * (slope_decel - st->decel_learnt);
+  }
+  st->v_ref = v_new;
+}
+
+bool BaselineAbs::slipping(double v_ref, double v_wheel) const {
+  return v_ref - v_wheel > p_.abs_slip_threshold * v_ref + p_.abs_slip_offset;
+}
+
+double BaselineAbs::output(const WheelState& ws, double demand) {
+  return active(ws) ? std::min(demand, ws.p_cmd) : demand;
+}
+
+void BaselineAbs::track(double p_applied, bool limiting, WheelState* ws) const {
+  if (!limiting) {
+    *ws = WheelState{};
+    return;
+  }
+  // The other law holds the wheel near its peak: continue from there with a
+  // slow build, as after a completed cycle.
+  if (ws->phase == kAbsInactive || ws->phase == kAbsDump || ws->phase == kAbsHoldDecel) {
+    ws->phase = kAbsSlowBuild;
+    ws->t_phase = 0.0;
+  }
+  ws->p_cmd = p_applied;
+  ws->p_last_dump = p_applied;
+  ws->t_at_demand = 0.0;
+}
+
+void BaselineAbs::step(const Input& in, State* st) const {
+  for (int w = 0; w < kNumWheels; ++w) step_wheel(in, w, &st->wheel[w]);
+}
+
+void BaselineAbs::step_wheel(const Input& in, int w, WheelState* ws) const {
+  const double demand = in.demand[w];
+  const double dt = in.dt;
+  const double acc = in.accel[w];
+  // Below the minimum speed, or without a demand, ABS is off.
+  if (in.v_ref < p_.abs_min_speed || !(demand > 0.0)) {
+    *ws = WheelState{};
+    return;
+  }
+  const bool slip = slipping(in.v_ref, in.v_wheel[w]);
+  const double minus_a = -p_.abs_decel_threshold;
+  const double plus_a = p_.abs_accel_threshold;
+  const double plus_A = p_.abs_accel_high_threshold;
+  auto go = [ws](int phase) {
+    ws->phase = phase;
+    ws->t_phase = 0.0;
+  };
+  auto start_dump = [&]() {
+    ws->p_last_dump = ws->p_cmd;
+    go(kAbsDump);
+  };
+  ws->t_phase += dt;
+  switch (ws->phase) {
+    case kAbsInactive:
+      if (acc < minus_a || slip) {
+        ws->p_cmd = std::clamp(in.p_actual[w], 0.0, demand);
+        ws->t_at_demand = 0.0;
+        if (slip) {
+          start_dump();
+        } else {
+          go(kAbsHoldDecel);
+        }
+      }
+      break;
+    case kAbsHoldDecel:
+      if (slip) {
+        start_dump();
+      } else if (acc > minus_a) {
+        go(kAbsSlowBuild);
+      }
+      break;
+    case kAbsDump:
+      if (acc > minus_a) go(kAbsHoldAfterDump);
+      break;
+    case kAbsHoldAfterDump:
+      if (acc > plus_A) {
+        go(kAbsFastBuild);
+      } else if (acc > plus_a) {
+        go(kAbsHoldAccel);
+      } else if (slip && ws->t_phase >= p_.abs_hold_time) {
+        go(kAbsDump);  // low friction: the wheel does not recover, dump further
+      } else if (!slip && ws->t_phase >= p_.abs_hold_time) {
+        go(kAbsSlowBuild);
+      }
+      break;
+    case kAbsHoldAccel:
+      if (acc > plus_A) {
+        go(kAbsFastBuild);
+      } else if (acc < plus_a) {
+        go(kAbsSlowBuild);
+      }
+      break;
+    case kAbsFastBuild:
+      if (acc < plus_A) go(kAbsHoldAccel);
+      break;
+    case kAbsSlowBuild:
+      if (slip) {
+        start_dump();
+      } else if (acc < minus_a) {
+        go(kAbsHoldDecel);
+      }
+      break;
+    default:
+      go(kAbsInactive);
+      break;
+  }
+  // Pressure rate of the phase.
+  switch (ws->phase) {
+    case kAbsDump:
+      ws->p_cmd -= p_.abs_dump_rate * dt;
+      break;
+    case kAbsFastBuild:
+      ws->p_cmd += p_.abs_fast_build_rate * dt;
+      break;
+    case kAbsSlowBuild: {
+      const double fast_until = p_.abs_rebuild_fraction * ws->p_last_dump;
+      const double rate = ws->p_cmd < fast_until ? p_.abs_fast_build_rate : p_.abs_slow_build_rate;
+      ws->p_cmd += rate * dt;
+      if (ws->p_cmd >= demand) {
+        ws->t_at_demand += dt;
+        if (ws->t_at_demand >= p_.abs_exit_time) {
+          *ws = WheelState{};
+          return;
+        }
+      }
+      break;
+    }
+    default:
+      break;
+  }
+  if (!std::isfinite(ws->p_cmd)) ws->p_cmd = 0.0;
+  ws->p_cmd = std::clamp(ws->p_cmd, 0.0, demand);
+}
+
+void AxleLogic::apply(const PerWheel<bool>& limited, const PerWheel<double>& limit, double dt,
+                      PerWheel<double>* pressure, State* st) const {
+  PerWheel<double>& p = *pressure;
+  // Front: yaw-moment build-up delay.
+  const bool any_front = limited[kFL] || limited[kFR];
+  if (!any_front || p_.yaw_moment_delay_rate <= 0.0) {
+    st->front_split = false;
+    st->allowance = p_.yaw_moment_delay_initial;
+  } else {
+    if (!st->front_split) {
+      st->front_split = true;
+      st->allowance = p_.yaw_moment_delay_initial;
+    } else {
+      st->allowance += p_.yaw_moment_delay_rate * dt;
+    }
+    double low = 0.0;
+    if (limited[kFL] && limited[kFR]) {
+      low = std::min(limit[kFL], limit[kFR]);
+    } else {
+      low = limited[kFL] ? limit[kFL] : limit[kFR];
+    }
+    const double cap = low + st->allowance;
+    p[kFL] = std::min(p[kFL], cap);
+    p[kFR] = std::min(p[kFR], cap);
+  }
+  // Rear: select-low.
+  if (p_.rear_select_low && (limited[kRL] || limited[kRR])) {
+    double low = limited[kRL] ? limit[kRL] : limit[kRR];
+    if (limited[kRL] && limited[kRR]) low = std::min(limit[kRL], limit[kRR]);
+    p[kRL] = std::min(p[kRL], low);
+    p[kRR] = std::min(p[kRR], low);
+  }
+}
+
+}  // namespace griplab

@@ -1,0 +1,142 @@
+// Baseline ABS: production-style rule logic on wheel speeds and brake
+// pressures only (Bosch Automotive Handbook, "Antilock braking system",
+// control cycle on high and low friction; Burckhardt, "Fahrwerktechnik:
+// Radschlupf-Regelsysteme", 1993; Kiencke & Nielsen, "Automotive Control
+// Systems", 2nd ed. 2005, ch. 8).
+//
+// Signals, per wheel w: circumferential speed v_w = R omega_w (m/s) and
+// acceleration a_w = R d(omega_w)/dt (m/s^2, first-order filtered); a vehicle
+// reference speed v_ref built from the wheel speeds (ReferenceSpeed); slip
+// speed s_w = v_ref - v_w.
+//
+// The cycle (phase numbers of the handbook's figure in brackets):
+//   inactive  --a_w < -a-->            hold   [2]   (or dump at once if s_w > lambda_1 v_ref + dv0)
+//   hold      --s_w > slip threshold--> dump   [3]
+//   dump      --a_w > -a-->            hold   [4]   (pulsed dump while the wheel stays below +a and slips)
+//   hold      --a_w > +A-->            build  [5]   (high friction: the wheel re-accelerates strongly)
+//             --a_w > +a-->            hold   [6]
+//   hold [6]  --a_w < +a-->            slow (stepped) build [7], fast up to rebuild_fraction of the
+//                                      pressure at the last dump, then slowly
+//   slow build --a_w < -a or slip-->   hold/dump: the next cycle [8]
+// Pressure commands are rates integrated into a command level (Pa) that the
+// plant's modulator follows (first-order lag with build/dump rate limits);
+// the command never exceeds the wheel's demand.
+//
+// Axle logic (applied by the ControlStack to every ABS mode): select-low on
+// the rear axle (both rear wheels get the lower ABS limit: lateral stability)
+// and the yaw-moment build-up delay on the front axle (GMA: on split friction
+// the high-friction front wheel's pressure may exceed the low wheel's by an
+// allowance that grows at a limited rate, so the driver can counter-steer).
+#pragma once
+
+#include "common/frames.hpp"
+#include "common/wheel.hpp"
+#include "controllers/controller.hpp"
+
+namespace griplab {
+
+enum AbsPhase : int {
+  kAbsInactive = 0,
+  kAbsHoldDecel = 1,      // [2] -a crossed: hold
+  kAbsDump = 2,           // [3] slip threshold crossed: dump
+  kAbsHoldAfterDump = 3,  // [4] hold while the wheel recovers
+  kAbsHoldAccel = 4,      // [6] +a crossed: hold
+  kAbsFastBuild = 5,      // [5] +A crossed: build fast
+  kAbsSlowBuild = 6,      // [7] stepped build
+};
+
+// Wheel circumferential speeds and filtered accelerations from the wheel-speed
+// sensors (a channel without a fresh sample keeps its last value).
+class WheelKinematics {
+ public:
+  struct State {
+    PerWheel<double> omega{};   // last sample, rad/s
+    PerWheel<double> t_last{};  // its time, s
+    PerWheel<double> accel{};   // filtered R domega/dt, m/s^2
+    PerWheel<bool> seen{};
+  };
+  WheelKinematics(double wheel_radius, double filter_time) : radius_(wheel_radius), tau_(filter_time) {}
+  void step(const SensorFrame& s, State* st) const;
+  double speed(const State& st, int w) const { return radius_ * st.omega[w]; }
+
+ private:
+  double radius_;
+  double tau_;
+};
+
+// v_ref(k) = clamp(max_w v_w, v_ref(k-1) - a_ext dt, v_ref(k-1) + a_up dt),
+// a_ext = clamp(a_learnt + margin, ref_decel_min, ref_decel_max); a_learnt is
+// the low-passed slope of v_ref while it tracks a wheel (frozen while it
+// extrapolates); a_up = ref_accel_max while braking.
+class ReferenceSpeed {
+ public:
+  struct State {
+    double v_ref = 0.0;         // m/s
+    double decel_learnt = 0.0;  // m/s^2, >= 0
+    bool extrapolating = false;
+    bool initialized = false;
+  };
+  explicit ReferenceSpeed(const ControllerParams& p) : p_(p) {}
+  void step(const PerWheel<double>& v_wheel, bool braking, double dt, State* st) const;
+  double extrapolation_decel(const State& st) const;
+  double rise_limit(bool braking) const;
+
+ private:
+  ControllerParams p_;
+};
+
+class BaselineAbs {
+ public:
+  struct WheelState {
+    int phase = kAbsInactive;
+    double p_cmd = 0.0;        // ABS pressure level, Pa
+    double t_phase = 0.0;      // time in the phase, s
+    double p_last_dump = 0.0;  // level at the start of the last dump, Pa
+    double t_at_demand = 0.0;  // time spent at the demand in slow build, s
+  };
+  struct State {
+    PerWheel<WheelState> wheel{};
+  };
+  struct Input {
+    PerWheel<double> v_wheel{};   // R omega, m/s
+    PerWheel<double> accel{};     // R domega/dt, m/s^2
+    double v_ref = 0.0;           // m/s
+    PerWheel<double> demand{};    // pressure demand (driver + ESC), Pa
+    PerWheel<double> p_actual{};  // measured (or modelled) wheel pressure, Pa
+    double dt = 0.0;
+  };
+  explicit BaselineAbs(const ControllerParams& p) : p_(p) {}
+
+  // Advances every wheel's cycle; the wheel's limit is state.wheel[w].p_cmd
+  // while active(state.wheel[w]).
+  void step(const Input& in, State* st) const;
+  static bool active(const WheelState& ws) { return ws.phase != kAbsInactive; }
+  // Output pressure of wheel w: min(demand, p_cmd) while active, else demand.
+  static double output(const WheelState& ws, double demand);
+  // Bumpless hand-over: another law controls the wheel at p_applied.
+  void track(double p_applied, bool limiting, WheelState* ws) const;
+  bool slipping(double v_ref, double v_wheel) const;
+
+ private:
+  void step_wheel(const Input& in, int w, WheelState* ws) const;
+  ControllerParams p_;
+};
+
+// Front-axle yaw-moment build-up delay and rear select-low, on the pressures
+// after the per-wheel ABS law. `limited[w]`: the ABS law lowers wheel w to
+// `limit[w]`.
+class AxleLogic {
+ public:
+  struct State {
+    bool front_split = false;
+    double allowance = 0.0;  // Pa
+  };
+  explicit AxleLogic(const ControllerParams& p) : p_(p) {}
+  void apply(const PerWheel<bool>& limited, const PerWheel<double>& limit, double dt, PerWheel<double>* pressure,
+             State* st) const;
+
+ private:
+  ControllerParams p_;
+};
+
+}  // namespace griplab

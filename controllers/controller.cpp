@@ -1,0 +1,466 @@
+#include "controllers/controller.hpp"
+
+#include <algorithm>
+#include <cmath>
+
+#include "common/error.hpp"
+#include "common/units.hpp"
+#include "controllers/abs_baseline.hpp"
+#include "controllers/abs_peak_aware.hpp"
+#include "controllers/esc.hpp"
+#include "controllers/tcs.hpp"
+
+namespace griplab {
+
+// ---------------------------------------------------------------- names
+
+namespace {
+
+[[noreturn]] void bad_mode(const std::string& name, const std::string& where, const char* valid) {
+  std::string msg = "unknown controller mode \"" + name + "\", expected one of: " + valid;
+  throw InputError(where.empty() ? msg : where + ": " + msg);
+}
+
+}  // namespace
+
+AbsMode parse_abs_mode(const std::string& name, const std::string& where) {
+  if (name == "off") return AbsMode::kOff;
+  if (name == "baseline") return AbsMode::kBaseline;
+  if (name == "peak_aware") return AbsMode::kPeakAware;
+  if (name == "oracle") return AbsMode::kOracle;
+  bad_mode(name, where, "off, baseline, peak_aware, oracle");
+}
+
+TcsMode parse_tcs_mode(const std::string& name, const std::string& where) {
+  if (name == "off") return TcsMode::kOff;
+  if (name == "baseline") return TcsMode::kBaseline;
+  if (name == "estimator_aware") return TcsMode::kEstimatorAware;
+  if (name == "oracle") return TcsMode::kOracle;
+  bad_mode(name, where, "off, baseline, estimator_aware, oracle");
+}
+
+EscMode parse_esc_mode(const std::string& name, const std::string& where) {
+  if (name == "off") return EscMode::kOff;
+  if (name == "baseline") return EscMode::kBaseline;
+  if (name == "estimator_aware") return EscMode::kEstimatorAware;
+  if (name == "oracle") return EscMode::kOracle;
+  bad_mode(name, where, "off, baseline, estimator_aware, oracle");
+}
+
+const char* to_string(AbsMode m) {
+  switch (m) {
+    case AbsMode::kOff: return "off";
+    case AbsMode::kBaseline: return "baseline";
+    case AbsMode::kPeakAware: return "peak_aware";
+    case AbsMode::kOracle: return "oracle";
+  }
+  return "?";
+}
+const char* to_string(TcsMode m) {
+  switch (m) {
+    case TcsMode::kOff: return "off";
+    case TcsMode::kBaseline: return "baseline";
+    case TcsMode::kEstimatorAware: return "estimator_aware";
+    case TcsMode::kOracle: return "oracle";
+  }
+  return "?";
+}
+const char* to_string(EscMode m) {
+  switch (m) {
+    case EscMode::kOff: return "off";
+    case EscMode::kBaseline: return "baseline";
+    case EscMode::kEstimatorAware: return "estimator_aware";
+    case EscMode::kOracle: return "oracle";
+  }
+  return "?";
+}
+
+// ---------------------------------------------------------------- keys
+
+namespace {
+
+enum class Range { kPositive, kNonnegative, kFraction, kAny };
+
+void read(JsonObject& j, const char* key, double* value, double scale, Range range) {
+  if (!j.has(key)) return;
+  const double v = j.number(key);
+  bool ok = true;
+  const char* expected = "";
+  switch (range) {
+    case Range::kPositive: ok = v > 0.0; expected = "a number > 0"; break;
+    case Range::kNonnegative: ok = v >= 0.0; expected = "a number >= 0"; break;
+    case Range::kFraction: ok = v > 0.0 && v <= 1.0; expected = "a number in (0, 1]"; break;
+    case Range::kAny: break;
+  }
+  if (!ok) j.fail(key, std::string("expected ") + expected + ", got " + std::to_string(v));
+  *value = v * scale;
+}
+
+}  // namespace
+
+void parse_controller_keys(JsonObject& j, ControllerParams* p) {
+  const std::string where = j.file().empty() ? "" : j.file() + ": ";
+  if (j.has("abs")) p->abs = parse_abs_mode(j.string("abs"), where + j.key_path("abs"));
+  if (j.has("tcs")) p->tcs = parse_tcs_mode(j.string("tcs"), where + j.key_path("tcs"));
+  if (j.has("esc")) p->esc = parse_esc_mode(j.string("esc"), where + j.key_path("esc"));
+  const double bar = 1e5;
+  using R = Range;
+  // Baseline ABS.
+  read(j, "abs_decel_threshold_mps2", &p->abs_decel_threshold, 1.0, R::kPositive);
+  read(j, "abs_accel_threshold_mps2", &p->abs_accel_threshold, 1.0, R::kPositive);
+  read(j, "abs_accel_high_threshold_mps2", &p->abs_accel_high_threshold, 1.0, R::kPositive);
+  read(j, "abs_slip_threshold", &p->abs_slip_threshold, 1.0, R::kFraction);
+  read(j, "abs_slip_offset_mps", &p->abs_slip_offset, 1.0, R::kNonnegative);
+  read(j, "abs_slow_build_rate_bar_per_s", &p->abs_slow_build_rate, bar, R::kPositive);
+  read(j, "abs_fast_build_rate_bar_per_s", &p->abs_fast_build_rate, bar, R::kPositive);
+  read(j, "abs_dump_rate_bar_per_s", &p->abs_dump_rate, bar, R::kPositive);
+  read(j, "abs_min_speed_mps", &p->abs_min_speed, 1.0, R::kNonnegative);
+  read(j, "abs_accel_filter_s", &p->abs_accel_filter, 1.0, R::kNonnegative);
+  read(j, "abs_hold_time_s", &p->abs_hold_time, 1.0, R::kNonnegative);
+  read(j, "abs_rebuild_fraction", &p->abs_rebuild_fraction, 1.0, R::kNonnegative);
+  read(j, "abs_exit_time_s", &p->abs_exit_time, 1.0, R::kNonnegative);
+  read(j, "ref_decel_max_mps2", &p->ref_decel_max, 1.0, R::kPositive);
+  read(j, "ref_decel_min_mps2", &p->ref_decel_min, 1.0, R::kPositive);
+  read(j, "ref_decel_margin_mps2", &p->ref_decel_margin, 1.0, R::kNonnegative);
+  read(j, "ref_decel_filter_s", &p->ref_decel_filter, 1.0, R::kNonnegative);
+  read(j, "ref_accel_max_mps2", &p->ref_accel_max, 1.0, R::kPositive);
+  p->rear_select_low = j.boolean_or("rear_select_low", p->rear_select_low);
+  read(j, "yaw_moment_delay_rate_bar_per_s", &p->yaw_moment_delay_rate, bar, R::kNonnegative);
+  read(j, "yaw_moment_delay_initial_bar", &p->yaw_moment_delay_initial, bar, R::kNonnegative);
+  // Peak-aware ABS.
+  read(j, "abs_target_slip_fraction", &p->abs_target_slip_fraction, 1.0, R::kPositive);
+  read(j, "abs_speed_gain_per_s", &p->abs_speed_gain, 1.0, R::kNonnegative);
+  read(j, "abs_integral_gain_per_s2", &p->abs_integral_gain, 1.0, R::kNonnegative);
+  read(j, "abs_integral_limit", &p->abs_integral_limit, 1.0, R::kNonnegative);
+  // TCS.
+  read(j, "tcs_slip_threshold", &p->tcs_slip_threshold, 1.0, R::kNonnegative);
+  read(j, "tcs_slip_offset_mps", &p->tcs_slip_offset, 1.0, R::kNonnegative);
+  read(j, "tcs_torque_gain_Nm_per_mps", &p->tcs_torque_gain, 1.0, R::kNonnegative);
+  read(j, "tcs_torque_integral_gain_Nm_per_mps_s", &p->tcs_torque_integral_gain, 1.0, R::kNonnegative);
+  read(j, "tcs_brake_gain_bar_per_mps", &p->tcs_brake_gain, bar, R::kNonnegative);
+  read(j, "tcs_brake_integral_gain_bar_per_mps_s", &p->tcs_brake_integral_gain, bar, R::kNonnegative);
+  read(j, "tcs_brake_threshold_mps", &p->tcs_brake_threshold, 1.0, R::kNonnegative);
+  read(j, "tcs_target_slip_fraction", &p->tcs_target_slip_fraction, 1.0, R::kPositive);
+  read(j, "tcs_engine_speed_gain_per_s", &p->tcs_engine_speed_gain, 1.0, R::kNonnegative);
+  read(j, "tcs_brake_speed_gain_per_s", &p->tcs_brake_speed_gain, 1.0, R::kNonnegative);
+  read(j, "tcs_min_speed_mps", &p->tcs_min_speed, 1.0, R::kPositive);
+  // ESC.
+  read(j, "esc_cornering_stiffness_front_N_per_rad", &p->esc_cornering_stiffness_front, 1.0, R::kPositive);
+  read(j, "esc_cornering_stiffness_rear_N_per_rad", &p->esc_cornering_stiffness_rear, 1.0, R::kPositive);
+  read(j, "esc_mu_nominal", &p->esc_mu_nominal, 1.0, R::kPositive);
+  read(j, "esc_yaw_bound_factor", &p->esc_yaw_bound_factor, 1.0, R::kPositive);
+  read(j, "esc_yaw_deadband_radps", &p->esc_yaw_deadband, 1.0, R::kNonnegative);
+  read(j, "esc_yaw_gain_Nm_per_radps", &p->esc_yaw_gain, 1.0, R::kNonnegative);
+  read(j, "esc_sideslip_gain_Nm_per_rad", &p->esc_sideslip_gain, 1.0, R::kNonnegative);
+  read(j, "esc_sideslip_rate_gain_Nm_per_radps", &p->esc_sideslip_rate_gain, 1.0, R::kNonnegative);
+  read(j, "esc_sideslip_limit_coeff", &p->esc_sideslip_limit_coeff, 1.0, R::kNonnegative);
+  read(j, "esc_min_speed_mps", &p->esc_min_speed, 1.0, R::kNonnegative);
+  read(j, "esc_max_pressure_bar", &p->esc_max_pressure, bar, R::kNonnegative);
+  read(j, "esc_torque_reduction", &p->esc_torque_reduction, 1.0, R::kFraction);
+  if (p->ref_decel_min > p->ref_decel_max) {
+    j.fail("ref_decel_min_mps2", "must not exceed ref_decel_max_mps2");
+  }
+  j.finish();
+}
+
+// ---------------------------------------------------------------- stack
+
+struct ControlStack::Impl {
+  Impl(const VehicleParams& v, const ControllerParams& p)
+      : kin(v.wheel_radius, p.abs_accel_filter), ref(p), base(p), peak(v, p), axle(p), tcs(v, p), esc(v, p) {}
+  WheelKinematics kin;
+  ReferenceSpeed ref;
+  BaselineAbs base;
+  PeakAwareAbs peak;
+  AxleLogic axle;
+  Tcs tcs;
+  Esc esc;
+
+  WheelKinematics::State kin_st;
+  ReferenceSpeed::State ref_st;
+  BaselineAbs::State base_st;
+  PeakAwareAbs::State peak_st;
+  AxleLogic::State axle_st;
+  Tcs::State tcs_st;
+  Esc::State esc_st;
+
+  PerWheel<double> p_model{};    // modulator model (when no pressure sensor), Pa
+  PerWheel<bool> peak_used{};    // the peak-aware law ran on the wheel in the last step
+  double torque_model = 0.0;     // engine lag model, N m
+  double ax = 0.0;               // last longitudinal specific force, m/s^2
+  double steer_sw = 0.0;         // last steering-wheel angle, rad
+};
+
+ControlStack::ControlStack(const VehicleParams& vehicle, const ControllerParams& params, AbsMode abs, TcsMode tcs,
+                           EscMode esc)
+    : vehicle_(vehicle),
+      params_(params),
+      abs_mode_(abs),
+      tcs_mode_(tcs),
+      esc_mode_(esc),
+      impl_(std::make_unique<Impl>(vehicle, params)) {
+  params_.abs = abs;
+  params_.tcs = tcs;
+  params_.esc = esc;
+}
+
+ControlStack::ControlStack(const VehicleParams& vehicle, const ControllerParams& params)
+    : ControlStack(vehicle, params, params.abs, params.tcs, params.esc) {}
+
+ControlStack::~ControlStack() = default;
+
+void ControlStack::reset() {
+  impl_ = std::make_unique<Impl>(vehicle_, params_);
+  status_ = ControlStatus{};
+}
+
+namespace {
+
+double finite_or(double x, double def) { return std::isfinite(x) ? x : def; }
+
+// Speed of wheel w's centre along its heading, from CG motion (vehicle frame).
+double wheel_heading_speed(const VehicleParams& v, int w, double vx, double vy, double r, double delta) {
+  const double ux = vx - r * v.wheel_y(w);
+  const double uy = vy + r * v.wheel_x(w);
+  const double d = axle_of(w) == kFront ? delta : 0.0;
+  return ux * std::cos(d) + uy * std::sin(d);
+}
+
+bool estimate_usable(const TireForceEstimate* e) {
+  return e != nullptr && e->valid && e->healthy && std::isfinite(e->vx) && std::isfinite(e->vy) &&
+         std::isfinite(e->r);
+}
+
+bool wheel_belief_usable(const FrictionBelief* b, int w) {
+  if (b == nullptr) return false;
+  const WheelFriction& f = b->wheel[w];
+  return f.confident && std::isfinite(f.fx_peak) && f.fx_peak > 0.0 && std::isfinite(f.kappa_peak) &&
+         f.kappa_peak > 0.0 && f.kappa_peak < 1.0;
+}
+
+}  // namespace
+
+Actuation ControlStack::step(const ControlInputs& in) {
+  Impl& m = *impl_;
+  const VehicleParams& v = vehicle_;
+  const ControllerParams& p = params_;
+  Actuation out;
+  status_ = ControlStatus{};
+  const double dt = std::isfinite(in.dt) && in.dt > 0.0 ? in.dt : 0.0;
+  const double max_p = v.max_pressure;
+  const double driver_p = std::clamp(finite_or(in.driver.brake_pressure, 0.0), 0.0, max_p);
+  const double throttle = std::clamp(finite_or(in.driver.throttle, 0.0), 0.0, 1.0);
+  const double steer_cmd = finite_or(in.driver.steer_sw, 0.0);
+  out.steer_sw = steer_cmd;
+
+  // --- signals
+  if (in.sensors != nullptr) {
+    const SensorFrame& s = *in.sensors;
+    m.kin.step(s, &m.kin_st);
+    if (s.has(kHasAx) && std::isfinite(s.ax)) m.ax = s.ax;
+    m.steer_sw = s.has(kHasSteer) && std::isfinite(s.steer_sw) ? s.steer_sw : steer_cmd;
+  } else {
+    m.steer_sw = steer_cmd;
+  }
+  const double delta = m.steer_sw / v.steering_ratio;
+  PerWheel<double> v_wheel{};
+  PerWheel<double> p_actual{};
+  const bool has_pressure = in.sensors != nullptr && in.sensors->has(kHasPressure);
+  for (int w = 0; w < kNumWheels; ++w) {
+    v_wheel[w] = m.kin.speed(m.kin_st, w);
+    p_actual[w] = has_pressure && std::isfinite(in.sensors->pbrake[w]) ? in.sensors->pbrake[w] : m.p_model[w];
+  }
+  const bool braking = driver_p > 0.0;
+  m.ref.step(v_wheel, braking, dt, &m.ref_st);
+  const double v_ref = m.ref_st.v_ref;
+  status_.v_ref = v_ref;
+
+  // --- ESC (adds pressure on one wheel)
+  PerWheel<double> esc_p{};
+  bool esc_active = false;
+  if (esc_mode_ != EscMode::kOff) {
+    Esc::Input ei;
+    ei.r = in.sensors != nullptr ? finite_or(in.sensors->r, 0.0) : 0.0;
+    ei.delta = delta;
+    ei.dt = dt;
+    ei.vx = v_ref;
+    ei.mu = p.esc_mu_nominal;
+    if (esc_mode_ != EscMode::kBaseline) {
+      const bool oracle = esc_mode_ == EscMode::kOracle;
+      const TireForceEstimate* e = oracle && in.oracle_estimate ? in.oracle_estimate : in.estimate;
+      const FrictionBelief* b = oracle && in.oracle_belief ? in.oracle_belief : in.belief;
+      if (estimate_usable(e) && e->vx > 0.5) {
+        ei.vx = e->vx;
+        ei.has_beta = true;
+        ei.beta = std::atan2(e->vy, e->vx);
+        if (oracle) ei.r = e->r;
+      }
+      if (b != nullptr) {
+        double sum = 0.0;
+        int n = 0;
+        for (int w = 0; w < kNumWheels; ++w) {
+          if (b->wheel[w].confident && std::isfinite(b->wheel[w].mu_mean)) {
+            sum += b->wheel[w].mu_mean;
+            ++n;
+          }
+        }
+        if (n > 0) ei.mu = std::max(0.05, sum / n);
+      }
+    }
+    const Esc::Output eo = m.esc.step(ei, &m.esc_st);
+    esc_p = eo.pressure;
+    esc_active = eo.active;
+    status_.r_ref = eo.r_ref;
+    status_.esc_yaw_moment = eo.moment;
+    status_.esc_active = eo.active;
+  }
+
+  PerWheel<double> demand{};
+  for (int w = 0; w < kNumWheels; ++w) demand[w] = std::min(driver_p + esc_p[w], max_p);
+
+  // --- ABS (lowers the demand)
+  PerWheel<double> pressure = demand;
+  if (abs_mode_ != AbsMode::kOff) {
+    BaselineAbs::Input bi;
+    bi.v_wheel = v_wheel;
+    bi.accel = m.kin_st.accel;
+    bi.v_ref = v_ref;
+    bi.demand = demand;
+    bi.p_actual = p_actual;
+    bi.dt = dt;
+    m.base.step(bi, &m.base_st);
+
+    const bool peak_mode = abs_mode_ == AbsMode::kPeakAware || abs_mode_ == AbsMode::kOracle;
+    const bool oracle = abs_mode_ == AbsMode::kOracle;
+    const TireForceEstimate* e = oracle && in.oracle_estimate ? in.oracle_estimate : in.estimate;
+    const FrictionBelief* b = oracle && in.oracle_belief ? in.oracle_belief : in.belief;
+    const bool est_ok = peak_mode && estimate_usable(e);
+    PerWheel<bool> limited{};
+    PerWheel<double> limit{};
+    for (int w = 0; w < kNumWheels; ++w) {
+      BaselineAbs::WheelState& bws = m.base_st.wheel[w];
+      const bool use_peak = est_ok && wheel_belief_usable(b, w) && e->vx > p.abs_min_speed;
+      if (use_peak) {
+        PeakAwareAbs::WheelInput pi;
+        pi.v_wx = wheel_heading_speed(v, w, e->vx, e->vy, e->r, delta);
+        pi.omega = m.kin_st.omega[w];
+        pi.fx_peak = b->wheel[w].fx_peak;
+        pi.kappa_peak = b->wheel[w].kappa_peak;
+        pi.a_dec = std::max(0.0, -m.ax);
+        pi.demand = demand[w];
+        pi.dt = dt;
+        PeakAwareAbs::WheelState& pws = m.peak_st.wheel[w];
+        if (!m.peak_used[w]) {
+          pws = PeakAwareAbs::WheelState{};
+          if (BaselineAbs::active(bws)) m.peak.align(w, pi, BaselineAbs::output(bws, demand[w]), &pws);
+        }
+        const double law = m.peak.step(w, pi, &pws);
+        pressure[w] = std::min(demand[w], law);
+        limited[w] = law < demand[w];
+        limit[w] = law;
+        m.base.track(pressure[w], limited[w], &bws);
+        status_.abs_peak_law[w] = true;
+      } else {
+        pressure[w] = BaselineAbs::output(bws, demand[w]);
+        limited[w] = BaselineAbs::active(bws) && bws.p_cmd < demand[w];
+        limit[w] = bws.p_cmd;
+      }
+      m.peak_used[w] = use_peak;
+      status_.abs_phase[w] = bws.phase;
+    }
+    m.axle.apply(limited, limit, dt, &pressure, &m.axle_st);
+    for (int w = 0; w < kNumWheels; ++w) status_.abs_active[w] = pressure[w] < demand[w];
+  }
+
+  // --- drive torque and TCS
+  const double torque_driver = throttle * v.max_drive_torque;
+  double torque = torque_driver;
+  if (tcs_mode_ != TcsMode::kOff && driver_p <= 0.0) {
+    Tcs::Input ti;
+    ti.v_wheel = v_wheel;
+    ti.omega = m.kin_st.omega;
+    ti.torque_driver = torque_driver;
+    double measured = 0.0;
+    const bool has_torque = in.sensors != nullptr && in.sensors->has(kHasDriveTorque);
+    if (has_torque) {
+      for (int w = 0; w < kNumWheels; ++w) measured += finite_or(in.sensors->drive_torque[w], 0.0);
+    }
+    ti.torque_actual = has_torque ? measured : m.torque_model;
+    ti.dt = dt;
+    if (tcs_mode_ != TcsMode::kBaseline) {
+      const bool oracle = tcs_mode_ == TcsMode::kOracle;
+      const TireForceEstimate* e = oracle && in.oracle_estimate ? in.oracle_estimate : in.estimate;
+      const FrictionBelief* b = oracle && in.oracle_belief ? in.oracle_belief : in.belief;
+      bool ok = estimate_usable(e);
+      for (int w = 0; w < kNumWheels && ok; ++w) {
+        if (m.tcs.driven(w)) ok = wheel_belief_usable(b, w);
+      }
+      if (ok) {
+        ti.aware = true;
+        for (int w = 0; w < kNumWheels; ++w) {
+          ti.v_wx[w] = wheel_heading_speed(v, w, e->vx, e->vy, e->r, delta);
+          ti.fx_peak[w] = b->wheel[w].fx_peak;
+          ti.kappa_peak[w] = b->wheel[w].kappa_peak;
+        }
+        ti.a_x = std::max(0.0, m.ax);
+      }
+    }
+    const Tcs::Output to = m.tcs.step(ti, &m.tcs_st);
+    torque = std::min(torque, to.torque_limit);
+    for (int w = 0; w < kNumWheels; ++w) pressure[w] += to.pressure[w];
+    status_.tcs_active = to.active;
+    status_.tcs_torque_limit = to.torque_limit;
+  } else {
+    m.tcs_st = Tcs::State{};
+  }
+  if (esc_active) torque *= p.esc_torque_reduction;
+
+  // --- sanitize and clamp; advance the actuator models
+  for (int w = 0; w < kNumWheels; ++w) {
+    const double pw = finite_or(pressure[w], driver_p);
+    out.pressure_cmd[w] = std::clamp(pw, 0.0, max_p);
+    if (dt > 0.0) {
+      const double lag = std::max(v.brake_lag, 1e-6);
+      const double rate = (out.pressure_cmd[w] - m.p_model[w]) / lag;
+      m.p_model[w] += std::clamp(rate, -v.brake_dump_rate, v.brake_build_rate) * dt;
+    }
+  }
+  out.drive_torque_cmd = std::clamp(finite_or(torque, 0.0), 0.0, std::max(0.0, v.max_drive_torque));
+  if (dt > 0.0) {
+    const double lag = std::max(v.engine_lag, 1e-6);
+    m.torque_model += (dt / (lag + dt)) * (out.drive_torque_cmd - m.torque_model);
+  }
+  return out;
+}
+
+// ---------------------------------------------------------------- oracle
+
+void make_oracle_inputs(const OracleTruth& truth, TireForceEstimate* estimate, FrictionBelief* belief) {
+  TireForceEstimate& e = *estimate;
+  e.t = truth.t;
+  e.valid = true;
+  e.healthy = true;
+  e.vx = truth.vx;
+  e.vy = truth.vy;
+  e.r = truth.r;
+  e.omega = truth.omega;
+  e.fx = truth.fx;
+  e.fy = truth.fy;
+  e.fz = truth.fz;
+  e.kappa = truth.kappa;
+  e.alpha = truth.alpha;
+  e.fy_axle = {truth.fy[kFL] + truth.fy[kFR], truth.fy[kRL] + truth.fy[kRR]};
+  FrictionBelief& b = *belief;
+  b.t = truth.t;
+  for (int w = 0; w < kNumWheels; ++w) {
+    WheelFriction& f = b.wheel[w];
+    f.mu_map = f.mu_mean = f.mu_lo = f.mu_hi = truth.mu[w];
+    f.fx_peak = truth.fx_peak[w];
+    f.fy_peak = truth.fy_peak[w];
+    f.kappa_peak = truth.kappa_peak[w];
+    f.alpha_peak = truth.alpha_peak[w];
+    f.confident = true;
+  }
+}
+
+}  // namespace griplab

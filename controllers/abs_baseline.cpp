@@ -42,6 +42,7 @@ void ReferenceSpeed::step(const PerWheel<double>& v_wheel, bool braking, double 
   if (!std::isfinite(vmax)) vmax = st->v_ref;
   if (!st->initialized) {
     st->v_ref = std::max(0.0, vmax);
+    st->vmax_prev = st->v_ref;
     st->decel_learnt = 0.0;
     st->initialized = true;
     return;
@@ -50,10 +51,24 @@ void ReferenceSpeed::step(const PerWheel<double>& v_wheel, bool braking, double 
   const double hi = st->v_ref + rise_limit(braking) * dt;
   const double v_new = std::max(0.0, std::clamp(vmax, lo, hi));
   st->extrapolating = vmax < lo;
-  if (!st->extrapolating && dt > 0.0) {
-    const double slope_decel = std::max(0.0, (st->v_ref - v_new) / dt);
-    st->decel_learnt += (dt / (p_.ref_decel_filter + dt)) * (slope_decel - st->decel_learnt);
+  if (dt > 0.0) {
+    const double k = dt / (p_.ref_decel_filter + dt);
+    if (!st->extrapolating) {
+      // Tracking a wheel: learn the slope of the reference.
+      const double slope_decel = std::max(0.0, (st->v_ref - v_new) / dt);
+      st->decel_learnt += k * (slope_decel - st->decel_learnt);
+    } else {
+      // Extrapolating: the fastest wheel falls faster than the reference. If
+      // it does so at a rate a vehicle can decelerate, the vehicle may be
+      // decelerating that fast (the onset of braking): learn upwards only. A
+      // locked wheel (zero slope) teaches nothing.
+      const double wheel_decel = (st->vmax_prev - vmax) / dt;
+      if (wheel_decel > st->decel_learnt && wheel_decel <= p_.ref_decel_max) {
+        st->decel_learnt += k * (wheel_decel - st->decel_learnt);
+      }
+    }
   }
+  st->vmax_prev = vmax;
   st->v_ref = v_new;
 }
 
@@ -127,7 +142,9 @@ void BaselineAbs::step_wheel(const Input& in, int w, WheelState* ws) const {
       }
       break;
     case kAbsDump:
-      if (acc > minus_a) go(kAbsHoldAfterDump);
+      // Hold once the wheel stops decelerating hard (-a), unless it still
+      // slips without re-accelerating (+a): low friction or a locked wheel.
+      if (acc > minus_a && (!slip || acc > plus_a)) go(kAbsHoldAfterDump);
       break;
     case kAbsHoldAfterDump:
       if (acc > plus_A) {

@@ -12,7 +12,8 @@
 // The cycle (phase numbers of the handbook's figure in brackets):
 //   inactive  --a_w < -a-->            hold   [2]   (or dump at once if s_w > lambda_1 v_ref + dv0)
 //   hold      --s_w > slip threshold--> dump   [3]
-//   dump      --a_w > -a-->            hold   [4]   (pulsed dump while the wheel stays below +a and slips)
+//   dump      --a_w > -a-->            hold   [4]   (but dump on while the wheel slips and stays below +a:
+//                                                  low friction, a locked wheel)
 //   hold      --a_w > +A-->            build  [5]   (high friction: the wheel re-accelerates strongly)
 //             --a_w > +a-->            hold   [6]
 //   hold [6]  --a_w < +a-->            slow (stepped) build [7], fast up to rebuild_fraction of the
@@ -66,13 +67,16 @@ class WheelKinematics {
 
 // v_ref(k) = clamp(max_w v_w, v_ref(k-1) - a_ext dt, v_ref(k-1) + a_up dt),
 // a_ext = clamp(a_learnt + margin, ref_decel_min, ref_decel_max); a_learnt is
-// the low-passed slope of v_ref while it tracks a wheel (frozen while it
-// extrapolates); a_up = ref_accel_max while braking.
+// the low-passed slope of v_ref while it tracks a wheel; while it
+// extrapolates, a_learnt only rises, towards the fastest wheel's deceleration
+// when that is one a vehicle can have (<= ref_decel_max), so that a locked
+// wheel teaches nothing; a_up = ref_accel_max while braking.
 class ReferenceSpeed {
  public:
   struct State {
     double v_ref = 0.0;         // m/s
     double decel_learnt = 0.0;  // m/s^2, >= 0
+    double vmax_prev = 0.0;     // fastest wheel in the last step, m/s
     bool extrapolating = false;
     bool initialized = false;
   };

@@ -88,7 +88,7 @@ struct ControllerParams {
   double ref_decel_max = 13.0;            // largest extrapolation deceleration, m/s^2 [ref_decel_max_mps2]
   double ref_decel_min = 2.0;             // smallest extrapolation deceleration, m/s^2 [ref_decel_min_mps2]
   double ref_decel_margin = 3.0;          // margin over the learnt vehicle deceleration, m/s^2 [ref_decel_margin_mps2]
-  double ref_decel_filter = 0.1;          // time constant of the learnt deceleration, s [ref_decel_filter_s]
+  double ref_decel_filter = 0.05;         // time constant of the learnt deceleration, s [ref_decel_filter_s]
   double ref_accel_max = 5.0;             // largest rise of the reference while braking, m/s^2 [ref_accel_max_mps2]
   // Axle logic (all ABS modes).
   bool rear_select_low = true;            // rear axle gets the lower of its two pressures [rear_select_low]

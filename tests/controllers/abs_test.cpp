@@ -1,0 +1,353 @@
+// Baseline, peak-aware and oracle ABS on synthetic wheel-speed sequences:
+// reference-speed slew limits, dump within one step, select-low, the demand
+// bound, the peak-aware feed-forward closed form and the fallback.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <random>
+
+#include "common/units.hpp"
+#include "controller_fixtures.hpp"
+#include "controllers/abs_baseline.hpp"
+#include "controllers/abs_peak_aware.hpp"
+#include "controllers/controller.hpp"
+
+namespace griplab {
+namespace {
+
+using test::all;
+using test::frame;
+using test::inputs;
+
+TEST(ReferenceSpeed, RisesNoFasterThanAllowedWhileBraking) {
+  ControllerParams p;
+  ReferenceSpeed ref(p);
+  ReferenceSpeed::State st;
+  const double dt = 0.002;
+  ref.step(all(20.0), true, dt, &st);
+  EXPECT_DOUBLE_EQ(st.v_ref, 20.0);
+  for (int k = 1; k <= 100; ++k) {
+    const double before = st.v_ref;
+    ref.step(all(25.0), true, dt, &st);
+    EXPECT_LE(st.v_ref - before, p.ref_accel_max * dt * (1 + 1e-12));
+    EXPECT_NEAR(st.v_ref, std::min(25.0, 20.0 + k * p.ref_accel_max * dt), 1e-9);
+  }
+}
+
+TEST(ReferenceSpeed, DecaysAtTheExtrapolationLimitWhenAllWheelsLock) {
+  ControllerParams p;
+  ReferenceSpeed ref(p);
+  ReferenceSpeed::State st;
+  const double dt = 0.001, decel = 8.0;
+  double v = 30.0;
+  for (int k = 0; k < 1000; ++k, v -= decel * dt) ref.step(all(v), true, dt, &st);
+  // It learnt the deceleration it tracked (first-order filter, 10 time constants).
+  EXPECT_NEAR(st.decel_learnt, decel, 0.05);
+  const double a_ext = ref.extrapolation_decel(st);
+  EXPECT_NEAR(a_ext, std::min(p.ref_decel_max, decel + p.ref_decel_margin), 0.05);
+  double before = st.v_ref;
+  for (int k = 0; k < 200; ++k) {
+    ref.step(all(0.0), true, dt, &st);
+    EXPECT_TRUE(st.extrapolating);
+    EXPECT_NEAR(before - st.v_ref, a_ext * dt, 1e-12);
+    before = st.v_ref;
+  }
+  for (int k = 0; k < 10000; ++k) ref.step(all(0.0), true, dt, &st);
+  EXPECT_EQ(st.v_ref, 0.0);  // never negative
+}
+
+// Straight braking at `decel` with every wheel rolling at the vehicle speed,
+// the pressure sensor reading the command.
+struct BrakingRun {
+  VehicleParams v = test::sedan();
+  ControllerParams p;
+  double dt = 0.001, t = 0.0, speed = 25.0, decel = 8.0;
+  double demand = bar_to_pa(100.0);
+  Actuation last;
+  SensorFrame s;
+
+  Actuation step(ControlStack& stack, PerWheel<double> v_wheel) {
+    s = frame(v, t, v_wheel, -decel);
+    s.valid |= kHasPressure;
+    s.pbrake = last.pressure_cmd;
+    ControlInputs in = inputs(&s, t, dt, demand);
+    last = stack.step(in);
+    t += dt;
+    speed -= decel * dt;
+    return last;
+  }
+  void settle(ControlStack& stack, double seconds) {
+    for (double t0 = t; t < t0 + seconds;) step(stack, all(speed));
+  }
+};
+
+TEST(BaselineAbs, WheelSpeedCollapseTriggersDumpWithinOneStep) {
+  BrakingRun run;
+  ControlStack stack(run.v, run.p, AbsMode::kBaseline, TcsMode::kOff, EscMode::kOff);
+  run.settle(stack, 0.3);
+  for (int w = 0; w < kNumWheels; ++w) {
+    EXPECT_EQ(run.last.pressure_cmd[w], run.demand);  // no intervention while the wheels roll
+    EXPECT_EQ(stack.status().abs_phase[w], kAbsInactive);
+  }
+  PerWheel<double> vw = all(run.speed);
+  vw[kFL] = 0.5 * run.speed;
+  const Actuation a = run.step(stack, vw);
+  EXPECT_EQ(stack.status().abs_phase[kFL], kAbsDump);
+  EXPECT_NEAR(a.pressure_cmd[kFL], run.demand - run.p.abs_dump_rate * run.dt, 1.0);
+  EXPECT_EQ(a.pressure_cmd[kFR], run.demand);  // within the yaw-moment allowance
+  EXPECT_EQ(a.pressure_cmd[kRL], run.demand);
+  EXPECT_EQ(a.pressure_cmd[kRR], run.demand);
+}
+
+TEST(BaselineAbs, RearAxleIsSelectLow) {
+  BrakingRun run;
+  ControlStack stack(run.v, run.p, AbsMode::kBaseline, TcsMode::kOff, EscMode::kOff);
+  run.settle(stack, 0.3);
+  for (int k = 0; k < 30; ++k) {
+    PerWheel<double> vw = all(run.speed);
+    vw[kRL] = 0.6 * run.speed;  // the left rear wheel is on ice
+    const Actuation a = run.step(stack, vw);
+    EXPECT_EQ(a.pressure_cmd[kRR], a.pressure_cmd[kRL]);
+    EXPECT_LT(a.pressure_cmd[kRL], run.demand);
+  }
+  EXPECT_TRUE(stack.status().abs_active[kRR]);
+  EXPECT_FALSE(stack.status().abs_active[kFL]);
+  EXPECT_FALSE(stack.status().abs_active[kFR]);
+}
+
+TEST(BaselineAbs, YawMomentBuildUpDelayLimitsTheHighFrontWheel) {
+  BrakingRun run;
+  run.demand = bar_to_pa(150.0);
+  ControlStack stack(run.v, run.p, AbsMode::kBaseline, TcsMode::kOff, EscMode::kOff);
+  run.settle(stack, 0.2);
+  for (int k = 0; k < 200; ++k) {
+    PerWheel<double> vw = all(run.speed);
+    vw[kFL] = 0.5 * run.speed;  // split friction: the left front wheel locks
+    const Actuation a = run.step(stack, vw);
+    const double allowed = run.p.yaw_moment_delay_initial + k * run.p.yaw_moment_delay_rate * run.dt;
+    EXPECT_LE(a.pressure_cmd[kFR], a.pressure_cmd[kFL] + allowed + 1e-6) << k;
+  }
+  // The pressure of the left front wheel is dumped to 0; the right one was held
+  // to the allowance and then grows with it.
+  EXPECT_EQ(run.last.pressure_cmd[kFL], 0.0);
+  EXPECT_LT(run.last.pressure_cmd[kFR], run.demand);
+  EXPECT_GT(run.last.pressure_cmd[kFR], run.p.yaw_moment_delay_initial);
+}
+
+TEST(Abs, NeverAboveTheDriversDemandAndAlwaysFinite) {
+  const VehicleParams v = test::sedan();
+  ControllerParams p;
+  for (AbsMode mode : {AbsMode::kBaseline, AbsMode::kPeakAware, AbsMode::kOracle}) {
+    ControlStack stack(v, p, mode, TcsMode::kOff, EscMode::kOff);
+    std::mt19937 rng(42);
+    std::uniform_real_distribution<double> u(0.0, 1.0);
+    TireForceEstimate est;
+    FrictionBelief bel;
+    double speed = 30.0, demand = 0.0;
+    PerWheel<double> vw = all(speed);
+    for (int k = 0; k < 20000; ++k) {
+      const double t = 1e-3 * k;
+      speed = std::max(0.0, speed - 8e-3);
+      for (int w = 0; w < kNumWheels; ++w) {
+        vw[w] = std::clamp(vw[w] + (u(rng) - 0.52) * 1.5, 0.0, speed * 1.05);
+        if (u(rng) < 0.001) vw[w] = std::nan("");
+      }
+      if (u(rng) < 0.01) demand = bar_to_pa(200.0 * u(rng));
+      SensorFrame s = frame(v, t, vw, -8.0 * u(rng));
+      est.valid = u(rng) < 0.95;
+      est.healthy = u(rng) < 0.95;
+      est.vx = speed + (u(rng) - 0.5);
+      for (int w = 0; w < kNumWheels; ++w) {
+        bel.wheel[w].confident = u(rng) < 0.9;
+        bel.wheel[w].fx_peak = 5000.0 * u(rng);
+        bel.wheel[w].kappa_peak = 0.3 * u(rng);
+      }
+      ControlInputs in = inputs(&s, t, 1e-3, demand);
+      in.estimate = &est;
+      in.belief = &bel;
+      in.oracle_estimate = &est;
+      in.oracle_belief = &bel;
+      const Actuation a = stack.step(in);
+      for (int w = 0; w < kNumWheels; ++w) {
+        ASSERT_TRUE(std::isfinite(a.pressure_cmd[w]));
+        ASSERT_GE(a.pressure_cmd[w], 0.0);
+        ASSERT_LE(a.pressure_cmd[w], demand) << to_string(mode) << " step " << k;
+      }
+      ASSERT_TRUE(std::isfinite(a.drive_torque_cmd));
+    }
+  }
+}
+
+TEST(Abs, NanDriverInputGivesAFiniteBoundedOutput) {
+  const VehicleParams v = test::sedan();
+  ControlStack stack(v, ControllerParams{}, AbsMode::kPeakAware, TcsMode::kBaseline, EscMode::kBaseline);
+  SensorFrame s = frame(v, 0.0, all(std::nan("")), std::nan(""), std::nan(""), std::nan(""));
+  ControlInputs in = inputs(&s, 0.0, 1e-3, std::nan(""), std::nan(""), std::nan(""));
+  for (int k = 0; k < 10; ++k) {
+    const Actuation a = stack.step(in);
+    for (int w = 0; w < kNumWheels; ++w) {
+      EXPECT_TRUE(std::isfinite(a.pressure_cmd[w]));
+      EXPECT_GE(a.pressure_cmd[w], 0.0);
+      EXPECT_LE(a.pressure_cmd[w], v.max_pressure);
+    }
+    EXPECT_TRUE(std::isfinite(a.drive_torque_cmd));
+    EXPECT_TRUE(std::isfinite(a.steer_sw));
+  }
+}
+
+// The peak-aware law with every wheel exactly at its target slip.
+struct PeakCase {
+  VehicleParams v = test::sedan();
+  ControllerParams p;
+  TireForceEstimate est;
+  FrictionBelief bel;
+  PeakCase() {
+    est.valid = true;
+    est.healthy = true;
+    est.vx = 20.0;
+    for (int w = 0; w < kNumWheels; ++w) {
+      bel.wheel[w].confident = true;
+      bel.wheel[w].fx_peak = axle_of(w) == kFront ? 4200.0 : 2900.0;
+      bel.wheel[w].kappa_peak = 0.11;
+    }
+  }
+  double target_speed() const { return est.vx * (1.0 - p.abs_target_slip_fraction * 0.11); }
+};
+
+TEST(PeakAwareAbs, AtTheTargetSlipCommandsTheFeedForwardPressure) {
+  PeakCase c;
+  for (double ax : {0.0, -6.0}) {
+    ControlStack stack(c.v, c.p, AbsMode::kPeakAware, TcsMode::kOff, EscMode::kOff);
+    SensorFrame s = frame(c.v, 0.0, all(c.target_speed()), ax);
+    ControlInputs in = inputs(&s, 0.0, 1e-3, bar_to_pa(180.0));
+    in.estimate = &c.est;
+    in.belief = &c.bel;
+    const Actuation a = stack.step(in);
+    const double s_star = c.p.abs_target_slip_fraction * 0.11;
+    for (int w = 0; w < kNumWheels; ++w) {
+      const double torque = c.v.wheel_radius * c.bel.wheel[w].fx_peak +
+                            c.v.wheel_inertia * (1.0 - s_star) * (-ax) / c.v.wheel_radius;
+      const double expected = torque / c.v.brake_gain[axle_of(w)];
+      EXPECT_NEAR(a.pressure_cmd[w], expected, 1e-9 * expected) << w << " ax " << ax;
+      EXPECT_TRUE(stack.status().abs_peak_law[w]);
+    }
+  }
+}
+
+TEST(PeakAwareAbs, FasterWheelGetsMoreBrakeSlowerWheelLess) {
+  PeakCase c;
+  const PeakAwareAbs law(c.v, c.p);
+  PeakAwareAbs::WheelInput in;
+  in.v_wx = 20.0;
+  in.fx_peak = 4000.0;
+  in.kappa_peak = 0.1;
+  in.demand = 1e9;
+  in.dt = 1e-3;
+  in.omega = law.target_omega(in);
+  PeakAwareAbs::WheelState ws;
+  const double at = law.step(kFL, in, &ws);
+  ws = {};
+  in.omega += 1.0;
+  const double fast = law.step(kFL, in, &ws);
+  ws = {};
+  in.omega -= 2.0;
+  const double slow = law.step(kFL, in, &ws);
+  // Proportional part: I K per rad/s, over the gain.
+  EXPECT_NEAR(fast - at, c.v.wheel_inertia * c.p.abs_speed_gain / c.v.brake_gain[kFront] +
+                             c.v.wheel_inertia * c.p.abs_integral_gain * 1e-3 / c.v.brake_gain[kFront],
+              1e-6 * at);
+  EXPECT_LT(slow, at);
+}
+
+TEST(PeakAwareAbs, FallsBackToTheBaselineWhileTheBeliefIsNotConfident) {
+  PeakCase c;
+  for (int w = 0; w < kNumWheels; ++w) c.bel.wheel[w].confident = false;
+  ControlStack peak(c.v, c.p, AbsMode::kPeakAware, TcsMode::kOff, EscMode::kOff);
+  ControlStack base(c.v, c.p, AbsMode::kBaseline, TcsMode::kOff, EscMode::kOff);
+  std::mt19937 rng(3);
+  std::uniform_real_distribution<double> u(0.0, 1.0);
+  double speed = 27.0;
+  PerWheel<double> vw = all(speed);
+  int active_steps = 0;
+  for (int k = 0; k < 3000; ++k) {
+    const double t = 1e-3 * k;
+    speed -= 9e-3;
+    for (int w = 0; w < kNumWheels; ++w) vw[w] = std::clamp(vw[w] + (u(rng) - 0.55) * 0.8, 0.0, speed);
+    SensorFrame s = frame(c.v, t, vw, -9.0);
+    ControlInputs in = inputs(&s, t, 1e-3, bar_to_pa(150.0));
+    in.estimate = &c.est;
+    in.belief = &c.bel;
+    const Actuation a = peak.step(in);
+    const Actuation b = base.step(in);
+    for (int w = 0; w < kNumWheels; ++w) {
+      ASSERT_EQ(a.pressure_cmd[w], b.pressure_cmd[w]) << k;  // bitwise
+      ASSERT_FALSE(peak.status().abs_peak_law[w]);
+      if (peak.status().abs_active[w]) ++active_steps;
+    }
+  }
+  EXPECT_GT(active_steps, 100);  // the sequence did make the baseline act
+  // An invalid estimate also falls back, with a confident belief.
+  for (int w = 0; w < kNumWheels; ++w) c.bel.wheel[w].confident = true;
+  c.est.healthy = false;
+  ControlStack peak2(c.v, c.p, AbsMode::kPeakAware, TcsMode::kOff, EscMode::kOff);
+  SensorFrame s = frame(c.v, 0.0, all(c.target_speed()));
+  ControlInputs in = inputs(&s, 0.0, 1e-3, bar_to_pa(150.0));
+  in.estimate = &c.est;
+  in.belief = &c.bel;
+  peak2.step(in);
+  for (int w = 0; w < kNumWheels; ++w) EXPECT_FALSE(peak2.status().abs_peak_law[w]);
+}
+
+TEST(OracleAbs, ReadsTheOracleFramesNotTheEstimator) {
+  PeakCase c;
+  FrictionBelief unsure = c.bel;
+  for (int w = 0; w < kNumWheels; ++w) unsure.wheel[w].confident = false;
+  OracleTruth truth;
+  truth.vx = c.est.vx;
+  for (int w = 0; w < kNumWheels; ++w) {
+    truth.mu[w] = 1.0;
+    truth.fx_peak[w] = c.bel.wheel[w].fx_peak;
+    truth.kappa_peak[w] = 0.11;
+  }
+  TireForceEstimate oe;
+  FrictionBelief ob;
+  make_oracle_inputs(truth, &oe, &ob);
+  EXPECT_TRUE(oe.valid && oe.healthy);
+  for (int w = 0; w < kNumWheels; ++w) {
+    EXPECT_TRUE(ob.wheel[w].confident);
+    EXPECT_EQ(ob.wheel[w].mu_lo, ob.wheel[w].mu_hi);
+  }
+  ControlStack stack(c.v, c.p, AbsMode::kOracle, TcsMode::kOff, EscMode::kOff);
+  SensorFrame s = frame(c.v, 0.0, all(c.target_speed()));
+  ControlInputs in = inputs(&s, 0.0, 1e-3, bar_to_pa(180.0));
+  in.estimate = &c.est;
+  in.belief = &unsure;
+  in.oracle_estimate = &oe;
+  in.oracle_belief = &ob;
+  const Actuation a = stack.step(in);
+  for (int w = 0; w < kNumWheels; ++w) {
+    EXPECT_TRUE(stack.status().abs_peak_law[w]);
+    const double expected = c.v.wheel_radius * truth.fx_peak[w] / c.v.brake_gain[axle_of(w)];
+    EXPECT_NEAR(a.pressure_cmd[w], expected, 1e-9 * expected);
+  }
+}
+
+TEST(ControlStack, IsDeterministic) {
+  const VehicleParams v = test::sedan();
+  ControlStack a(v, ControllerParams{}, AbsMode::kBaseline, TcsMode::kBaseline, EscMode::kBaseline);
+  ControlStack b(v, ControllerParams{}, AbsMode::kBaseline, TcsMode::kBaseline, EscMode::kBaseline);
+  std::mt19937 rng(11);
+  std::uniform_real_distribution<double> u(0.0, 1.0);
+  PerWheel<double> vw = all(25.0);
+  for (int k = 0; k < 5000; ++k) {
+    for (int w = 0; w < kNumWheels; ++w) vw[w] = std::clamp(vw[w] + (u(rng) - 0.52), 0.0, 30.0);
+    SensorFrame s = frame(v, 1e-3 * k, vw, -5.0, 0.3 * (u(rng) - 0.5), 0.5 * (u(rng) - 0.5));
+    ControlInputs in = inputs(&s, 1e-3 * k, 1e-3, k % 1000 < 600 ? bar_to_pa(120.0) : 0.0, k % 1000 < 600 ? 0.0 : 1.0);
+    const Actuation x = a.step(in), y = b.step(in);
+    for (int w = 0; w < kNumWheels; ++w) ASSERT_EQ(x.pressure_cmd[w], y.pressure_cmd[w]);
+    ASSERT_EQ(x.drive_torque_cmd, y.drive_torque_cmd);
+  }
+}
+
+}  // namespace
+}  // namespace griplab

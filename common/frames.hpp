@@ -91,6 +91,7 @@ struct TruthFrame {
   double pdot = 0.0, qdot = 0.0, rdot = 0.0;  // body-frame angular accelerations, rad/s^2
   PerWheel<double> suspension_travel{};  // wheel centre up relative to the chassis, from static, m
   PerWheel<double> pad_friction{};       // pad friction factor (1 = nominal) of each brake
+  double steer_sw = 0.0;                 // steering-wheel angle applied, rad
 };
 
 // Number of states of the 21-state estimator (seed): vx, vy, r, p, phi,

@@ -2,6 +2,7 @@
 
 #include <unistd.h>
 
+#include <atomic>
 #include <charconv>
 #include <cmath>
 #include <cstdio>
@@ -144,7 +145,10 @@ void write_file_atomic(const std::string& path, std::string_view content) {
   namespace fs = std::filesystem;
   fs::path target(path);
   fs::path tmp = target;
-  tmp += ".tmp." + std::to_string(::getpid());
+  // Unique per process and per call, so that threads writing the same path
+  // (compare --jobs) never share a temporary file.
+  static std::atomic<unsigned long> counter{0};
+  tmp += ".tmp." + std::to_string(::getpid()) + "." + std::to_string(counter.fetch_add(1));
   {
     std::FILE* f = std::fopen(tmp.c_str(), "wb");
     if (!f) throw std::runtime_error(path + ": cannot write file");

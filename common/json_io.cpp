@@ -1,6 +1,9 @@
 #include "common/json_io.hpp"
 
+#include <charconv>
 #include <cmath>
+#include <cstdint>
+#include <limits>
 #include <filesystem>
 #include <fstream>
 #include <sstream>
@@ -25,6 +28,13 @@ std::string line_col(const std::string& text, std::size_t byte) {
   return std::to_string(line) + ":" + std::to_string(col);
 }
 
+// The shortest decimal of a number, as the user would have written it ("-5", "0.25").
+std::string shortest(double d) {
+  char buf[32];
+  auto res = std::to_chars(buf, buf + sizeof buf, d);
+  return std::string(buf, res.ptr);
+}
+
 }  // namespace
 
 Json parse_json_text(const std::string& text, const std::string& origin) {
@@ -32,10 +42,25 @@ Json parse_json_text(const std::string& text, const std::string& origin) {
     return Json::parse(text);
   } catch (const Json::parse_error& e) {
     std::string what = e.what();
-    // Strip nlohmann's "[json.exception.parse_error.101] parse error at line 1, column 2: " prefix.
-    auto pos = what.rfind(": ");
+    // Strip nlohmann's "[json.exception.parse_error.101] parse error at line 1, column 2: " prefix
+    // (the message itself may hold ": ", as in "last read: 'x'").
+    std::size_t pos = what.find(", column ");
+    if (pos != std::string::npos) pos = what.find(": ", pos);
+    if (pos == std::string::npos) pos = what.find("] ") == std::string::npos ? std::string::npos : what.find(": ", what.find("] "));
     std::string msg = pos == std::string::npos ? what : what.substr(pos + 2);
     throw InputError(origin + ":" + line_col(text, e.byte) + ": invalid JSON: " + msg);
+  } catch (const Json::out_of_range& e) {
+    // A number too large for a double (1e400): nlohmann gives no position, so find the literal.
+    std::string what = e.what();
+    std::string where = origin;
+    auto q1 = what.find('\'');
+    auto q2 = q1 == std::string::npos ? std::string::npos : what.find('\'', q1 + 1);
+    if (q2 != std::string::npos) {
+      std::size_t at = text.find(what.substr(q1 + 1, q2 - q1 - 1));
+      if (at != std::string::npos) where += ":" + line_col(text, at + 1);
+    }
+    throw InputError(where + ": invalid JSON: number out of range, expected a finite number" +
+                     (q2 != std::string::npos ? ", got " + what.substr(q1 + 1, q2 - q1 - 1) : std::string()));
   }
 }
 
@@ -109,7 +134,7 @@ double JsonObject::number_or(const std::string& key, double def) { return has(ke
 
 double JsonObject::positive(const std::string& key) {
   double d = number(key);
-  if (!(d > 0.0)) fail(key, "expected a positive number, got " + Json(d).dump());
+  if (!(d > 0.0)) fail(key, "expected a positive number, got " + shortest(d));
   return d;
 }
 
@@ -121,7 +146,7 @@ double JsonObject::nonnegative_or(const std::string& key, double def) {
     return def;
   }
   double d = number(key);
-  if (d < 0.0) fail(key, "expected a number >= 0, got " + Json(d).dump());
+  if (d < 0.0) fail(key, "expected a number >= 0, got " + shortest(d));
   return d;
 }
 
@@ -129,7 +154,12 @@ int JsonObject::integer_or(const std::string& key, int def) {
   bool found = false;
   const Json& v = get(key, found);
   if (!found) return def;
+  if (v.is_number_float()) fail(key, "expected an integer, got " + v.dump());
   if (!v.is_number_integer() && !v.is_number_unsigned()) fail(key, "expected an integer, got " + json_type_name(v));
+  // get<int>() would wrap a large value silently.
+  if (v.is_number_unsigned() ? v.get<std::uint64_t>() > static_cast<std::uint64_t>(std::numeric_limits<int>::max())
+                             : (v.get<std::int64_t>() > std::numeric_limits<int>::max() || v.get<std::int64_t>() < std::numeric_limits<int>::min()))
+    fail(key, "expected an integer between " + std::to_string(std::numeric_limits<int>::min()) + " and " + std::to_string(std::numeric_limits<int>::max()) + ", got " + v.dump());
   return v.get<int>();
 }
 

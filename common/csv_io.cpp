@@ -134,7 +134,8 @@ void CsvWriter::row(const double* values, std::size_t n) {
   if (n != header_.size()) throw std::logic_error("CsvWriter::row: wrong number of values");
   for (std::size_t i = 0; i < n; ++i) {
     if (i) buf_ += ',';
-    append_number(buf_, values[i]);
+    if (std::isnan(values[i])) buf_ += nan_text_;
+    else append_number(buf_, values[i]);
   }
   buf_ += '\n';
 }

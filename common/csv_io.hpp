@@ -37,7 +37,10 @@ void append_number(std::string& out, double v);
 
 class CsvWriter {
  public:
+  CsvWriter() = default;
   explicit CsvWriter(std::vector<std::string> header);
+  // Text written for a NaN value ("nan" by default; "" writes an empty cell).
+  void set_nan_text(std::string text) { nan_text_ = std::move(text); }
   std::size_t columns() const { return header_.size(); }
   void reserve_rows(std::size_t n);
   // Appends one row; `values` must have columns() entries.
@@ -49,6 +52,7 @@ class CsvWriter {
  private:
   std::vector<std::string> header_;
   std::string buf_;
+  std::string nan_text_ = "nan";
 };
 
 // Writes `content` to `path` through a temporary file in the same directory

@@ -1,0 +1,261 @@
+#include "experiments/maneuver.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+
+#include "common/error.hpp"
+#include "common/units.hpp"
+
+namespace griplab {
+
+Profile::Profile(std::vector<std::pair<double, double>> knots) : knots_(std::move(knots)) {}
+
+double Profile::operator()(double t) const {
+  if (knots_.empty()) return 0.0;
+  if (t <= knots_.front().first) return knots_.front().second;
+  if (t >= knots_.back().first) return knots_.back().second;
+  auto it = std::upper_bound(knots_.begin(), knots_.end(), t, [](double v, const auto& k) { return v < k.first; });
+  const auto& hi = *it;
+  const auto& lo = *(it - 1);
+  const double s = (t - lo.first) / (hi.first - lo.first);
+  return lo.second + s * (hi.second - lo.second);
+}
+
+double Profile::first_time_above(double level) const {
+  for (std::size_t i = 0; i < knots_.size(); ++i) {
+    if (knots_[i].second > level) {
+      if (i == 0) return knots_[0].first;
+      const auto& a = knots_[i - 1];
+      const auto& b = knots_[i];
+      return a.first + (level - a.second) / (b.second - a.second) * (b.first - a.first);
+    }
+  }
+  return std::numeric_limits<double>::quiet_NaN();
+}
+
+namespace {
+
+struct TypeName {
+  const char* name;
+  ManeuverType type;
+};
+constexpr TypeName kTypes[] = {
+    {"straight_brake", ManeuverType::kStraightBrake},
+    {"brake_ramp", ManeuverType::kBrakeRamp},
+    {"brake_in_turn", ManeuverType::kBrakeInTurn},
+    {"ramp_steer", ManeuverType::kRampSteer},
+    {"sine_with_dwell", ManeuverType::kSineWithDwell},
+    {"slowly_increasing_steer", ManeuverType::kSlowlyIncreasingSteer},
+    {"double_lane_change", ManeuverType::kDoubleLaneChange},
+    {"accelerate", ManeuverType::kAccelerate},
+    {"cruise", ManeuverType::kCruise},
+    {"profile", ManeuverType::kProfile},
+};
+
+Profile parse_profile(JsonObject& m, const std::string& key, double scale) {
+  if (!m.has(key)) {
+    m.accept(key);
+    return {};
+  }
+  const Json& a = m.raw(key);
+  if (!a.is_array() || a.empty()) m.fail(key, "expected a non-empty array of [time_s, value] pairs");
+  std::vector<std::pair<double, double>> knots;
+  for (std::size_t i = 0; i < a.size(); ++i) {
+    const std::string k = key + "[" + std::to_string(i) + "]";
+    if (!a[i].is_array() || a[i].size() != 2 || !a[i][0].is_number() || !a[i][1].is_number())
+      m.fail(k, "expected a [time_s, value] pair of numbers");
+    const double t = a[i][0].get<double>(), v = a[i][1].get<double>();
+    if (!std::isfinite(t) || !std::isfinite(v)) m.fail(k, "expected finite numbers");
+    if (!knots.empty() && t <= knots.back().first) m.fail(k, "expected times that increase");
+    knots.emplace_back(t, v * scale);
+  }
+  return Profile(std::move(knots));
+}
+
+}  // namespace
+
+const char* maneuver_type_names() {
+  return "straight_brake, brake_ramp, brake_in_turn, ramp_steer, sine_with_dwell, slowly_increasing_steer, double_lane_change, accelerate, "
+         "cruise, profile";
+}
+
+Maneuver parse_maneuver(JsonObject& m) {
+  Maneuver out;
+  out.type_name = m.string("type");
+  bool found = false;
+  for (const auto& t : kTypes)
+    if (out.type_name == t.name) {
+      out.type = t.type;
+      found = true;
+    }
+  if (!found) m.fail("type", "unknown maneuver '" + out.type_name + "', expected one of " + maneuver_type_names());
+
+  using T = ManeuverType;
+  const T ty = out.type;
+  out.start = m.nonnegative_or("start_s", ty == T::kCruise ? 0.0 : 0.5);
+  out.follow_lane = m.boolean_or("follow_lane", false);
+  const double hold_kph = m.number_or("hold_speed_kph", -1.0);
+  out.hold_speed = hold_kph < 0 ? -1.0 : kph_to_mps(hold_kph);
+  switch (ty) {
+    case T::kStraightBrake:
+      out.pressure = bar_to_pa(m.positive_or("pressure_bar", 150.0));
+      out.ramp = m.nonnegative_or("ramp_s", 0.15);
+      out.hold_speed = hold_kph < 0 ? 0.0 : out.hold_speed;
+      break;
+    case T::kBrakeRamp:
+      out.pressure = bar_to_pa(m.positive_or("pressure_bar", 150.0));
+      out.rate = bar_to_pa(m.positive_or("rate_bar_per_s", 60.0));
+      out.hold_speed = hold_kph < 0 ? 0.0 : out.hold_speed;
+      break;
+    case T::kBrakeInTurn:
+      out.pressure = bar_to_pa(m.positive_or("pressure_bar", 150.0));
+      out.ramp = m.nonnegative_or("ramp_s", 0.15);
+      out.steer = deg_to_rad(m.number("steer_deg"));
+      out.hold_speed = hold_kph < 0 ? -1.0 : out.hold_speed;  // hold until braking starts
+      break;
+    case T::kRampSteer:
+      out.rate = deg_to_rad(m.positive_or("rate_deg_per_s", 10.0));
+      out.steer = deg_to_rad(m.positive_or("max_deg", 120.0));
+      break;
+    case T::kSlowlyIncreasingSteer:
+      out.rate = deg_to_rad(m.positive_or("rate_deg_per_s", 13.5));
+      out.steer = deg_to_rad(m.positive_or("max_deg", 270.0));
+      break;
+    case T::kSineWithDwell:
+      out.frequency = m.positive_or("frequency_hz", 0.7);
+      out.dwell = m.nonnegative_or("dwell_s", 0.5);
+      out.amplitude_factor = m.nonnegative_or("amplitude_factor", 0.0);
+      out.steer = deg_to_rad(m.number_or("amplitude_deg", 0.0));
+      if (out.amplitude_factor == 0.0 && out.steer == 0.0)
+        m.fail("amplitude_deg", "expected amplitude_deg or amplitude_factor (multiple of delta_0.3g)");
+      out.hold_speed = hold_kph < 0 ? 0.0 : out.hold_speed;  // FMVSS 126: coast
+      break;
+    case T::kDoubleLaneChange:
+      out.lane_offset = m.number_or("lane_offset_m", -1.0);
+      break;
+    case T::kAccelerate:
+      out.throttle = m.number_or("throttle", 1.0);
+      if (out.throttle < 0.0 || out.throttle > 1.0) m.fail("throttle", "expected a number between 0 and 1");
+      out.hold_speed = 0.0;
+      break;
+    case T::kCruise: break;
+    case T::kProfile:
+      out.steer_profile = parse_profile(m, "steer_deg", deg_to_rad(1.0));
+      out.pressure_profile = parse_profile(m, "pressure_bar", bar_to_pa(1.0));
+      out.throttle_profile = parse_profile(m, "throttle", 1.0);
+      out.hold_speed = hold_kph < 0 ? 0.0 : out.hold_speed;
+      break;
+  }
+  m.finish();
+  return out;
+}
+
+double iso3888_2_centerline(double x, double offset, double vehicle_width) {
+  // ISO 3888-2 gates (shared/data/reference/abs_esc_reference_numbers.md):
+  // A 12 m, gap 13.5 m, B 11 m, gap 12.5 m, C 12 m. Centre of A at 0, B at
+  // `offset`, C at the centre of a 3 m gate whose right edge is A's right edge.
+  const double width_a = 1.1 * vehicle_width + 0.25;
+  const double y_c = 0.5 * (3.0 - width_a);
+  auto blend = [](double s) { return 0.5 - 0.5 * std::cos(kPi * std::clamp(s, 0.0, 1.0)); };
+  if (x < 12.0) return 0.0;
+  if (x < 25.5) return offset * blend((x - 12.0) / 13.5);
+  if (x < 36.5) return offset;
+  if (x < 49.0) return offset + (y_c - offset) * blend((x - 36.5) / 12.5);
+  return y_c;
+}
+
+DriverModel::DriverModel(const Maneuver& m, const VehicleParams& v, double initial_speed) : m_(m), v_(&v) {
+  target_speed_ = m_.hold_speed < 0.0 ? initial_speed : m_.hold_speed;
+  if (m_.type == ManeuverType::kDoubleLaneChange && m_.lane_offset < 0.0) {
+    const double width_a = 1.1 * v.width + 0.25, width_b = v.width + 1.0;
+    m_.lane_offset = 0.5 * width_b + 0.5 * width_a + 1.0;
+  }
+}
+
+double DriverModel::brake_onset() const {
+  using T = ManeuverType;
+  switch (m_.type) {
+    case T::kStraightBrake:
+    case T::kBrakeRamp:
+    case T::kBrakeInTurn: return m_.start;
+    case T::kProfile: return m_.pressure_profile.first_time_above(0.0);
+    default: return std::numeric_limits<double>::quiet_NaN();
+  }
+}
+
+double DriverModel::steer_begin() const {
+  return m_.type == ManeuverType::kSineWithDwell ? m_.start : std::numeric_limits<double>::quiet_NaN();
+}
+
+double DriverModel::steer_end() const {
+  return m_.type == ManeuverType::kSineWithDwell ? m_.start + 1.0 / m_.frequency + m_.dwell : std::numeric_limits<double>::quiet_NaN();
+}
+
+double DriverModel::sine_with_dwell(double t) const {
+  // FMVSS 126: delta = A sin(2 pi f tau); at 3/4 cycle (-A) hold for the dwell,
+  // then complete the last quarter cycle back to zero.
+  const double tau = t - m_.start;
+  const double w = 2.0 * kPi * m_.frequency;
+  const double t34 = 0.75 / m_.frequency;
+  const double A = m_.steer;
+  if (tau <= 0.0) return 0.0;
+  if (tau < t34) return A * std::sin(w * tau);
+  if (tau < t34 + m_.dwell) return -A;
+  const double tau2 = tau - m_.dwell;
+  if (tau2 < 1.0 / m_.frequency) return A * std::sin(w * tau2);
+  return 0.0;
+}
+
+double DriverModel::path_steer(const TruthFrame& tr) const {
+  // Pure pursuit on the reference centre line y_ref(x).
+  const double L = v_->wheelbase();
+  const double ld = std::max(6.0, 0.6 * std::abs(tr.vx));
+  double y_ref = 0.0;
+  const double x_t = tr.x + ld;
+  if (m_.type == ManeuverType::kDoubleLaneChange) y_ref = iso3888_2_centerline(x_t - m_.start * target_speed_, m_.lane_offset, v_->width);
+  const double dxw = x_t - tr.x, dyw = y_ref - tr.y;
+  const double c = std::cos(tr.psi), s = std::sin(tr.psi);
+  const double dx = c * dxw + s * dyw, dy = -s * dxw + c * dyw;
+  const double eta = std::atan2(dy, dx);
+  const double delta = std::atan(2.0 * L * std::sin(eta) / ld);
+  return std::clamp(v_->steering_ratio * delta, -deg_to_rad(540.0), deg_to_rad(540.0));
+}
+
+DriverCommand DriverModel::command(double t, double dt, const TruthFrame& tr) {
+  using T = ManeuverType;
+  DriverCommand c;
+  const double tb = t - m_.start;
+  switch (m_.type) {
+    case T::kStraightBrake:
+      c.brake_pressure = tb <= 0.0 ? 0.0 : (m_.ramp > 0.0 ? m_.pressure * std::min(1.0, tb / m_.ramp) : m_.pressure);
+      break;
+    case T::kBrakeRamp: c.brake_pressure = tb <= 0.0 ? 0.0 : std::min(m_.pressure, m_.rate * tb); break;
+    case T::kBrakeInTurn:
+      c.steer_sw = m_.steer;
+      c.brake_pressure = tb <= 0.0 ? 0.0 : (m_.ramp > 0.0 ? m_.pressure * std::min(1.0, tb / m_.ramp) : m_.pressure);
+      break;
+    case T::kRampSteer:
+    case T::kSlowlyIncreasingSteer: c.steer_sw = tb <= 0.0 ? 0.0 : std::min(m_.steer, m_.rate * tb); break;
+    case T::kSineWithDwell: c.steer_sw = sine_with_dwell(t); break;
+    case T::kDoubleLaneChange: break;
+    case T::kAccelerate: c.throttle = tb <= 0.0 ? 0.0 : m_.throttle; break;
+    case T::kCruise: break;
+    case T::kProfile:
+      c.steer_sw = m_.steer_profile(t);
+      c.brake_pressure = std::max(0.0, m_.pressure_profile(t));
+      c.throttle = std::clamp(m_.throttle_profile(t), 0.0, 1.0);
+      break;
+  }
+  if (m_.follow_lane || m_.type == T::kDoubleLaneChange) c.steer_sw = path_steer(tr);
+  // Speed loop (PI on throttle) while the maneuver holds a speed and does not brake.
+  const bool braking = c.brake_pressure > 0.0 || (m_.type == T::kBrakeInTurn && tb > 0.0);
+  if (target_speed_ > 0.0 && !braking && m_.type != T::kAccelerate) {
+    const double e = target_speed_ - tr.vx;
+    speed_integral_ = std::clamp(speed_integral_ + e * dt, -5.0, 5.0);
+    c.throttle = std::clamp(0.15 * e + 0.05 * speed_integral_ + 0.04, 0.0, 1.0);
+  }
+  return c;
+}
+
+}  // namespace griplab

@@ -1,0 +1,93 @@
+// Maneuvers and the driver models that perform them (DESIGN.md "drivers").
+//
+// A maneuver is a scenario's "maneuver" object; DriverModel turns it into a
+// DriverCommand at each plant step. Open-loop profiles are piecewise-linear
+// functions of time; the path follower is a preview (pure-pursuit) steering
+// law on the truth position (a driver sees the road; controllers never see
+// truth) with a PI speed loop on throttle. Angles in the file are
+// steering-wheel degrees, pressures bar, speeds km/h; inside SI.
+#pragma once
+
+#include <string>
+#include <utility>
+#include <vector>
+
+#include "common/frames.hpp"
+#include "common/json_io.hpp"
+#include "common/vehicle_params.hpp"
+
+namespace griplab {
+
+// y(t) by linear interpolation between (t, y) knots, held beyond the ends.
+class Profile {
+ public:
+  Profile() = default;
+  explicit Profile(std::vector<std::pair<double, double>> knots);
+  double operator()(double t) const;
+  bool empty() const { return knots_.empty(); }
+  // First time at which the profile exceeds `level` (NaN if never).
+  double first_time_above(double level) const;
+
+ private:
+  std::vector<std::pair<double, double>> knots_;
+};
+
+enum class ManeuverType {
+  kStraightBrake,     // pedal step (with ramp) at start_s, steering held straight
+  kBrakeRamp,         // pressure ramp at rate_bar_per_s from start_s up to pressure_bar
+  kBrakeInTurn,       // steady steer, then brake at start_s
+  kRampSteer,         // constant speed, steering ramp at rate_deg_per_s from start_s to max_deg
+  kSineWithDwell,     // FMVSS 126: coast, 0.7 Hz sine with 500 ms dwell at 3/4 cycle
+  kSlowlyIncreasingSteer,  // FMVSS 126 characterisation: constant speed, 13.5 deg/s ramp
+  kDoubleLaneChange,  // ISO 3888-2 with the path follower
+  kAccelerate,        // throttle step at start_s (traction)
+  kCruise,            // hold speed, no excitation
+  kProfile,           // user-given piecewise-linear steer, pressure, throttle
+};
+
+struct Maneuver {
+  ManeuverType type = ManeuverType::kStraightBrake;
+  std::string type_name = "straight_brake";
+  double start = 0.5;             // s
+  double pressure = 150e5;        // Pa, pedal (master-cylinder) demand
+  double ramp = 0.15;             // s to build the pedal pressure (straight_brake, brake_in_turn)
+  double rate = 0.0;              // Pa/s (brake_ramp) or rad/s steering-wheel (ramp_steer)
+  double steer = 0.0;             // steering-wheel angle, rad (brake_in_turn hold, ramp_steer max, sine amplitude)
+  double amplitude_factor = 0.0;  // sine_with_dwell: amplitude as a multiple of delta_0.3g (0 = use steer)
+  double frequency = 0.7;         // Hz (sine_with_dwell)
+  double dwell = 0.5;             // s (sine_with_dwell)
+  double throttle = 1.0;          // 0..1 (accelerate)
+  double hold_speed = -1.0;       // m/s to hold with the speed loop (<0: the initial speed; 0: no speed loop)
+  bool follow_lane = false;       // path follower holds y = 0 (split-friction braking)
+  double lane_offset = 3.5;       // m: double lane change lateral offset (gate B centre)
+  Profile steer_profile, pressure_profile, throttle_profile;  // kProfile
+};
+
+Maneuver parse_maneuver(JsonObject& m);
+const char* maneuver_type_names();  // for messages and --help
+
+// Reference lateral position of the ISO 3888-2 double lane change centre line at x (m),
+// with `offset` the lateral offset of gate B's centre; smooth (cosine) transitions.
+double iso3888_2_centerline(double x, double offset, double vehicle_width);
+
+class DriverModel {
+ public:
+  DriverModel(const Maneuver& m, const VehicleParams& v, double initial_speed);
+  // The command at time t; `truth` gives what a human driver perceives (position, heading, speed).
+  DriverCommand command(double t, double dt, const TruthFrame& truth);
+  // Time the brake pedal is first pressed (NaN when the maneuver does not brake).
+  double brake_onset() const;
+  // For sine with dwell: the end of the steering input (completion of steer), s (NaN otherwise).
+  double steer_end() const;
+  double steer_begin() const;
+
+ private:
+  double sine_with_dwell(double t) const;
+  double path_steer(const TruthFrame& truth) const;
+  Maneuver m_;
+  const VehicleParams* v_;
+  double target_speed_ = 0.0;
+  double speed_integral_ = 0.0;
+};
+
+}  // namespace griplab

@@ -1,0 +1,41 @@
+// The closed-loop runner: plant, sensors, estimator, friction belief,
+// controllers and driver wired on the plant's fixed-step grid, each at its
+// own rate (DESIGN.md "The loop"). A run is a pure function of its scenario.
+//
+// Truth goes only to the metrics and, by name, to the oracle inputs of the
+// controllers (when an oracle mode is selected). Logging is buffered in
+// memory (preallocated) and written after the run.
+#pragma once
+
+#include <string>
+
+#include "common/csv_io.hpp"
+#include "common/json_io.hpp"
+#include "experiments/scenario.hpp"
+
+namespace griplab {
+
+struct RunResult {
+  Json metrics;        // metrics.json (SPEC)
+  CsvWriter signals;   // signals.csv
+  CsvWriter sensors;   // sensors.csv, in the log format of `griplab estimate`
+  std::string summary; // a few lines for the terminal
+  bool finite = true;  // no NaN/Inf reached the plant
+};
+
+struct RunOptions {
+  bool log_signals = true;  // false: metrics only (campaigns)
+};
+
+RunResult run_scenario(const Scenario& s, const RunOptions& opt = {});
+
+// Writes scenario.json, signals.csv, sensors.csv, metrics.json into `dir`,
+// through a temporary directory renamed into place (never half-written).
+void write_run_outputs(const Scenario& s, const RunResult& r, const std::string& dir);
+
+// Names of the signals.csv columns, in order.
+std::vector<std::string> signal_columns();
+// Names of the sensors.csv columns (SPEC "The sensor log").
+std::vector<std::string> sensor_columns();
+
+}  // namespace griplab

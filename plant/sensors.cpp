@@ -168,6 +168,11 @@ double SensorSuite::noisy(const NoiseModel& m, NoiseState& s, double x, double d
 bool SensorSuite::sample(const TruthFrame& T, SensorFrame* out) {
   const double t = T.t;
   const double dt = first_ ? 0.0 : t - last_t_;
+  if (first_) {
+    // Samples fall on the grid k * period of each group, from the first call on.
+    for (Group* g : {&imu_, &wheel_, &steer_, &pressure_, &drive_, &ground_, &tierod_})
+      g->next_t = g->period * std::ceil(t / g->period - 1e-9);
+  }
   out->t = t;
   out->valid = 0;
 

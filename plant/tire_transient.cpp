@@ -26,6 +26,16 @@ TireSlip tire_transient_step(const TireTransientParams& p, double vx, double vy,
   const double u0 = st->u, v0 = st->v;
   st->u = relax(u0, sx, lx, dt);
   st->v = relax(v0, vy, ly, dt);
+  if (w > 0.0) {
+    // Below v_low the deflection is a carcass spring, bounded by what the
+    // friction can hold: the bound closes from sigma (|kappa'| = 1) at v_low
+    // to sigma kappa_sat at rest, so a wheel that locks down to standstill
+    // does not keep a sliding-size deflection.
+    const double ux = p.sigma_x * (p.kappa_sat + (1.0 - p.kappa_sat) * (1.0 - w));
+    const double uy = p.sigma_y * (p.alpha_sat + (1.0 - p.alpha_sat) * (1.0 - w));
+    st->u = std::clamp(st->u, -ux, ux);
+    st->v = std::clamp(st->v, -uy, uy);
+  }
   const double damp = p.tau * w / dt;
   TireSlip s;
   s.kappa = (st->u + damp * (st->u - u0)) / p.sigma_x;

@@ -16,7 +16,9 @@
 // damping tau and let the deflection slide (Dahl) once it implies more than
 // kappa_sat (the slip where the linear spring reaches the friction limit), so
 // a car that stops with locked wheels does not keep a full sliding deflection.
-// No division by |V_x|: no 0/0. The update is the exact solution over dt for
+// Below v_low the deflections are also bounded, |u| <= sigma_x (kappa_sat +
+// (1 - kappa_sat)(1 - w)), likewise v: a carcass cannot hold more deflection
+// than friction sustains at rest. No division by |V_x|: no 0/0. The update is the exact solution over dt for
 // inputs held constant over the step. Units m, m/s, s, rad.
 #pragma once
 

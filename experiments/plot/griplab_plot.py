@@ -5,6 +5,7 @@ Usage: griplab_plot.py DIR [--recursive]
 
 Detects what DIR holds and writes PNG files into DIR:
   signals.csv                 a run         speeds, slips, pressures, forces, friction, path
+  estimates.csv               an estimate   the same plots, from the estimate columns only
   compare.csv                 a comparison  stopping distance per scenario per controller
   runs.csv                    a campaign    histograms and box plots of the main metrics
   extract.json + samples.csv  force-slip data from `griplab extract`
@@ -125,7 +126,7 @@ def wheel_grid(title):
 
 
 def no_data(ax, what):
-    ax.text(0.5, 0.5, "no %s in signals.csv" % what, ha="center", va="center", transform=ax.transAxes,
+    ax.text(0.5, 0.5, "no %s logged" % what, ha="center", va="center", transform=ax.transAxes,
             color="gray")
 
 
@@ -174,10 +175,12 @@ def wheel_radius(d, t):
                 return float(v["wheel_radius_m"]), "wheel_radius_m"
     except (InputError, OSError, AttributeError, ValueError):
         pass
-    if t.has("vx_true"):
-        vx = t.num("vx_true")
+    for vc, oc in (("vx_true", "omega_%s_true"), ("vx_est", "omega_%s_est")):
+        if not t.has(vc):
+            continue
+        vx = t.num(vc)
         for w in WHEELS:
-            c = "omega_%s_true" % w
+            c = oc % w
             if t.has(c):
                 om = t.num(c)
                 ok = np.isfinite(vx) & np.isfinite(om) & (om > 1.0)
@@ -189,8 +192,8 @@ def wheel_radius(d, t):
 
 # ---------------------------------------------------------------- a run
 
-def plot_run(d, written):
-    t = Table(os.path.join(d, "signals.csv"))
+def plot_run(d, written, fname="signals.csv"):
+    t = Table(os.path.join(d, fname))
     if not t.has("t"):
         raise InputError("%s: missing required column 't'" % t.path)
     time = t.num("t")
@@ -209,10 +212,11 @@ def plot_run(d, written):
     R, how = wheel_radius(d, t)
     if R:
         for w in WHEELS:
-            c = "omega_%s_true" % w
-            if t.has(c):
-                ax.plot(time, t.num(c) * R, color=WHEEL_COLORS[w], lw=1, label="wheel %s: omega R" % w)
-                drawn = True
+            for c, lab in (("omega_%s_true" % w, ""), ("omega_%s_est" % w, " (estimated)")):
+                if t.has(c):  # the true wheel speed, or the filter's when there is no truth
+                    ax.plot(time, t.num(c) * R, color=WHEEL_COLORS[w], lw=1, label="wheel %s: omega R%s" % (w, lab))
+                    drawn = True
+                    break
     ax.set_ylabel("speed (m/s)")
     if drawn:
         sec = ax.secondary_yaxis("right", functions=(lambda v: v * 3.6, lambda v: v / 3.6))
@@ -239,7 +243,7 @@ def plot_run(d, written):
     else:
         plt.close(fig)
 
-    def true_est_grid(fname, title_txt, ylabel, pattern, scale=1.0, extra=None):
+    def true_est_grid(fname, title_txt, ylabel, pattern, scale=1.0):
         fig, axes = wheel_grid(title_txt + ": " + title)
         any_data = False
         for w in WHEELS:
@@ -252,8 +256,6 @@ def plot_run(d, written):
             if t.has(ce):
                 ax.plot(time, t.num(ce) * scale, color=WHEEL_COLORS[w], lw=1.2, ls="--", label="estimated")
                 got = True
-            if extra:
-                got = extra(ax, w) or got
             if not got:
                 no_data(ax, pattern.replace("%s", "W", 1).replace("%s", "*"))
             any_data = any_data or got
@@ -270,15 +272,35 @@ def plot_run(d, written):
     true_est_grid("forces_x.png", "Longitudinal tire force Fx (wheel frame), true against estimated", "Fx (kN)",
                   "fx_%s_%s", scale=1e-3)
 
-    def axle_fy(ax, w):
-        c = "fy_%s_est" % w[0]
-        if t.has(c) and w in ("fl", "rl"):
-            ax.plot(time, t.num(c) * 1e-3, color="gray", lw=0.8, ls=":", label="axle %s estimate" % w[0])
-            return True
-        return False
-
     true_est_grid("forces_y.png", "Lateral tire force Fy (wheel frame), true against estimated", "Fy (kN)",
-                  "fy_%s_%s", scale=1e-3, extra=axle_fy)
+                  "fy_%s_%s", scale=1e-3)
+
+    # The EKBF estimates lateral force per axle: compare with the sum of the axle's two true forces.
+    fig, axs = plt.subplots(2, 1, figsize=(11, 7), sharex=True)
+    fig.suptitle("Axle lateral force, true (sum of both wheels) against estimated: " + title)
+    got_any = False
+    for ax, a, (wl, wr) in zip(axs, AXLES, (("fl", "fr"), ("rl", "rr"))):
+        got = False
+        if t.has("fy_%s_true" % wl) and t.has("fy_%s_true" % wr):
+            ax.plot(time, (t.num("fy_%s_true" % wl) + t.num("fy_%s_true" % wr)) * 1e-3, "k", lw=1.5, label="true")
+            got = True
+        if t.has("fy_%s_est" % a):
+            ax.plot(time, t.num("fy_%s_est" % a) * 1e-3, color=WHEEL_COLORS[a], ls="--", lw=1.2,
+                    label="estimated fy_%s_est" % a)
+            got = True
+        ax.set_title(AXLE_TITLES[a])
+        ax.set_ylabel("Fy (kN)")
+        if got:
+            ax.legend(loc="best")
+        else:
+            no_data(ax, "axle lateral force")
+        got_any = got_any or got
+    axs[-1].set_xlabel("time t (s)")
+    fig.tight_layout()
+    if got_any:
+        save(fig, os.path.join(d, "forces_y_axle.png"), written)
+    else:
+        plt.close(fig)
     true_est_grid("forces_z.png", "Normal load Fz, true against estimated", "Fz (kN)", "fz_%s_%s", scale=1e-3)
 
     # Brake pressures.
@@ -554,6 +576,9 @@ def plot_dir(d, written, recursive):
     if os.path.isfile(os.path.join(d, "signals.csv")):
         plot_run(d, written)
         found = True
+    elif os.path.isfile(os.path.join(d, "estimates.csv")):  # griplab estimate: the same columns, no truth
+        plot_run(d, written, "estimates.csv")
+        found = True
     if os.path.isfile(os.path.join(d, "compare.csv")):
         plot_compare(d, written)
         found = True
@@ -582,8 +607,8 @@ def main(argv):
     written = []
     try:
         if not plot_dir(d, written, recursive):
-            die("%s: nothing to plot: expected signals.csv (a run), compare.csv (a comparison), runs.csv (a campaign) "
-                "or extract.json (an extract)" % d)
+            die("%s: nothing to plot: expected signals.csv (a run), estimates.csv (an estimate), compare.csv "
+                "(a comparison), runs.csv (a campaign) or extract.json (an extract)" % d)
     except InputError as e:
         die(e)
     except OSError as e:

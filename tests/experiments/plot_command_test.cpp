@@ -152,9 +152,9 @@ void write_run(const fs::path& dir, bool with_friction) {
   csv.write((dir / "signals.csv").string());
 }
 
-const std::vector<std::string> kRunPngs = {"speeds.png",   "slips.png",     "slip_angles.png", "forces_x.png",
-                                           "forces_y.png", "forces_z.png",  "pressures.png",   "friction.png",
-                                           "path.png"};
+const std::vector<std::string> kRunPngs = {"speeds.png",    "slips.png",         "slip_angles.png", "forces_x.png",
+                                           "forces_y.png",  "forces_y_axle.png", "forces_z.png",    "pressures.png",
+                                           "friction.png",  "path.png"};
 
 TEST_F(PlotCommand, RunDirectoryGivesEveryPlot) {
   write_run(tmp_, true);
@@ -173,6 +173,38 @@ TEST_F(PlotCommand, AllNanColumnsAreSkipped) {
   EXPECT_FALSE(fs::exists(tmp_ / "friction.png")) << "a friction plot with no friction data";
   expect_png(tmp_ / "speeds.png");
   expect_png(tmp_ / "forces_x.png");
+}
+
+TEST_F(PlotCommand, EstimateDirectoryPlotsTheEstimateColumns) {
+  // griplab estimate writes estimates.csv: the estimate columns of signals.csv, no truth.
+  write_run(tmp_, true);
+  griplab::CsvTable all = griplab::read_csv((tmp_ / "signals.csv").string());
+  fs::remove(tmp_ / "signals.csv");
+  std::vector<std::string> h;
+  std::vector<int> idx;
+  for (std::size_t c = 0; c < all.header.size(); ++c) {
+    const std::string& n = all.header[c];
+    const bool est = n.size() > 4 && n.compare(n.size() - 4, 4, "_est") == 0;
+    const bool band = n.rfind("mu_", 0) == 0 && (n.find("_lo") != std::string::npos || n.find("_hi") != std::string::npos);
+    if (n == "t" || est || band) {
+      h.push_back(n);
+      idx.push_back(static_cast<int>(c));
+    }
+  }
+  griplab::CsvWriter w(h);
+  for (std::size_t r = 0; r < all.rows(); ++r) {
+    std::vector<double> v;
+    for (int c : idx) v.push_back(all.columns[static_cast<std::size_t>(c)][r]);
+    w.row(v);
+  }
+  w.write((tmp_ / "estimates.csv").string());
+  Result r = run_griplab("plot '" + tmp_.string() + "'", tmp_);
+  ASSERT_EQ(r.code, 0) << r.err;
+  expect_png(tmp_ / "speeds.png");
+  expect_png(tmp_ / "forces_x.png");
+  expect_png(tmp_ / "friction.png");
+  EXPECT_FALSE(fs::exists(tmp_ / "path.png")) << "a path without x, y";
+  EXPECT_FALSE(fs::exists(tmp_ / "pressures.png")) << "pressures without pressure columns";
 }
 
 TEST_F(PlotCommand, ComparisonGivesGroupedStoppingDistances) {

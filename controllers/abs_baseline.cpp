@@ -36,7 +36,7 @@ double ReferenceSpeed::rise_limit(bool braking) const {
   return braking ? p_.ref_accel_max : std::max(p_.ref_accel_max, kGravity);
 }
 
-void ReferenceSpeed::step(const PerWheel<double>& v_wheel, bool braking, double dt, State* st) const {
+void ReferenceSpeed::step(const PerWheel<double>& v_wheel, bool braking, bool in_cycle, double dt, State* st) const {
   double vmax = v_wheel[0];
   for (int w = 1; w < kNumWheels; ++w) vmax = std::max(vmax, v_wheel[w]);
   if (!std::isfinite(vmax)) vmax = st->v_ref;
@@ -47,25 +47,48 @@ void ReferenceSpeed::step(const PerWheel<double>& v_wheel, bool braking, double 
     st->initialized = true;
     return;
   }
+  if (!(dt > 0.0)) return;
+  st->t += dt;
   const double lo = st->v_ref - extrapolation_decel(*st) * dt;
   const double hi = st->v_ref + rise_limit(braking) * dt;
-  const double v_new = std::max(0.0, std::clamp(vmax, lo, hi));
+  double v_new = std::max(0.0, std::clamp(vmax, lo, hi));
   st->extrapolating = vmax < lo;
-  if (dt > 0.0) {
-    const double k = dt / (p_.ref_decel_filter + dt);
+  const double k = dt / (p_.ref_decel_filter + dt);
+  const double wheel_decel = (st->vmax_prev - vmax) / dt;
+  st->vmax_rate += (dt / (p_.abs_accel_filter + dt)) * (-wheel_decel - st->vmax_rate);
+  if (!in_cycle) {
+    st->rising = false;
+    st->has_peak = false;
     if (!st->extrapolating) {
-      // Tracking a wheel: learn the slope of the reference.
+      // Tracking a stable wheel: learn the slope of the reference.
       const double slope_decel = std::max(0.0, (st->v_ref - v_new) / dt);
       st->decel_learnt += k * (slope_decel - st->decel_learnt);
-    } else {
-      // Extrapolating: the fastest wheel falls faster than the reference. If
-      // it does so at a rate a vehicle can decelerate, the vehicle may be
-      // decelerating that fast (the onset of braking): learn upwards only. A
-      // locked wheel (zero slope) teaches nothing.
-      const double wheel_decel = (st->vmax_prev - vmax) / dt;
-      if (wheel_decel > st->decel_learnt && wheel_decel <= p_.ref_decel_max) {
-        st->decel_learnt += k * (wheel_decel - st->decel_learnt);
+    } else if (wheel_decel > st->decel_learnt && wheel_decel <= p_.ref_decel_max) {
+      // The fastest wheel falls faster than the reference at a rate a vehicle
+      // can decelerate (the onset of braking): learn upwards only. A locking
+      // wheel (an implausible rate, or zero once locked) teaches nothing.
+      st->decel_learnt += k * (wheel_decel - st->decel_learnt);
+    }
+  } else {
+    // During ABS cycles the wheels run below the vehicle speed and recover to
+    // it once per cycle: the vehicle deceleration is the slope between the
+    // peaks of the fastest wheel's speed (Burckhardt's reference from the
+    // re-acceleration maxima).
+    if (st->vmax_rate > p_.ref_peak_rise) st->rising = true;
+    if (st->rising && st->vmax_rate <= 0.0) {
+      st->rising = false;
+      if (st->has_peak && st->t - st->t_peak >= p_.ref_peak_interval) {
+        const double h = st->t - st->t_peak;
+        const double slope = (st->v_peak - vmax) / h;
+        if (slope >= 0.0 && slope <= p_.ref_decel_max) {
+          st->decel_learnt += (h / (p_.ref_decel_filter + h)) * (slope - st->decel_learnt);
+        }
       }
+      // A recovered wheel runs at most ref_peak_slip below the vehicle.
+      v_new = std::min(v_new, std::max(vmax, 0.0) * (1.0 + p_.ref_peak_slip));
+      st->has_peak = true;
+      st->t_peak = st->t;
+      st->v_peak = vmax;
     }
   }
   st->vmax_prev = vmax;
@@ -110,6 +133,10 @@ void BaselineAbs::step_wheel(const Input& in, int w, WheelState* ws) const {
     return;
   }
   const bool slip = slipping(in.v_ref, in.v_wheel[w]);
+  // -a alone is not a lock tendency: at the onset of braking and at low speed
+  // the wheel and the tire's carcass oscillate with large accelerations and
+  // little slip.
+  const bool some_slip = in.v_ref - in.v_wheel[w] > p_.abs_hold_slip * in.v_ref;
   const double minus_a = -p_.abs_decel_threshold;
   const double plus_a = p_.abs_accel_threshold;
   const double plus_A = p_.abs_accel_high_threshold;
@@ -124,8 +151,9 @@ void BaselineAbs::step_wheel(const Input& in, int w, WheelState* ws) const {
   ws->t_phase += dt;
   switch (ws->phase) {
     case kAbsInactive:
-      if (acc < minus_a || slip) {
+      if ((acc < minus_a && some_slip) || slip) {
         ws->p_cmd = std::clamp(in.p_actual[w], 0.0, demand);
+        ws->p_last_dump = demand;  // no dump yet: a hold without slip re-builds fast
         ws->t_at_demand = 0.0;
         if (slip) {
           start_dump();
@@ -137,14 +165,14 @@ void BaselineAbs::step_wheel(const Input& in, int w, WheelState* ws) const {
     case kAbsHoldDecel:
       if (slip) {
         start_dump();
-      } else if (acc > minus_a) {
+      } else if (acc > minus_a || !some_slip) {
         go(kAbsSlowBuild);
       }
       break;
     case kAbsDump:
-      // Hold once the wheel stops decelerating hard (-a), unless it still
-      // slips without re-accelerating (+a): low friction or a locked wheel.
-      if (acc > minus_a && (!slip || acc > plus_a)) go(kAbsHoldAfterDump);
+      // Hold once the wheel stops decelerating hard (-a), after at least one
+      // dump pulse.
+      if (acc > minus_a && ws->t_phase >= p_.abs_dump_pulse) go(kAbsHoldAfterDump);
       break;
     case kAbsHoldAfterDump:
       if (acc > plus_A) {
@@ -170,7 +198,7 @@ void BaselineAbs::step_wheel(const Input& in, int w, WheelState* ws) const {
     case kAbsSlowBuild:
       if (slip) {
         start_dump();
-      } else if (acc < minus_a) {
+      } else if (acc < minus_a && some_slip) {
         go(kAbsHoldDecel);
       }
       break;
@@ -187,8 +215,12 @@ void BaselineAbs::step_wheel(const Input& in, int w, WheelState* ws) const {
       ws->p_cmd += p_.abs_fast_build_rate * dt;
       break;
     case kAbsSlowBuild: {
+      // Fast up to a fraction of the last dump level, then a slow build
+      // scaled by that level (the level that locked the wheel: a low-friction
+      // road builds proportionally slower).
       const double fast_until = p_.abs_rebuild_fraction * ws->p_last_dump;
-      const double rate = ws->p_cmd < fast_until ? p_.abs_fast_build_rate : p_.abs_slow_build_rate;
+      const double slow = std::max(p_.abs_slow_build_rate * ws->p_last_dump, p_.abs_slow_build_min_rate);
+      const double rate = ws->p_cmd < fast_until ? p_.abs_fast_build_rate : slow;
       ws->p_cmd += rate * dt;
       if (ws->p_cmd >= demand) {
         ws->t_at_demand += dt;

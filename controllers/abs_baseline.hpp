@@ -12,12 +12,14 @@
 // The cycle (phase numbers of the handbook's figure in brackets):
 //   inactive  --a_w < -a-->            hold   [2]   (or dump at once if s_w > lambda_1 v_ref + dv0)
 //   hold      --s_w > slip threshold--> dump   [3]
-//   dump      --a_w > -a-->            hold   [4]   (but dump on while the wheel slips and stays below +a:
-//                                                  low friction, a locked wheel)
+//   dump      --a_w > -a-->            hold   [4]   (a dump lasts at least abs_dump_pulse; the hold
+//                                                  dumps again while the wheel slips and stays below
+//                                                  +a: low friction, a locked wheel)
 //   hold      --a_w > +A-->            build  [5]   (high friction: the wheel re-accelerates strongly)
 //             --a_w > +a-->            hold   [6]
 //   hold [6]  --a_w < +a-->            slow (stepped) build [7], fast up to rebuild_fraction of the
-//                                      pressure at the last dump, then slowly
+//                                      pressure at the last dump, then at abs_slow_build_rate
+//                                      times that pressure per second
 //   slow build --a_w < -a or slip-->   hold/dump: the next cycle [8]
 // Pressure commands are rates integrated into a command level (Pa) that the
 // plant's modulator follows (first-order lag with build/dump rate limits);
@@ -70,18 +72,26 @@ class WheelKinematics {
 // the low-passed slope of v_ref while it tracks a wheel; while it
 // extrapolates, a_learnt only rises, towards the fastest wheel's deceleration
 // when that is one a vehicle can have (<= ref_decel_max), so that a locked
-// wheel teaches nothing; a_up = ref_accel_max while braking.
+// wheel teaches nothing; a_up = ref_accel_max while braking. During ABS
+// cycles a_learnt is instead the slope between successive re-acceleration
+// peaks of the fastest wheel, and at each peak v_ref is pulled down to at most
+// (1 + ref_peak_slip) times that wheel's speed.
 class ReferenceSpeed {
  public:
   struct State {
     double v_ref = 0.0;         // m/s
     double decel_learnt = 0.0;  // m/s^2, >= 0
     double vmax_prev = 0.0;     // fastest wheel in the last step, m/s
+    double vmax_rate = 0.0;     // its filtered rate, m/s^2
+    bool rising = false;        // it re-accelerates (an ABS cycle's recovery)
+    bool has_peak = false;
+    double t = 0.0, t_peak = 0.0, v_peak = 0.0;  // the last recovery peak
     bool extrapolating = false;
     bool initialized = false;
   };
   explicit ReferenceSpeed(const ControllerParams& p) : p_(p) {}
-  void step(const PerWheel<double>& v_wheel, bool braking, double dt, State* st) const;
+  // in_cycle: some wheel is in an ABS cycle.
+  void step(const PerWheel<double>& v_wheel, bool braking, bool in_cycle, double dt, State* st) const;
   double extrapolation_decel(const State& st) const;
   double rise_limit(bool braking) const;
 

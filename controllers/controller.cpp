@@ -110,8 +110,11 @@ void parse_controller_keys(JsonObject& j, ControllerParams* p) {
   read(j, "abs_accel_threshold_mps2", &p->abs_accel_threshold, 1.0, R::kPositive);
   read(j, "abs_accel_high_threshold_mps2", &p->abs_accel_high_threshold, 1.0, R::kPositive);
   read(j, "abs_slip_threshold", &p->abs_slip_threshold, 1.0, R::kFraction);
+  read(j, "abs_hold_slip", &p->abs_hold_slip, 1.0, R::kNonnegative);
   read(j, "abs_slip_offset_mps", &p->abs_slip_offset, 1.0, R::kNonnegative);
-  read(j, "abs_slow_build_rate_bar_per_s", &p->abs_slow_build_rate, bar, R::kPositive);
+  read(j, "abs_slow_build_rate_per_s", &p->abs_slow_build_rate, 1.0, R::kPositive);
+  read(j, "abs_slow_build_min_rate_bar_per_s", &p->abs_slow_build_min_rate, bar, R::kPositive);
+  read(j, "abs_dump_pulse_s", &p->abs_dump_pulse, 1.0, R::kNonnegative);
   read(j, "abs_fast_build_rate_bar_per_s", &p->abs_fast_build_rate, bar, R::kPositive);
   read(j, "abs_dump_rate_bar_per_s", &p->abs_dump_rate, bar, R::kPositive);
   read(j, "abs_min_speed_mps", &p->abs_min_speed, 1.0, R::kNonnegative);
@@ -124,6 +127,9 @@ void parse_controller_keys(JsonObject& j, ControllerParams* p) {
   read(j, "ref_decel_margin_mps2", &p->ref_decel_margin, 1.0, R::kNonnegative);
   read(j, "ref_decel_filter_s", &p->ref_decel_filter, 1.0, R::kNonnegative);
   read(j, "ref_accel_max_mps2", &p->ref_accel_max, 1.0, R::kPositive);
+  read(j, "ref_peak_rise_mps2", &p->ref_peak_rise, 1.0, R::kNonnegative);
+  read(j, "ref_peak_interval_s", &p->ref_peak_interval, 1.0, R::kNonnegative);
+  read(j, "ref_peak_slip", &p->ref_peak_slip, 1.0, R::kNonnegative);
   p->rear_select_low = j.boolean_or("rear_select_low", p->rear_select_low);
   read(j, "yaw_moment_delay_rate_bar_per_s", &p->yaw_moment_delay_rate, bar, R::kNonnegative);
   read(j, "yaw_moment_delay_initial_bar", &p->yaw_moment_delay_initial, bar, R::kNonnegative);
@@ -271,9 +277,12 @@ Actuation ControlStack::step(const ControlInputs& in) {
     p_actual[w] = has_pressure && std::isfinite(in.sensors->pbrake[w]) ? in.sensors->pbrake[w] : m.p_model[w];
   }
   const bool braking = driver_p > 0.0;
-  m.ref.step(v_wheel, braking, dt, &m.ref_st);
+  bool in_cycle = false;
+  for (int w = 0; w < kNumWheels; ++w) in_cycle = in_cycle || BaselineAbs::active(m.base_st.wheel[w]);
+  m.ref.step(v_wheel, braking, in_cycle, dt, &m.ref_st);
   const double v_ref = m.ref_st.v_ref;
   status_.v_ref = v_ref;
+  status_.wheel_accel = m.kin_st.accel;
 
   // --- ESC (adds pressure on one wheel)
   PerWheel<double> esc_p{};

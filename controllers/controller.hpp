@@ -75,21 +75,27 @@ struct ControllerParams {
   double abs_accel_threshold = 10.0;      // +a: wheel re-acceleration that ends the dump/hold, m/s^2 [abs_accel_threshold_mps2]
   double abs_accel_high_threshold = 60.0; // +A: strong re-acceleration (high friction): rebuild fast, m/s^2 [abs_accel_high_threshold_mps2]
   double abs_slip_threshold = 0.12;       // lambda_1: slip (vs reference speed) that starts the dump [abs_slip_threshold]
+  double abs_hold_slip = 0.03;            // slip needed besides -a for a hold (onset and low-speed oscillations) [abs_hold_slip]
   double abs_slip_offset = 0.5;           // speed dead band added to lambda_1 * v_ref, m/s [abs_slip_offset_mps]
-  double abs_slow_build_rate = 250e5;     // stepped (slow) re-build rate, Pa/s [abs_slow_build_rate_bar_per_s]
+  double abs_slow_build_rate = 2.0;       // stepped (slow) re-build rate per pressure of the last dump, 1/s [abs_slow_build_rate_per_s]
+  double abs_slow_build_min_rate = 20e5;  // and at least, Pa/s [abs_slow_build_min_rate_bar_per_s]
+  double abs_dump_pulse = 0.005;          // shortest dump, s [abs_dump_pulse_s]
   double abs_fast_build_rate = 1200e5;    // fast re-build after +A, Pa/s [abs_fast_build_rate_bar_per_s]
   double abs_dump_rate = 2500e5;          // dump rate, Pa/s [abs_dump_rate_bar_per_s]
   double abs_min_speed = 2.0;             // ABS off below this reference speed, m/s [abs_min_speed_mps]
-  double abs_accel_filter = 0.004;        // time constant of the wheel acceleration filter, s [abs_accel_filter_s]
+  double abs_accel_filter = 0.008;        // time constant of the wheel acceleration filter, s [abs_accel_filter_s]
   double abs_hold_time = 0.008;           // shortest hold between two dump pulses, s [abs_hold_time_s]
   double abs_rebuild_fraction = 0.8;      // re-build quickly up to this fraction of the pressure at the last dump, then slowly [abs_rebuild_fraction]
   double abs_exit_time = 0.3;             // ABS exits after this long at the driver's demand without a new cycle, s [abs_exit_time_s]
   // Reference speed: max of the wheel speeds, slew-limited.
   double ref_decel_max = 13.0;            // largest extrapolation deceleration, m/s^2 [ref_decel_max_mps2]
   double ref_decel_min = 2.0;             // smallest extrapolation deceleration, m/s^2 [ref_decel_min_mps2]
-  double ref_decel_margin = 3.0;          // margin over the learnt vehicle deceleration, m/s^2 [ref_decel_margin_mps2]
+  double ref_decel_margin = 1.0;          // margin over the learnt vehicle deceleration, m/s^2 [ref_decel_margin_mps2]
   double ref_decel_filter = 0.05;         // time constant of the learnt deceleration, s [ref_decel_filter_s]
   double ref_accel_max = 5.0;             // largest rise of the reference while braking, m/s^2 [ref_accel_max_mps2]
+  double ref_peak_rise = 2.0;             // re-acceleration of the fastest wheel that marks an ABS recovery, m/s^2 [ref_peak_rise_mps2]
+  double ref_peak_interval = 0.03;        // shortest time between two recovery peaks used for the slope, s [ref_peak_interval_s]
+  double ref_peak_slip = 0.03;            // slip a recovered wheel keeps at its peak [ref_peak_slip]
   // Axle logic (all ABS modes).
   bool rear_select_low = true;            // rear axle gets the lower of its two pressures [rear_select_low]
   double yaw_moment_delay_rate = 150e5;   // front left-right pressure difference may grow at most this fast on split friction, Pa/s [yaw_moment_delay_rate_bar_per_s]
@@ -159,6 +165,7 @@ struct ControlStatus {
   PerWheel<bool> abs_peak_law{};    // ... with the peak-aware law (false: baseline law)
   PerWheel<int> abs_phase{};        // baseline phase (AbsPhase in abs_baseline.hpp)
   double v_ref = 0.0;               // baseline reference speed, m/s
+  PerWheel<double> wheel_accel{};   // filtered R domega/dt, m/s^2
   bool tcs_active = false;
   bool esc_active = false;
   double r_ref = 0.0;               // ESC reference yaw rate, rad/s

@@ -104,63 +104,67 @@ class Ekbf {
     jacobians(x_, u, &F_, &H_, nullptr, &zp);
     UpdateInfo& info = info_;
     info = UpdateInfo{};
-    info.innovation = MeasVec::Zero();
     for (int c = 0; c < M; ++c)
       if (valid & (1u << c)) info.innovation(c) = z(c) - zp(c);
 
-    // Gate per group on its marginal innovation covariance.
+    // Gate per group on its marginal innovation covariance (channels of a
+    // group are contiguous, so S_gg is a diagonal block of the compact S).
     std::uint32_t use = valid;
-    bool inflated = false;
-    compute_s(use);
-    for (int c = 0; c < M; ++c) info.innovation_var(c) = (use & (1u << c)) ? S_(c, c) : 0.0;
+    compact(use, info.innovation);
+    for (int i = 0; i < m_; ++i) info.innovation_var(idx_[i]) = S_(i, i);
     if (c_.gating) {
-      for (int g = 0; g < G; ++g) {
-        std::uint32_t gmask = 0;
-        for (int c = 0; c < M; ++c)
-          if (Model::group_of(c) == g && (use & (1u << c))) gmask |= 1u << c;
-        if (!gmask) continue;
-        const double nis_g = masked_nis(gmask, info.innovation);
-        const int dof = __builtin_popcount(gmask);
-        if (nis_g > gate_[dof]) {
+      bool inflated = false;
+      std::uint32_t keep = use;
+      for (int i = 0; i < m_;) {
+        const int g = Model::group_of(idx_[i]);
+        int n = 0;
+        while (i + n < m_ && Model::group_of(idx_[i + n]) == g) ++n;
+        const auto Sg = S_.block(i, i, n, n);
+        const auto ng = nu_.segment(i, n);
+        const double nis_g = ng.dot(Sg.ldlt().solve(ng));
+        if (nis_g > gate_[n]) {
           if (reject_since_[g] < 0.0) reject_since_[g] = t_;
           if (t_ - reject_since_[g] < c_.max_reject_time) {
-            use &= ~gmask;
-            info.rejected |= gmask;
+            for (int k = 0; k < n; ++k) keep &= ~(1u << idx_[i + k]);
             ++rejections_[g];
           } else {
             // Rejected for too long: the filter, not the sensor, is wrong.
             reject_since_[g] = -1.0;
-            if (!inflated) P_ *= c_.reject_inflation;
             inflated = true;
           }
         } else {
           reject_since_[g] = -1.0;
         }
+        i += n;
       }
-      if (use != valid || inflated) compute_s(use);
+      info.rejected = use & ~keep;
+      use = keep;
+      if (inflated) P_ *= c_.reject_inflation;
+      if (info.rejected || inflated) compact(use, info.innovation);
     }
-    if (!use) return info;
+    if (m_ == 0) return info;
 
-    // K' = S^-1 (H P), fused channels only (the others have zero rows in H).
-    Eigen::LDLT<MeasMat> ldlt(S_);
-    const Eigen::Matrix<double, M, N> Kt = ldlt.solve(HP_);
-    MeasVec nu = info.innovation;
-    for (int c = 0; c < M; ++c)
-      if (!(use & (1u << c))) nu(c) = 0.0;
-    x_.noalias() += Kt.transpose() * nu;
-    info.nis = nu.dot(ldlt.solve(nu));
-    info.dof = __builtin_popcount(use);
+    // K' = S^-1 (H P) by LDLT (no explicit inverse).
+    ldlt_.compute(S_);
+    Kt_.noalias() = ldlt_.solve(HP_);
+    x_.noalias() += Kt_.transpose() * nu_;
+    info.nis = nu_.dot(ldlt_.solve(nu_));
+    info.dof = m_;
     info.used = use;
 
-    // Joseph form: P = (I - K H) P (I - K H)' + K R K'.
-    StateMat A = StateMat::Identity();
-    A.noalias() -= Kt.transpose() * Hm_;
-    StateMat AP;
-    AP.noalias() = A * P_;
-    P_.noalias() = AP * A.transpose();
-    GainMat KR = Kt.transpose();
-    for (int c = 0; c < M; ++c) KR.col(c) *= Rm_(c);
-    P_.noalias() += KR * Kt;
+    // Joseph form P = (I - K H) P (I - K H)' + K R K', expanded so that it
+    // costs O(N^2 M) and stays exact for any gain K (also a gated, partial one):
+    //   P - K (H P) - (H P)' K' + K S K'.
+    //   With G = S K'/2 - H P:  K S K' - K H P - (H P)' K' = K G + (K G)'.
+    SKt_.noalias() = S_ * Kt_;
+    const CRows Gm = 0.5 * SKt_ - HP_;
+    const Eigen::Matrix<double, N, Eigen::Dynamic, 0, N, M> K = Kt_.transpose();
+    StateMat KG = StateMat::Zero();
+    for (int j = 0; j < N; ++j) {
+      auto col = KG.col(j);
+      for (int i = 0; i < m_; ++i) col += Gm(i, j) * K.col(i);
+    }
+    P_ += KG + KG.transpose();
     symmetrise();
     return info;
   }
@@ -203,10 +207,29 @@ class Ekbf {
   }
 
  private:
-  // F X for the structured Jacobian: dense rows, then the integrator chains.
-  void mul_F(const StateMat& F, const StateMat& X, StateMat* out) const {
-    constexpr int D = Model::kDenseRows;
-    out->template topRows<D>().noalias() = F.template topRows<D>() * X;
+  static constexpr int D = Model::kDenseRows;
+  using DenseT = Eigen::Matrix<double, N, D>;  // the dense rows of F, transposed
+
+  // T(:, r) = X A(r, :)' for r < rows, skipping the structural zeros of A
+  // (the Jacobians are sparse): T = X A' with X (N x N), A (rows x N).
+  template <class AType, class TType>
+  static void mul_sparse_t(const StateMat& X, const AType& A, int rows, TType* T) {
+    for (int r = 0; r < rows; ++r) {
+      auto t = T->col(r);
+      t.setZero();
+      for (int k = 0; k < N; ++k) {
+        const double a = A(r, k);
+        if (a != 0.0) t += a * X.col(k);
+      }
+    }
+  }
+
+  // out = F X for the structured Jacobian: dense rows, then the integrator chains.
+  static void mul_F(const DenseT& Ft, const StateMat& X, StateMat* out) {
+    DenseT T;
+    const StateMat Xt = X.transpose();
+    mul_sparse_t(Xt, Ft.transpose(), D, &T);  // (F_top X)' = X' F_top'
+    out->template topRows<D>() = T.transpose();
     for (int i = D; i < N; ++i) {
       const int src = Model::chain_source(i);
       if (src >= 0) out->row(i) = X.row(src);
@@ -214,33 +237,49 @@ class Ekbf {
     }
   }
 
-  // Riccati right-hand side F P + P F' + Q (P symmetric).
-  void riccati(const StateMat& F, const StateMat& P, StateMat* dP) const {
-    mul_F(F, P, dP);
-    *dP += dP->transpose().eval();
+  // Riccati right-hand side F P + P F' + Q for symmetric P: with
+  // Y = P F' (its first D columns P F_top', the chains copies of P's
+  // columns), dP = Y + Y' + Q.
+  void riccati(const DenseT& Ft, const StateMat& P, StateMat* dP) const {
+    StateMat Y;
+    mul_sparse_t(P, Ft.transpose(), D, &Y);
+    for (int i = D; i < N; ++i) {
+      const int src = Model::chain_source(i);
+      if (src >= 0) Y.col(i) = P.col(src);
+      else Y.col(i).setZero();
+    }
+    dP->noalias() = Y + Y.transpose();
     dP->diagonal() += c_.q;
   }
 
   void substep(double h, const Input& u) {
     StateVec k1, k2, k3, k4;
     jacobians(x_, u, &F_, nullptr, &k1, nullptr);
+    const DenseT Ft = F_.template topRows<D>().transpose();
     if (c_.form == FilterForm::kKalmanBucy) {
       StateMat d1, d2, d3, d4, Pt;
-      riccati(F_, P_, &d1);
+      riccati(Ft, P_, &d1);
       Pt = P_ + 0.5 * h * d1;
-      riccati(F_, Pt, &d2);
+      riccati(Ft, Pt, &d2);
       Pt = P_ + 0.5 * h * d2;
-      riccati(F_, Pt, &d3);
+      riccati(Ft, Pt, &d3);
       Pt = P_ + h * d3;
-      riccati(F_, Pt, &d4);
+      riccati(Ft, Pt, &d4);
       P_ += (h / 6.0) * (d1 + 2.0 * d2 + 2.0 * d3 + d4);
     } else {
-      StateMat F2, Phi, FQ, PhiP;
-      mul_F(F_, F_, &F2);
-      Phi = StateMat::Identity() + h * F_ + (0.5 * h * h) * F2;
+      // Phi P Phi' = Phi Y' with Y = Phi P, Phi = I + h F + h^2/2 F^2,
+      // each Phi-product as X + h F X + h^2/2 F (F X) (structured F).
+      StateMat A, B, Y;
+      mul_F(Ft, P_, &A);
+      mul_F(Ft, A, &B);
+      Y = P_ + h * A + (0.5 * h * h) * B;
+      const StateMat Yt = Y.transpose();
+      mul_F(Ft, Yt, &A);
+      mul_F(Ft, A, &B);
+      P_ = Yt + h * A + (0.5 * h * h) * B;
+      // Q_d = Q h + (F Q + Q F') h^2/2 + F Q F' h^3/3 (Van Loan, to O(h^3)).
+      StateMat FQ;
       FQ = F_ * c_.q.asDiagonal();
-      PhiP.noalias() = Phi * P_;
-      P_.noalias() = PhiP * Phi.transpose();
       P_.diagonal() += h * c_.q;
       P_ += (0.5 * h * h) * (FQ + FQ.transpose());
       P_.noalias() += (h * h * h / 3.0) * (FQ * F_.transpose());
@@ -256,33 +295,24 @@ class Ekbf {
     x_ += (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4);
   }
 
-  // S = H P H' + R with the rows of channels not in `use` zeroed (their S
-  // block becomes the identity, so they drop out of the solve).
-  void compute_s(std::uint32_t use) {
-    Hm_ = H_;
-    for (int c = 0; c < M; ++c) {
-      Rm_(c) = c_.r(c);
-      if (!(use & (1u << c))) {
-        Hm_.row(c).setZero();
-        Rm_(c) = 1.0;
-      }
+  // The fused channels in order: idx_, H (m x N), H P, S = H P H' + R, nu.
+  void compact(std::uint32_t use, const MeasVec& innovation) {
+    m_ = 0;
+    for (int c = 0; c < M; ++c)
+      if (use & (1u << c)) idx_[m_++] = c;
+    Hc_.resize(m_, N);
+    nu_.resize(m_);
+    for (int i = 0; i < m_; ++i) {
+      Hc_.row(i) = H_.row(idx_[i]);
+      nu_(i) = innovation(idx_[i]);
     }
-    HP_.noalias() = Hm_ * P_;
-    S_.noalias() = HP_ * Hm_.transpose();
-    S_.diagonal() += Rm_;
-  }
-
-  // nu_g' S_gg^-1 nu_g for the channels in gmask (S_ from compute_s).
-  double masked_nis(std::uint32_t gmask, const MeasVec& nu) const {
-    MeasMat Sg = MeasMat::Identity();
-    MeasVec ng = MeasVec::Zero();
-    for (int i = 0; i < M; ++i) {
-      if (!(gmask & (1u << i))) continue;
-      ng(i) = nu(i);
-      for (int j = 0; j < M; ++j)
-        if (gmask & (1u << j)) Sg(i, j) = S_(i, j);
-    }
-    return ng.dot(Sg.ldlt().solve(ng));
+    Eigen::Matrix<double, N, M> PHt;
+    mul_sparse_t(P_, Hc_, m_, &PHt);  // P H' (H sparse)
+    HP_ = PHt.leftCols(m_).transpose();
+    S_.resize(m_, m_);
+    for (int i = 0; i < m_; ++i)
+      for (int j = 0; j < m_; ++j) S_(i, j) = Hc_.row(i).dot(PHt.col(j));
+    for (int i = 0; i < m_; ++i) S_(i, i) += c_.r(idx_[i]);
   }
 
   void symmetrise() { P_ = 0.5 * (P_ + P_.transpose()).eval(); }
@@ -293,9 +323,17 @@ class Ekbf {
   StateVec x_ = StateVec::Zero();
   StateMat P_ = StateMat::Identity();
   StateMat F_ = StateMat::Zero();
-  MeasJac H_ = MeasJac::Zero(), Hm_ = MeasJac::Zero(), HP_ = MeasJac::Zero();
-  MeasMat S_ = MeasMat::Identity();
-  MeasVec Rm_ = MeasVec::Ones();
+  MeasJac H_ = MeasJac::Zero();
+  // Compact (fused channels only) matrices: fixed maximum sizes, no heap.
+  using CRows = Eigen::Matrix<double, Eigen::Dynamic, N, (M == 1 && N != 1) ? Eigen::RowMajor : Eigen::ColMajor, M, N>;
+  using CMat = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, 0, M, M>;
+  using CVec = Eigen::Matrix<double, Eigen::Dynamic, 1, 0, M, 1>;
+  int m_ = 0;
+  std::array<int, M> idx_{};
+  CRows Hc_, HP_, Kt_, SKt_;
+  CMat S_;
+  CVec nu_;
+  Eigen::LDLT<CMat> ldlt_;
   std::array<double, 11> gate_{};
   std::array<double, G> reject_since_{};
   std::array<long, G> rejections_{};

@@ -36,6 +36,7 @@
 
 #include <cmath>
 
+#include "common/frames.hpp"
 #include "common/units.hpp"
 #include "common/wheel.hpp"
 #include "estimation/estimator_params.hpp"

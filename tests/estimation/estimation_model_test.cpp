@@ -1,0 +1,168 @@
+// The 8-DOF estimation model: AutoDiff Jacobians F = df/dx and H = dh/dx
+// against central finite differences at several operating points (cruise,
+// low speed near wheel lock, combined braking and cornering with an IMU off
+// the CG), and closed forms of the model at rest and in steady cornering.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <string>
+
+#include "common/units.hpp"
+#include "estimation/ekbf.hpp"
+#include "estimation/estimation_model.hpp"
+#include "estimation/estimator_params.hpp"
+
+namespace griplab {
+namespace {
+
+using Model = EstimationModel;
+using Filter = Ekbf<Model>;
+const std::string kSedan = std::string(GRIPLAB_SOURCE_DIR) + "/data/vehicles/sedan.json";
+
+EstimatorParams sedan_params() { return estimator_params_from_vehicle(load_vehicle_file(kSedan)); }
+
+struct OperatingPoint {
+  std::string name;
+  Filter::StateVec x;
+  EstInput u;
+};
+
+std::vector<OperatingPoint> operating_points() {
+  std::vector<OperatingPoint> ops;
+  {
+    OperatingPoint o{"cruise", Filter::StateVec::Zero(), {}};
+    o.x(Model::kVx) = 25.0;
+    for (int w = 0; w < 4; ++w) o.x(Model::kOmega + w) = 25.0 / 0.344;
+    for (int w = 0; w < 4; ++w) o.x(Model::kFx + w) = -60.0;
+    ops.push_back(o);
+  }
+  {
+    OperatingPoint o{"low_speed_near_lock", Filter::StateVec::Zero(), {}};
+    o.x(Model::kVx) = 1.0;
+    o.x(Model::kVy) = 0.02;
+    o.x(Model::kR) = 0.01;
+    for (int w = 0; w < 4; ++w) o.x(Model::kOmega + w) = 0.3 + 0.2 * w;  // inside tanh's linear part
+    for (int w = 0; w < 4; ++w) o.x(Model::kFx + w) = -2500.0;
+    o.u.brake_torque = {1200.0, 1200.0, 600.0, 600.0};
+    ops.push_back(o);
+  }
+  {
+    OperatingPoint o{"braking_and_cornering", Filter::StateVec::Zero(), {}};
+    o.x(Model::kVx) = 18.0;
+    o.x(Model::kVy) = -0.6;
+    o.x(Model::kR) = 0.35;
+    o.x(Model::kP) = 0.05;
+    o.x(Model::kPhi) = 0.04;
+    const double om[4] = {45.0, 50.0, 48.0, 51.0};
+    const double fx[4] = {-3500.0, -4200.0, -1500.0, -2100.0};
+    for (int w = 0; w < 4; ++w) {
+      o.x(Model::kOmega + w) = om[w];
+      o.x(Model::kFx + w) = fx[w];
+      o.x(Model::kDFx + w) = 2000.0 * (w + 1);
+    }
+    o.x(Model::kFy + 0) = 5200.0;
+    o.x(Model::kFy + 1) = 3900.0;
+    o.x(Model::kDFy + 0) = -1000.0;
+    o.u.steer0 = {0.06, 0.055, 0.0, 0.0};
+    o.u.brake_torque = {1400.0, 1400.0, 700.0, 700.0};
+    o.u.drive_torque = {0.0, 0.0, 50.0, 50.0};
+    ops.push_back(o);
+  }
+  return ops;
+}
+
+TEST(EstimationModel, JacobiansMatchCentralFiniteDifferences) {
+  EstimatorParams p = sedan_params();
+  // An IMU and a ground-speed sensor off the CG exercise the lever-arm terms.
+  p.imu_x = 0.3;
+  p.imu_y = -0.2;
+  p.imu_z = 0.25;
+  p.gss_x = -1.0;
+  p.gss_y = 0.1;
+  const Model model(p);
+  Filter::Config cfg;
+  const Filter filter(model, cfg);
+  const double step = 1e-6, tol = 1e-5;  // relative FD step, relative tolerance
+  for (const OperatingPoint& op : operating_points()) {
+    Filter::StateMat F;
+    Filter::MeasJac H;
+    filter.jacobians(op.x, op.u, &F, &H, nullptr, nullptr);
+    Filter::StateMat F_fd;
+    Filter::MeasJac H_fd;
+    for (int j = 0; j < Model::kN; ++j) {
+      const double hj = step * std::max(1.0, std::abs(op.x(j)));
+      Filter::StateVec xp = op.x, xm = op.x, fp, fm;
+      Filter::MeasVec zp, zm;
+      xp(j) += hj;
+      xm(j) -= hj;
+      model.evaluate(xp, op.u, &fp, &zp);
+      model.evaluate(xm, op.u, &fm, &zm);
+      F_fd.col(j) = (fp - fm) / (2.0 * hj);
+      H_fd.col(j) = (zp - zm) / (2.0 * hj);
+    }
+    double max_diff = 0.0;
+    for (int i = 0; i < Model::kN; ++i) {
+      const double row_scale = std::max(F.row(i).cwiseAbs().maxCoeff(), 1e-12);
+      for (int j = 0; j < Model::kN; ++j) {
+        EXPECT_NEAR(F(i, j), F_fd(i, j), tol * row_scale) << op.name << " F(" << i << "," << j << ")";
+        max_diff = std::max(max_diff, std::abs(F(i, j) - F_fd(i, j)));
+      }
+    }
+    for (int i = 0; i < Model::kM; ++i) {
+      const double row_scale = std::max(H.row(i).cwiseAbs().maxCoeff(), 1e-12);
+      for (int j = 0; j < Model::kN; ++j) {
+        EXPECT_NEAR(H(i, j), H_fd(i, j), tol * row_scale) << op.name << " H(" << i << "," << j << ")";
+        max_diff = std::max(max_diff, std::abs(H(i, j) - H_fd(i, j)));
+      }
+    }
+    EXPECT_GT(max_diff, 0.0) << op.name << ": AutoDiff and finite differences are bitwise identical";
+    // The structural rows: dFx/dt = dFx, d(dFx)/dt = 0.
+    EXPECT_EQ(F(Model::kFx, Model::kDFx), 1.0);
+    EXPECT_EQ(F.row(Model::kDFx).cwiseAbs().sum(), 0.0);
+  }
+}
+
+TEST(EstimationModel, AtRestTheAccelerometerReadsGravityThroughRoll) {
+  const EstimatorParams p = sedan_params();
+  const Model model(p);
+  Filter::StateVec x = Filter::StateVec::Zero(), xdot;
+  Filter::MeasVec z;
+  const double phi = 0.02;
+  x(Model::kPhi) = phi;
+  model.evaluate(x, EstInput{}, &xdot, &z);
+  // No forces: a_y = m_s h' pdot / m with pdot from the roll moment alone.
+  const double ms = p.sprung_mass, h = p.roll_arm, m = p.mass;
+  const double moment = ms * kGravity * h * std::sin(phi) - p.roll_stiffness * phi;
+  const double pdot = moment / (p.roll_inertia + ms * h * h - ms * ms * h * h / m);
+  EXPECT_NEAR(xdot(Model::kP), pdot, 1e-12 * std::abs(pdot));
+  EXPECT_NEAR(z(kZAy), ms * h * pdot / m * std::cos(phi) + kGravity * std::sin(phi), 1e-12);
+  EXPECT_NEAR(z(kZAx), 0.0, 1e-15);
+}
+
+TEST(EstimationModel, SteadyCorneringBalancesForcesAndMoments) {
+  const EstimatorParams p = sedan_params();
+  const Model model(p);
+  // Axle forces of a steady turn at ay: Fy_f = m ay b / L, Fy_r = m ay a / L,
+  // roll angle where K_phi phi = m_s h' (ay + g phi) (small angle).
+  const double ay = 4.0, vx = 20.0, L = p.a + p.b;
+  const double phi_ss = p.sprung_mass * p.roll_arm * ay / (p.roll_stiffness - p.sprung_mass * kGravity * p.roll_arm);
+  Filter::StateVec x = Filter::StateVec::Zero(), xdot;
+  x(Model::kVx) = vx;
+  x(Model::kR) = ay / vx;
+  x(Model::kPhi) = std::asin(std::sin(phi_ss));  // small-angle consistent below
+  x(Model::kFy + 0) = p.mass * ay * p.b / L;
+  x(Model::kFy + 1) = p.mass * ay * p.a / L;
+  EstimatorParams q = p;
+  q.roll_steer = {0.0, 0.0};
+  q.compliance_steer = {0.0, 0.0};
+  q.drag = 0.0;
+  const Model m2(q);
+  m2.evaluate(x, EstInput{}, &xdot, static_cast<Filter::MeasVec*>(nullptr));
+  EXPECT_NEAR(xdot(Model::kR), 0.0, 1e-12);
+  EXPECT_NEAR(xdot(Model::kVy), 0.0, 2e-3);  // sin phi vs phi in the roll balance
+  EXPECT_NEAR(xdot(Model::kP), 0.0, 1e-3);
+  EXPECT_NEAR(xdot(Model::kVx), 0.0, 1e-12);
+}
+
+}  // namespace
+}  // namespace griplab

@@ -52,7 +52,18 @@ constexpr double kRollingResistanceSpeed = 0.05;
 // (relative speed) / CFM, under 0.1 N at 1 m/s); the explicit spring, damper,
 // stops and bars carry the load.
 constexpr double kFreeSuspensionCfm = 10.0;
-constexpr double kSteerMotorTorque = 1e6;  // N m, the steering servo never saturates
+
+// Moves the equal low and high stops of hinge-2 axis 1 to `angle`, in the
+// order that keeps low <= high at every moment.
+void set_steer_stops(dJointID j, double angle) {
+  if (angle > dJointGetHinge2Param(j, dParamHiStop)) {
+    dJointSetHinge2Param(j, dParamHiStop, angle);
+    dJointSetHinge2Param(j, dParamLoStop, angle);
+  } else {
+    dJointSetHinge2Param(j, dParamLoStop, angle);
+    dJointSetHinge2Param(j, dParamHiStop, angle);
+  }
+}
 
 }  // namespace
 
@@ -80,6 +91,10 @@ struct VehiclePlant::Impl {
   PerWheel<TireTransientParams> tp{};
   PerWheel<TireTransientState> ts{};
   PerWheel<bool> mirror{};
+  struct LoadCache {
+    double fz = -1.0, omega = 0.0, re = 0.0, sigma_x = 0.3, sigma_y = 0.5;
+  };
+  PerWheel<LoadCache> cache{};
 
   // Actuator and tire state.
   PerWheel<double> pressure{}, steer{}, drive{}, brake_torque{}, pad{};
@@ -169,8 +184,9 @@ VehiclePlant::Impl::Impl(const PlantConfig& c)
     dJointSetHinge2Axes(joint[w], a1, a2);
     dJointSetHinge2Param(joint[w], dParamSuspensionERP, 0.0);
     dJointSetHinge2Param(joint[w], dParamSuspensionCFM, kFreeSuspensionCfm);
-    dJointSetHinge2Param(joint[w], dParamVel, 0.0);
-    dJointSetHinge2Param(joint[w], dParamFMax, kSteerMotorTorque);
+    dJointSetHinge2Param(joint[w], dParamStopERP, 1.0);
+    dJointSetHinge2Param(joint[w], dParamStopCFM, 0.0);
+    set_steer_stops(joint[w], 0.0);
     dJointSetHinge2Param(joint[w], dParamVel2, 0.0);
     dJointSetHinge2Param(joint[w], dParamFMax2, 0.0);
 
@@ -190,6 +206,7 @@ VehiclePlant::Impl::Impl(const PlantConfig& c)
     // against the wheel's spin inertia reflected to the contact, I / R_e^2.
     const double k_contact = kx / t.sigma_x, m_reflected = v.wheel_inertia / (re * re);
     t.tau = 2.0 * std::sqrt(m_reflected / k_contact);
+    cache[w] = LoadCache{fz_static[w], om, re, t.sigma_x, t.sigma_y};
   }
   fz = fz_static;
   update_truth(true);
@@ -253,12 +270,21 @@ void VehiclePlant::Impl::step(const Actuation& act) {
     // Contact-patch velocity of the carrier (the wheel without its spin).
     const Vec3 vk = vc + wch.cross(pk - pc);
     const double vx = vk.dot(ex), vy = vk.dot(ey);
-    const double re = f_n > 0.0 ? tire.effective_rolling_radius(f_n, omega) : R0;
-    TireTransientParams p = tp[w];
-    if (f_n > 0.0) {
-      p.sigma_x = std::max(0.01, tire.relaxation_length_x(f_n));
-      p.sigma_y = std::max(0.01, tire.relaxation_length_y(f_n));
+    // R_e and the relaxation lengths at the actual load and spin, re-evaluated
+    // when the load or spin moved by more than 0.1 % (their change below that
+    // is < 1e-5 relative: R_e varies as Fz / (3 Cz), sigma about as Fz).
+    LoadCache& lc = cache[w];
+    if (f_n > 0.0 && (std::abs(f_n - lc.fz) > 1e-3 * lc.fz || std::abs(omega - lc.omega) > 1e-3 * std::abs(lc.omega) + 1e-2)) {
+      lc.fz = f_n;
+      lc.omega = omega;
+      lc.re = tire.effective_rolling_radius(f_n, omega);
+      lc.sigma_x = std::max(0.01, tire.relaxation_length_x(f_n));
+      lc.sigma_y = std::max(0.01, tire.relaxation_length_y(f_n));
     }
+    const double re = f_n > 0.0 ? lc.re : R0;
+    TireTransientParams p = tp[w];
+    p.sigma_x = lc.sigma_x;
+    p.sigma_y = lc.sigma_y;
     const RoadScale scale = road.at(pk.x(), pk.y());
     p.kappa_sat *= scale.mu / std::max(1e-3, scale.stiffness);
     p.alpha_sat *= scale.mu / std::max(1e-3, scale.stiffness);
@@ -293,11 +319,12 @@ void VehiclePlant::Impl::step(const Actuation& act) {
     pad[w] = brakes.pad_friction(std::abs(omega) * R0);
     brake_torque[w] = brakes.torque(w, pressure[w], std::abs(omega) * R0);
     dJointSetHinge2Param(joint[w], dParamFMax2, brake_torque[w]);
-    // Steer angle of the wheel about the chassis z axis; the motor's speed is
-    // the relative rate body1 - body2 about axis 1, hence the minus sign.
-    const Vec3 a_ch = Rc.transpose() * a;
-    const double steer_now = std::atan2(-a_ch.x(), a_ch.y());
-    dJointSetHinge2Param(joint[w], dParamVel, -(steer[w] - steer_now) / dt);
+    // Steering: axis 1 held at the road-wheel angle by equal low and high
+    // stops (a bilateral constraint row the LCP factors directly, cheaper
+    // than a bounded motor row) with stop ERP 1 (the error is removed in
+    // one step). ODE's hinge-2 angle 1 is the chassis-relative-to-wheel
+    // angle, the negative of the steer angle.
+    set_steer_stops(joint[w], -steer[w]);
   }
 
   // Suspension: spring (preloaded to the static load), damper, bump and

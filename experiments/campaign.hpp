@@ -95,9 +95,11 @@ struct RunRecord {
   std::string error;                                    // empty when the run succeeded
 };
 
+// The base scenario JSON (vehicle resolved, "set" applied), loaded once per campaign.
+Json campaign_base_scenario(const Campaign& c);
 // Runs one sample with one controller; never throws for a failing run (an
 // exception, a NaN/Inf in the loop or in a metric sets `error`).
-RunRecord run_campaign_sample(const Campaign& c, const Sample& s, int controller);
+RunRecord run_campaign_sample(const Campaign& c, const Json& base, const Sample& s, int controller);
 
 // One JSON line (no newline) and back; parse returns false on a malformed or
 // foreign line.

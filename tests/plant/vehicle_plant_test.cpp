@@ -212,7 +212,10 @@ CorneringClosedForm cornering_closed_form(const VehiclePlant& plant, double V, d
   const double fyf = v.mass * ay * (v.b + tp[kRear]) / den, fyr = v.mass * ay * (v.a - tp[kFront]) / den;
   const double af = (fyf - Kg[kFront] * phi) / C[kFront], ar = (fyr - Kg[kRear] * phi) / C[kRear];
   const double r = ay / V;
-  out.gain = r / (L * r / V + af - ar);
+  // Roll steer and compliance steer move the axles' steer angles.
+  const double steer_f = v.roll_steer[kFront] * phi + v.compliance_steer[kFront] * fyf;
+  const double steer_r = v.roll_steer[kRear] * phi + v.compliance_steer[kRear] * fyr;
+  out.gain = r / (L * r / V + af - ar - steer_f + steer_r);
   const double m_el = ms * ay * hp + ms * g * hp * phi;
   for (int ax = 0; ax < kNumAxles; ++ax) {
     const double share = kphi[ax] / (kphi[kFront] + kphi[kRear]);
@@ -281,6 +284,35 @@ TEST(VehiclePlant, SteadyCorneringMatchesBicycleModelAndLoadTransfer) {
               total_sim / total_cf);
 }
 
+// The same closed form with the sedan's roll steer and compliance steer on:
+// both understeer, and the closed form accounts for them.
+TEST(VehiclePlant, SteadyCorneringWithRollAndComplianceSteer) {
+  VehiclePlant plant(sedan(20.0));
+  const VehicleParams& v = plant.vehicle();
+  const double V = 20.0, delta = 0.012;
+  Actuation a;
+  a.steer_sw = delta * v.steering_ratio;
+  double r_sum = 0, ay_sum = 0, vx_sum = 0;
+  int n = 0;
+  for (int i = 0; i < 8000; ++i) {
+    a.drive_torque_cmd = (0.5 * v.air_density * v.drag_area * V * V + v.rolling_resistance * v.mass * kGravity) *
+                             v.wheel_radius + 3000.0 * (V - plant.truth().vx);
+    plant.step(a);
+    if (i >= 6000) {
+      r_sum += plant.truth().r;
+      ay_sum += plant.truth().ay;
+      vx_sum += plant.truth().vx;
+      ++n;
+    }
+  }
+  const double r = r_sum / n, ay = ay_sum / n, vx = vx_sum / n;
+  ASSERT_GT(ay, 0.5);
+  ASSERT_LT(ay, 2.0);
+  const CorneringClosedForm cf = cornering_closed_form(plant, vx, ay);
+  EXPECT_NEAR((r / delta) / cf.gain, 1.0, 0.05) << "r/delta " << r / delta << " closed form " << cf.gain;
+  std::printf("cornering with roll/compliance steer, ay %.3f: gain sim/cf %.4f\n", ay, (r / delta) / cf.gain);
+}
+
 TEST(VehiclePlant, SteeringLeftTurnsLeftAndAckermannSteersTheInnerWheelMore) {
   VehiclePlant plant(sedan(10.0));
   Actuation a;
@@ -332,6 +364,9 @@ bool all_finite(const TruthFrame& t) {
     ok = ok && std::isfinite(t.omega[w]) && std::isfinite(t.fx[w]) && std::isfinite(t.fy[w]) && std::isfinite(t.fz[w]) &&
          std::isfinite(t.mz[w]) && std::isfinite(t.kappa[w]) && std::isfinite(t.alpha[w]) && std::isfinite(t.steer[w]) &&
          std::isfinite(t.pressure[w]) && std::isfinite(t.brake_torque[w]) && t.fz[w] >= 0.0;
+  // Finite is not enough: an unstable integration can stay finite for a while.
+  ok = ok && t.z > 0.1 && t.z < 1.5 && std::hypot(t.vx, t.vy) < 60.0 && std::abs(t.phi) < 0.5 && std::abs(t.theta) < 0.5;
+  for (int w = 0; w < kNumWheels; ++w) ok = ok && std::abs(t.omega[w]) < 300.0 && t.fz[w] < 40000.0;
   return ok;
 }
 

@@ -313,6 +313,47 @@ TEST(VehiclePlant, SteadyCorneringWithRollAndComplianceSteer) {
   std::printf("cornering with roll/compliance steer, ay %.3f: gain sim/cf %.4f\n", ay, (r / delta) / cf.gain);
 }
 
+// Split friction: braking with locked wheels on a low-mu left side yaws the
+// car towards the high-mu right side (r < 0), and the friction under each
+// wheel is the patch's.
+TEST(VehiclePlant, SplitFrictionBrakingYawsTowardsTheHighFrictionSide) {
+  PlantConfig c = sedan(20.0);
+  RoadPatch left;
+  left.mu = 0.2;
+  left.side = RoadPatch::Side::kLeft;
+  c.road.patches.push_back(left);
+  VehiclePlant plant(c);
+  const Actuation a = brake_all(bar_to_pa(100.0));
+  for (int i = 0; i < 500; ++i) plant.step(a);
+  const TruthFrame& t = plant.truth();
+  EXPECT_EQ(t.mu[kFL], 0.2);
+  EXPECT_EQ(t.mu[kRL], 0.2);
+  EXPECT_EQ(t.mu[kFR], 1.0);
+  EXPECT_LT(t.r, -0.05);
+  EXPECT_GT(std::abs(t.fx[kFR]), 2.0 * std::abs(t.fx[kFL]));
+}
+
+// A friction jump: the front wheels meet the new surface a wheelbase before
+// the rear wheels.
+TEST(VehiclePlant, FrictionJumpReachesFrontWheelsFirst) {
+  PlantConfig c = sedan(10.0);
+  RoadPatch ice;
+  ice.mu = 0.1;
+  ice.x_from = 5.0;
+  c.road.patches.push_back(ice);
+  VehiclePlant plant(c);
+  const VehicleParams& v = plant.vehicle();
+  double x_front = -1, x_rear = -1;
+  for (int i = 0; i < 2000; ++i) {
+    plant.step(Actuation{});
+    const TruthFrame& t = plant.truth();
+    if (x_front < 0 && t.mu[kFL] == 0.1) x_front = t.x;
+    if (x_rear < 0 && t.mu[kRL] == 0.1) x_rear = t.x;
+  }
+  EXPECT_NEAR(x_front, 5.0 - v.a, 0.02);
+  EXPECT_NEAR(x_rear, 5.0 + v.b, 0.02);
+}
+
 TEST(VehiclePlant, SteeringLeftTurnsLeftAndAckermannSteersTheInnerWheelMore) {
   VehiclePlant plant(sedan(10.0));
   Actuation a;

@@ -374,6 +374,8 @@ def plot_compare(d, written):
         if c not in t.cols:
             raise InputError("%s: missing required column '%s'" % (t.path, c))
     sc, ctl = t.text("scenario"), t.text("controller")
+    err = t.text("error") if "error" in t.cols else None
+    failed = set(i for i, e in enumerate(err) if e) if err else set()
     scenarios = list(dict.fromkeys(sc))
     controllers = list(dict.fromkeys(ctl))
     index = {(s, c): i for i, (s, c) in enumerate(zip(sc, ctl))}
@@ -388,13 +390,14 @@ def plot_compare(d, written):
             v = np.array([vals_m[index[(s, c)]] if (s, c) in index else math.nan for s in scenarios])
             pos = x - 0.4 + width * (k + 0.5)
             bars = ax.bar(pos, np.nan_to_num(v, nan=0.0), width * 0.9, label=c, color=cmap(k % 10))
-            for b, val in zip(bars, v):
+            for s_name, b, val in zip(scenarios, bars, v):
                 if math.isfinite(val):
                     ax.annotate("%.3g" % val, (b.get_x() + b.get_width() / 2, val), ha="center", va="bottom",
                                 fontsize=7, xytext=(0, 1), textcoords="offset points")
                 else:
-                    ax.annotate("n/a", (b.get_x() + b.get_width() / 2, 0), ha="center", va="bottom", fontsize=7,
-                                color="gray")
+                    failed_run = index.get((s_name, c)) in failed
+                    ax.annotate("error" if failed_run else "n/a", (b.get_x() + b.get_width() / 2, 0), ha="center",
+                                va="bottom", fontsize=7, color="red" if failed_run else "gray")
         if ideal is not None and t.has(ideal):
             iv = t.num(ideal)
             first = True
@@ -421,8 +424,17 @@ def plot_compare(d, written):
                                       ("mean_decel_mps2", "mean deceleration (m/s^2)"),
                                       ("max_abs_yaw_rate_error_dps", "max |yaw-rate error| (deg/s)"))
               if t.has(m)]
-    if t.has("stopping_distance_m") and t.has("ideal_stopping_distance_m"):
+    if t.has("friction.mu_est_final") and t.has("friction.mu_true_final"):
+        t.cols["_mu_err"] = t.num("friction.mu_est_final") - t.num("friction.mu_true_final")
+        others.append(("_mu_err", "final friction error mu_est - mu_true (-)"))
+    if t.has("estimation.fx_rmse_rel_max"):
+        t.cols["_fx_rel"] = 100.0 * t.num("estimation.fx_rmse_rel_max")
+        others.append(("_fx_rel", "worst wheel Fx estimate RMSE (% of max |Fx|)"))
+    if t.has("stopping_distance_ratio"):
+        t.cols["_ratio"] = t.num("stopping_distance_ratio")
+    elif t.has("stopping_distance_m") and t.has("ideal_stopping_distance_m"):
         t.cols["_ratio"] = t.num("stopping_distance_m") / t.num("ideal_stopping_distance_m")
+    if "_ratio" in t.cols:
         others.insert(0, ("_ratio", "stopping distance / ideal (-)"))
     if others:
         fig, axs = plt.subplots(len(others), 1, figsize=(10, 3.2 * len(others)), squeeze=False)

@@ -410,7 +410,7 @@ def plot_compare(d, written):
         ax.set_xticks(x)
         ax.set_xticklabels(scenarios, rotation=20, ha="right")
         ax.set_ylabel(ylabel)
-        ax.legend(loc="best")
+        ax.legend(loc="upper left", bbox_to_anchor=(1.005, 1.0))  # outside: bars fill the axes
 
     if t.has("stopping_distance_m"):
         fig, ax = plt.subplots(figsize=(max(8, 1.6 * len(scenarios) * max(1, len(controllers)) / 2), 5.5))

@@ -20,14 +20,19 @@ void WheelKinematics::step(const SensorFrame& s, State* st) const {
     const double h = s.t - st->t_last[w];
     if (!(h > 0.0)) continue;
     const double raw = radius_ * (s.omega[w] - st->omega[w]) / h;
-    st->accel[w] += (h / (tau_ + h)) * (raw - st->accel[w]);
+    // Longer filtering at low speed, where the wheel-tire torsional mode is
+    // lightly damped (its damping rate is v / relaxation length).
+    const double v = radius_ * std::abs(s.omega[w]);
+    const double tau = tau_ * std::clamp(v > 0.0 ? slow_speed_ / v : 4.0, 1.0, 4.0);
+    st->accel[w] += (h / (tau + h)) * (raw - st->accel[w]);
     st->omega[w] = s.omega[w];
     st->t_last[w] = s.t;
   }
 }
 
 double ReferenceSpeed::extrapolation_decel(const State& st) const {
-  return std::clamp(st.decel_learnt + p_.ref_decel_margin, p_.ref_decel_min, p_.ref_decel_max);
+  const double hi = std::max(p_.ref_decel_min, std::min(p_.ref_decel_max, st.decel_cap));
+  return std::clamp(st.decel_learnt + p_.ref_decel_margin, p_.ref_decel_min, hi);
 }
 
 double ReferenceSpeed::rise_limit(bool braking) const {
@@ -36,7 +41,8 @@ double ReferenceSpeed::rise_limit(bool braking) const {
   return braking ? p_.ref_accel_max : std::max(p_.ref_accel_max, kGravity);
 }
 
-void ReferenceSpeed::step(const PerWheel<double>& v_wheel, bool braking, bool in_cycle, double dt, State* st) const {
+void ReferenceSpeed::step(const PerWheel<double>& v_wheel, bool braking, bool in_cycle, double decel_cap, double dt,
+                          State* st) const {
   double vmax = v_wheel[0];
   for (int w = 1; w < kNumWheels; ++w) vmax = std::max(vmax, v_wheel[w]);
   if (!std::isfinite(vmax)) vmax = st->v_ref;
@@ -49,6 +55,7 @@ void ReferenceSpeed::step(const PerWheel<double>& v_wheel, bool braking, bool in
   }
   if (!(dt > 0.0)) return;
   st->t += dt;
+  st->decel_cap = std::max(decel_cap, p_.ref_decel_min);
   const double lo = st->v_ref - extrapolation_decel(*st) * dt;
   const double hi = st->v_ref + rise_limit(braking) * dt;
   double v_new = std::max(0.0, std::clamp(vmax, lo, hi));
@@ -91,6 +98,7 @@ void ReferenceSpeed::step(const PerWheel<double>& v_wheel, bool braking, bool in
       st->v_peak = vmax;
     }
   }
+  st->decel_learnt = std::min(st->decel_learnt, st->decel_cap);
   st->vmax_prev = vmax;
   st->v_ref = v_new;
 }
@@ -116,6 +124,7 @@ void BaselineAbs::track(double p_applied, bool limiting, WheelState* ws) const {
   }
   ws->p_cmd = p_applied;
   ws->p_last_dump = p_applied;
+  ws->p_dump_start = p_applied;
   ws->t_at_demand = 0.0;
 }
 
@@ -145,7 +154,7 @@ void BaselineAbs::step_wheel(const Input& in, int w, WheelState* ws) const {
     ws->t_phase = 0.0;
   };
   auto start_dump = [&]() {
-    ws->p_last_dump = ws->p_cmd;
+    ws->p_dump_start = ws->p_cmd;
     go(kAbsDump);
   };
   ws->t_phase += dt;
@@ -154,6 +163,7 @@ void BaselineAbs::step_wheel(const Input& in, int w, WheelState* ws) const {
       if ((acc < minus_a && some_slip) || slip) {
         ws->p_cmd = std::clamp(in.p_actual[w], 0.0, demand);
         ws->p_last_dump = demand;  // no dump yet: a hold without slip re-builds fast
+        ws->p_dump_start = demand;
         ws->t_at_demand = 0.0;
         if (slip) {
           start_dump();
@@ -172,7 +182,12 @@ void BaselineAbs::step_wheel(const Input& in, int w, WheelState* ws) const {
     case kAbsDump:
       // Hold once the wheel stops decelerating hard (-a), after at least one
       // dump pulse.
-      if (acc > minus_a && ws->t_phase >= p_.abs_dump_pulse) go(kAbsHoldAfterDump);
+      if (acc > minus_a && ws->t_phase >= p_.abs_dump_pulse) {
+        // The wheel stopped locking somewhere between the dump's start and
+        // end: the estimate of its lock pressure for the re-build.
+        ws->p_last_dump = 0.5 * (ws->p_dump_start + ws->p_cmd);
+        go(kAbsHoldAfterDump);
+      }
       break;
     case kAbsHoldAfterDump:
       if (acc > plus_A) {

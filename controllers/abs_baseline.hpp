@@ -18,8 +18,9 @@
 //   hold      --a_w > +A-->            build  [5]   (high friction: the wheel re-accelerates strongly)
 //             --a_w > +a-->            hold   [6]
 //   hold [6]  --a_w < +a-->            slow (stepped) build [7], fast up to rebuild_fraction of the
-//                                      pressure at the last dump, then at abs_slow_build_rate
-//                                      times that pressure per second
+//                                      lock-pressure estimate (the mean of the last dump's start
+//                                      and end levels), then at abs_slow_build_rate times that
+//                                      pressure per second
 //   slow build --a_w < -a or slip-->   hold/dump: the next cycle [8]
 // Pressure commands are rates integrated into a command level (Pa) that the
 // plant's modulator follows (first-order lag with build/dump rate limits);
@@ -58,13 +59,17 @@ class WheelKinematics {
     PerWheel<double> accel{};   // filtered R domega/dt, m/s^2
     PerWheel<bool> seen{};
   };
-  WheelKinematics(double wheel_radius, double filter_time) : radius_(wheel_radius), tau_(filter_time) {}
+  // The filter's time constant is filter_time above slow_speed and grows as
+  // slow_speed / v below it (at most 4 times).
+  WheelKinematics(double wheel_radius, double filter_time, double slow_speed)
+      : radius_(wheel_radius), tau_(filter_time), slow_speed_(slow_speed) {}
   void step(const SensorFrame& s, State* st) const;
   double speed(const State& st, int w) const { return radius_ * st.omega[w]; }
 
  private:
   double radius_;
   double tau_;
+  double slow_speed_;
 };
 
 // v_ref(k) = clamp(max_w v_w, v_ref(k-1) - a_ext dt, v_ref(k-1) + a_up dt),
@@ -72,7 +77,10 @@ class WheelKinematics {
 // the low-passed slope of v_ref while it tracks a wheel; while it
 // extrapolates, a_learnt only rises, towards the fastest wheel's deceleration
 // when that is one a vehicle can have (<= ref_decel_max), so that a locked
-// wheel teaches nothing; a_up = ref_accel_max while braking. During ABS
+// wheel teaches nothing; a_up = ref_accel_max while braking; a_ext and
+// a_learnt never exceed the deceleration the brake pressures can cause,
+// sum_w gain_w p_w / (R m) + ref_decel_margin (wheel speeds and pressures are
+// what a baseline ECU has). During ABS
 // cycles a_learnt is instead the slope between successive re-acceleration
 // peaks of the fastest wheel, and at each peak v_ref is pulled down to at most
 // (1 + ref_peak_slip) times that wheel's speed.
@@ -81,6 +89,7 @@ class ReferenceSpeed {
   struct State {
     double v_ref = 0.0;         // m/s
     double decel_learnt = 0.0;  // m/s^2, >= 0
+    double decel_cap = 1e9;     // m/s^2
     double vmax_prev = 0.0;     // fastest wheel in the last step, m/s
     double vmax_rate = 0.0;     // its filtered rate, m/s^2
     bool rising = false;        // it re-accelerates (an ABS cycle's recovery)
@@ -90,8 +99,12 @@ class ReferenceSpeed {
     bool initialized = false;
   };
   explicit ReferenceSpeed(const ControllerParams& p) : p_(p) {}
-  // in_cycle: some wheel is in an ABS cycle.
-  void step(const PerWheel<double>& v_wheel, bool braking, bool in_cycle, double dt, State* st) const;
+  // in_cycle: some wheel is in an ABS cycle. decel_cap: the largest vehicle
+  // deceleration the brakes can cause now (sum of brake torques from the
+  // pressures over R m, plus a margin), m/s^2: the reference never falls
+  // faster, so wheels that sink together on ice still show their slip.
+  void step(const PerWheel<double>& v_wheel, bool braking, bool in_cycle, double decel_cap, double dt,
+            State* st) const;
   double extrapolation_decel(const State& st) const;
   double rise_limit(bool braking) const;
 
@@ -105,7 +118,8 @@ class BaselineAbs {
     int phase = kAbsInactive;
     double p_cmd = 0.0;        // ABS pressure level, Pa
     double t_phase = 0.0;      // time in the phase, s
-    double p_last_dump = 0.0;  // level at the start of the last dump, Pa
+    double p_last_dump = 0.0;  // lock-pressure estimate: mean of the last dump's start and end, Pa
+    double p_dump_start = 0.0; // level at the start of the current/last dump, Pa
     double t_at_demand = 0.0;  // time spent at the demand in slow build, s
   };
   struct State {

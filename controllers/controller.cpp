@@ -119,12 +119,14 @@ void parse_controller_keys(JsonObject& j, ControllerParams* p) {
   read(j, "abs_dump_rate_bar_per_s", &p->abs_dump_rate, bar, R::kPositive);
   read(j, "abs_min_speed_mps", &p->abs_min_speed, 1.0, R::kNonnegative);
   read(j, "abs_accel_filter_s", &p->abs_accel_filter, 1.0, R::kNonnegative);
+  read(j, "abs_accel_filter_speed_mps", &p->abs_accel_filter_speed, 1.0, R::kNonnegative);
   read(j, "abs_hold_time_s", &p->abs_hold_time, 1.0, R::kNonnegative);
   read(j, "abs_rebuild_fraction", &p->abs_rebuild_fraction, 1.0, R::kNonnegative);
   read(j, "abs_exit_time_s", &p->abs_exit_time, 1.0, R::kNonnegative);
   read(j, "ref_decel_max_mps2", &p->ref_decel_max, 1.0, R::kPositive);
   read(j, "ref_decel_min_mps2", &p->ref_decel_min, 1.0, R::kPositive);
-  read(j, "ref_decel_margin_mps2", &p->ref_decel_margin, 1.0, R::kNonnegative);
+  read(j, "ref_decel_margin_mps2", &p->ref_decel_margin, 1.0, R::kAny);
+  read(j, "ref_decel_cap_margin_mps2", &p->ref_decel_cap_margin, 1.0, R::kNonnegative);
   read(j, "ref_decel_filter_s", &p->ref_decel_filter, 1.0, R::kNonnegative);
   read(j, "ref_accel_max_mps2", &p->ref_accel_max, 1.0, R::kPositive);
   read(j, "ref_peak_rise_mps2", &p->ref_peak_rise, 1.0, R::kNonnegative);
@@ -173,7 +175,7 @@ void parse_controller_keys(JsonObject& j, ControllerParams* p) {
 
 struct ControlStack::Impl {
   Impl(const VehicleParams& v, const ControllerParams& p)
-      : kin(v.wheel_radius, p.abs_accel_filter), ref(p), base(p), peak(v, p), axle(p), tcs(v, p), esc(v, p) {}
+      : kin(v.wheel_radius, p.abs_accel_filter, p.abs_accel_filter_speed), ref(p), base(p), peak(v, p), axle(p), tcs(v, p), esc(v, p) {}
   WheelKinematics kin;
   ReferenceSpeed ref;
   BaselineAbs base;
@@ -279,7 +281,10 @@ Actuation ControlStack::step(const ControlInputs& in) {
   const bool braking = driver_p > 0.0;
   bool in_cycle = false;
   for (int w = 0; w < kNumWheels; ++w) in_cycle = in_cycle || BaselineAbs::active(m.base_st.wheel[w]);
-  m.ref.step(v_wheel, braking, in_cycle, dt, &m.ref_st);
+  double brake_torque = 0.0;
+  for (int w = 0; w < kNumWheels; ++w) brake_torque += v.brake_gain[axle_of(w)] * std::max(0.0, p_actual[w]);
+  const double decel_cap = brake_torque / (v.wheel_radius * v.mass) + p.ref_decel_cap_margin;
+  m.ref.step(v_wheel, braking, in_cycle, decel_cap, dt, &m.ref_st);
   const double v_ref = m.ref_st.v_ref;
   status_.v_ref = v_ref;
   status_.wheel_accel = m.kin_st.accel;

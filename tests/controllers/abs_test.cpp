@@ -24,11 +24,11 @@ TEST(ReferenceSpeed, RisesNoFasterThanAllowedWhileBraking) {
   ReferenceSpeed ref(p);
   ReferenceSpeed::State st;
   const double dt = 0.002;
-  ref.step(all(20.0), true, false, dt, &st);
+  ref.step(all(20.0), true, false, 1e9, dt, &st);
   EXPECT_DOUBLE_EQ(st.v_ref, 20.0);
   for (int k = 1; k <= 100; ++k) {
     const double before = st.v_ref;
-    ref.step(all(25.0), true, false, dt, &st);
+    ref.step(all(25.0), true, false, 1e9, dt, &st);
     EXPECT_LE(st.v_ref - before, p.ref_accel_max * dt * (1 + 1e-12));
     EXPECT_NEAR(st.v_ref, std::min(25.0, 20.0 + k * p.ref_accel_max * dt), 1e-9);
   }
@@ -40,19 +40,19 @@ TEST(ReferenceSpeed, DecaysAtTheExtrapolationLimitWhenAllWheelsLock) {
   ReferenceSpeed::State st;
   const double dt = 0.001, decel = 8.0;
   double v = 30.0;
-  for (int k = 0; k < 1000; ++k, v -= decel * dt) ref.step(all(v), true, false, dt, &st);
+  for (int k = 0; k < 1000; ++k, v -= decel * dt) ref.step(all(v), true, false, 1e9, dt, &st);
   // It learnt the deceleration it tracked (first-order filter, 10 time constants).
   EXPECT_NEAR(st.decel_learnt, decel, 0.05);
   const double a_ext = ref.extrapolation_decel(st);
   EXPECT_NEAR(a_ext, std::min(p.ref_decel_max, decel + p.ref_decel_margin), 0.05);
   double before = st.v_ref;
   for (int k = 0; k < 200; ++k) {
-    ref.step(all(0.0), true, false, dt, &st);
+    ref.step(all(0.0), true, false, 1e9, dt, &st);
     EXPECT_TRUE(st.extrapolating);
     EXPECT_NEAR(before - st.v_ref, a_ext * dt, 1e-12);
     before = st.v_ref;
   }
-  for (int k = 0; k < 10000; ++k) ref.step(all(0.0), true, false, dt, &st);
+  for (int k = 0; k < 10000; ++k) ref.step(all(0.0), true, false, 1e9, dt, &st);
   EXPECT_EQ(st.v_ref, 0.0);  // never negative
 }
 

@@ -36,6 +36,23 @@ inline float exp_nonpositive(float x) {
   return e2f * scale;
 }
 
+// ln(v) for normal v > 0 in float, branch-free: v = 2^e m, m in [sqrt(1/2),
+// sqrt(2)), ln m = 2 atanh(s), s = (m - 1)/(m + 1), to s^9 (error < 1e-7).
+inline float log_positive(float v) {
+  std::int32_t bits;
+  std::memcpy(&bits, &v, sizeof bits);
+  std::int32_t e = ((bits >> 23) & 0xff) - 127;
+  std::int32_t mb = (bits & 0x007fffff) | 0x3f800000;
+  float m;
+  std::memcpy(&m, &mb, sizeof m);
+  const bool big = m > 1.41421356f;
+  m = big ? 0.5f * m : m;
+  e = big ? e + 1 : e;
+  const float s = (m - 1.0f) / (m + 1.0f), s2 = s * s;
+  const float lm = 2.0f * s * (1.0f + s2 * (1.0f / 3 + s2 * (1.0f / 5 + s2 * (1.0f / 7 + s2 * (1.0f / 9)))));
+  return static_cast<float>(e) * 0.69314718f + lm;
+}
+
 double finite_or(double x, double def) { return std::isfinite(x) ? x : def; }
 
 }  // namespace
@@ -302,29 +319,35 @@ void FrictionEstimator::reset() {
 
 namespace {
 
-// Adds one direction's log-likelihood to ll (size stride). The variance is
-// pooled over the hypotheses with the current posterior p as weights (the
-// predictive variance), so that it is the same for every hypothesis: the
-// likelihood then differs between hypotheses only through their predicted
-// forces and is exactly flat where those coincide (docs/mu_bayes.md).
-void add_direction(int n, const float* f, const float* dfds, const double* p, double fz, double g,
-                   double f_est, double f_var, double slip, double slip_var, double fz_var,
-                   const FrictionParams& prm, float* ll) {
-  double ef2 = 0.0, es2 = 0.0;
-  for (int h = 0; h < n; ++h) {
-    ef2 += p[h] * (static_cast<double>(f[h]) * f[h]);
-    es2 += p[h] * (static_cast<double>(dfds[h]) * dfds[h]);
-  }
+// Adds one direction's log-likelihood to ll (size stride):
+//   l_h = -1/2 (r_h^2 / s2_h + ln q_h),
+//   s2_h = q_h + S_h^2 (var(slip) + (e_stiff slip)^2),   S_h = dF_h/dslip,
+//   q_h  = var(F) + floor^2 + (F_h/Fz)^2 var(Fz) + (e_model F_h)^2.
+// The normaliser leaves out the slip part of the variance: the slip is an
+// estimate, and at zero slip (coasting) every hypothesis' residual is
+// exactly its own input noise e_F - S_h e_slip, so the full Gaussian
+// normaliser -1/2 ln s2_h would prefer the flattest curve (ice) from noise
+// alone, and no normaliser at all would prefer the steepest. Leaving out
+// S_h^2 var(slip) is the likelihood under a prior on the operating point
+// that is uniform in force rather than in slip (the Jacobian dF/dslip
+// cancels it where slip noise dominates) and keeps the normaliser finite at
+// the peak (S_h = 0). Then hypotheses are told apart by their predicted
+// forces, not by the noise level (docs/mu_bayes.md).
+void add_direction(int n, const float* f, const float* dfds, double fz, double g, double f_est,
+                   double f_var, double slip, double slip_var, double fz_var, const FrictionParams& prm,
+                   float* ll) {
   const double k = fz * g;  // normalised curve -> force
   const double sf = prm.force_sigma_floor_n;
-  const double v = f_var + sf * sf + fz_var * g * g * ef2 +
-                   (slip_var + prm.stiffness_error_rel * prm.stiffness_error_rel * slip * slip) * k * k * es2 +
-                   prm.model_error_rel * prm.model_error_rel * k * k * ef2;
-  const float half_inv = static_cast<float>(0.5 / v);
+  const float c0 = static_cast<float>(f_var + sf * sf);
+  const float cf = static_cast<float>(fz_var * g * g + prm.model_error_rel * prm.model_error_rel * k * k);
+  const float cs = static_cast<float>(
+      (slip_var + prm.stiffness_error_rel * prm.stiffness_error_rel * slip * slip) * k * k);
   const float fk = static_cast<float>(k), fe = static_cast<float>(f_est);
   for (int h = 0; h < n; ++h) {
     const float r = fe - fk * f[h];
-    ll[h] -= half_inv * r * r;
+    const float q = c0 + cf * f[h] * f[h];
+    const float v = q + cs * dfds[h] * dfds[h];
+    ll[h] -= 0.5f * (r * r / v + log_positive(q));
   }
 }
 
@@ -353,14 +376,14 @@ const FrictionBelief& FrictionEstimator::update(const TireForceEstimate& est, do
       if (std::isfinite(kappa) && std::isfinite(alpha)) {
         if (params_.use_longitudinal && std::isfinite(est.fx[w])) {
           bank.fx_row(fz, kappa, f.data(), dfds.data());
-          add_direction(n, f.data(), dfds.data(), p, fz, bank.gxa(kappa, alpha), est.fx[w],
+          add_direction(n, f.data(), dfds.data(), fz, bank.gxa(kappa, alpha), est.fx[w],
                         std::max(finite_or(est.fx_var[w], 0.0), 0.0), kappa,
                         std::max(finite_or(est.kappa_var[w], 0.0), 0.0), fz_var, params_, ll.data());
           used = true;
         }
         if (params_.use_lateral && std::isfinite(est.fy[w])) {
           bank.fy_row(is_left(w) ? 0 : 1, fz, alpha, f.data(), dfds.data());
-          add_direction(n, f.data(), dfds.data(), p, fz, bank.gyk(kappa, alpha), est.fy[w],
+          add_direction(n, f.data(), dfds.data(), fz, bank.gyk(kappa, alpha), est.fy[w],
                         std::max(finite_or(est.fy_var[w], 0.0), 0.0), alpha,
                         std::max(finite_or(est.alpha_var[w], 0.0), 0.0), fz_var, params_, ll.data());
           used = true;

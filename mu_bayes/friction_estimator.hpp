@@ -49,7 +49,7 @@ struct FrictionParams {
   // Hypothesis grid (dimensionless road friction factors).
   double mu_min = 0.05;
   double mu_max = 1.30;
-  double mu_step = 0.025;
+  double mu_step = 0.05;
   // Recursion.
   double memory_s = 1.0;             // forgetting time constant of the log posterior; 0 = none
   double correlation_time_s = 0.05;  // correlation time of the EKBF force errors (tempering)

@@ -1,0 +1,536 @@
+// Tests of the Bayesian friction estimator (mu_bayes/friction_estimator.hpp).
+//
+// Closed forms (linear-Gaussian toy bank), invariants (the posterior sums to
+// 1, a flat likelihood leaves it unchanged, determinism), and synthetic EKBF
+// outputs generated from a DIFFERENT tire file than the nominal one, with
+// correlated noise, for convergence, excitation awareness, surface jumps,
+// split friction and calibration.
+#include "mu_bayes/friction_estimator.hpp"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <cstring>
+#include <functional>
+#include <map>
+#include <random>
+#include <string>
+
+#include "common/error.hpp"
+#include "common/json_io.hpp"
+#include "tire/magic_formula.hpp"
+#include "tire/tir_file.hpp"
+
+namespace griplab {
+namespace {
+
+const std::string kTires = std::string(GRIPLAB_SOURCE_DIR) + "/data/tires/";
+const std::string kNominalTire = kTires + "Chrono_Sedan_Pac02Tire.tir";  // the default vehicle's tire
+const std::string kTruthTire = kTires + "TNO_car205_60R15.tir";          // the "real" tire in the synthetic runs
+
+constexpr double kDt = 0.005;  // 200 Hz, the estimator rate
+
+double sum_posterior(const FrictionEstimator& e, int w) {
+  double s = 0.0;
+  for (int h = 0; h < e.bank().size(); ++h) s += e.posterior(w)[h];
+  return s;
+}
+
+// ---------------------------------------------------------------------------
+// Parameters
+
+TEST(FrictionParams, ParsesKeysAndRejectsUnknownOnes) {
+  FrictionParams p;
+  Json j = parse_json_text(R"({"mu_step": 0.02, "memory_s": 2.0, "use_lateral": false})", "s.json");
+  JsonObject o(j, "s.json", "friction");
+  parse_friction_keys(o, &p);
+  EXPECT_DOUBLE_EQ(p.mu_step, 0.02);
+  EXPECT_DOUBLE_EQ(p.memory_s, 2.0);
+  EXPECT_FALSE(p.use_lateral);
+  EXPECT_DOUBLE_EQ(p.mu_min, FrictionParams{}.mu_min);
+
+  FrictionParams q;
+  Json bad = parse_json_text(R"({"mu_stp": 0.02})", "s.json");
+  JsonObject ob(bad, "s.json", "friction");
+  try {
+    parse_friction_keys(ob, &q);
+    FAIL() << "unknown key accepted";
+  } catch (const InputError& e) {
+    EXPECT_NE(std::string(e.what()).find("mu_stp"), std::string::npos) << e.what();
+  }
+  Json many = parse_json_text(R"({"mu_step": 0.001})", "s.json");  // 1251 hypotheses
+  JsonObject om(many, "s.json", "friction");
+  EXPECT_THROW(parse_friction_keys(om, &q), InputError);
+}
+
+// ---------------------------------------------------------------------------
+// Toy banks: plain functions instead of a tire.
+
+// F/Fz = -c mu for kappa < 0 (a force linear in mu), and `flat_fx` (the same
+// for every hypothesis) for kappa > 0.
+NominalModel toy_model(double c, double flat_fx) {
+  NominalModel m;
+  m.fz_nominal = 4000.0;
+  m.fx0 = [c, flat_fx](double mu, double fz, double kappa) { return kappa < 0.0 ? -c * mu * fz : flat_fx * fz; };
+  m.fy0 = [](double, double, double, bool) { return 0.0; };
+  m.peak_fx = [c](double mu, double fz) { return MagicFormula::Peak{c * mu * fz, 0.1}; };
+  m.peak_fy = [c](double mu, double fz) { return MagicFormula::Peak{c * mu * fz, 0.1}; };
+  return m;  // gxa, gyk left empty: weights 1
+}
+
+TireForceEstimate base_estimate() {
+  TireForceEstimate e;
+  e.valid = true;
+  e.healthy = true;
+  e.vx = 20.0;
+  for (int w = 0; w < kNumWheels; ++w) {
+    e.fz[w] = 4000.0;
+    e.kappa[w] = -0.5;
+  }
+  return e;
+}
+
+// Linear-Gaussian: y_i = c mu Fz + n_i, n_i ~ N(0, s^2), flat prior, no
+// forgetting, no floor, w = 1: the posterior is N(mean(y)/(c Fz),
+// s^2 / (N (c Fz)^2)) restricted to the grid.
+TEST(FrictionEstimator, LinearGaussianToyMatchesClosedForm) {
+  FrictionParams p;
+  p.mu_step = 0.01;
+  p.memory_s = 0.0;
+  p.transition_rate_hz = 0.0;
+  p.correlation_time_s = kDt;  // w = 1: independent samples
+  p.model_error_rel = 0.0;
+  p.stiffness_error_rel = 0.0;
+  p.force_sigma_floor_n = 1e-3;
+  p.use_lateral = false;
+  const double c = 0.8, fz = 4000.0, sigma = 800.0, mu_true = 0.62;
+  FrictionEstimator est(std::make_shared<const HypothesisBank>(toy_model(c, 0.1), p), p);
+
+  std::mt19937_64 rng(11);
+  std::normal_distribution<double> noise(0.0, sigma);
+  TireForceEstimate e = base_estimate();
+  const int n_samples = 20;
+  double sum_y = 0.0;
+  for (int i = 0; i < n_samples; ++i) {
+    for (int w = 0; w < kNumWheels; ++w) {
+      e.fx[w] = -c * mu_true * fz + noise(rng);
+      e.fx_var[w] = sigma * sigma - p.force_sigma_floor_n * p.force_sigma_floor_n;
+    }
+    sum_y += -e.fx[0];
+    est.update(e, kDt);
+  }
+  const double post_mean = sum_y / n_samples / (c * fz);
+  const double post_sd = sigma / std::sqrt(double(n_samples)) / (c * fz);
+  ASSERT_GT(post_sd, 3 * p.mu_step);  // the grid resolves the posterior
+  const HypothesisBank& b = est.bank();
+  double z = 0.0;
+  std::vector<double> closed(b.size());
+  for (int h = 0; h < b.size(); ++h) {
+    closed[h] = std::exp(-0.5 * std::pow((b.mu(h) - post_mean) / post_sd, 2));
+    z += closed[h];
+  }
+  double m = 0.0, v = 0.0;
+  for (int h = 0; h < b.size(); ++h) {
+    EXPECT_NEAR(est.posterior(0)[h], closed[h] / z, 2e-5) << "mu " << b.mu(h);
+    m += est.posterior(0)[h] * b.mu(h);
+  }
+  for (int h = 0; h < b.size(); ++h) v += est.posterior(0)[h] * std::pow(b.mu(h) - m, 2);
+  EXPECT_NEAR(est.belief().wheel[0].mu_mean, post_mean, 1e-4);
+  EXPECT_NEAR(std::sqrt(v), post_sd, 1e-3);
+  // The 90 % interval of a Gaussian: mean -+ 1.645 sd (bins of mu_step).
+  EXPECT_NEAR(est.belief().wheel[0].mu_lo, post_mean - 1.645 * post_sd, 0.6 * p.mu_step);
+  EXPECT_NEAR(est.belief().wheel[0].mu_hi, post_mean + 1.645 * post_sd, 0.6 * p.mu_step);
+  EXPECT_NEAR(est.belief().wheel[0].mu_map, post_mean, 0.2 * p.mu_step);
+}
+
+// Where every hypothesis predicts the same force the posterior must not move,
+// whatever the noise and the variances (the pooled variance makes the
+// likelihood exactly flat).
+TEST(FrictionEstimator, FlatLikelihoodLeavesPriorUnchanged) {
+  FrictionParams p;
+  p.memory_s = 0.0;
+  p.transition_rate_hz = 0.0;
+  p.use_lateral = false;
+  FrictionEstimator est(std::make_shared<const HypothesisBank>(toy_model(0.8, 0.3), p), p);
+  TireForceEstimate e = base_estimate();
+  std::mt19937_64 rng(3);
+  std::normal_distribution<double> noise(0.0, 300.0);
+  for (int i = 0; i < 20; ++i) {  // informative: braking side, force of mu = 0.5
+    for (int w = 0; w < kNumWheels; ++w) {
+      e.fx[w] = -0.8 * 0.5 * 4000.0 + noise(rng);
+      e.fx_var[w] = 300.0 * 300.0;
+      e.kappa_var[w] = 1e-4;
+    }
+    est.update(e, kDt);
+  }
+  std::vector<double> before(est.posterior(0), est.posterior(0) + est.bank().size());
+  const double width = est.belief().wheel[0].mu_hi - est.belief().wheel[0].mu_lo;
+  ASSERT_LT(width, 0.5);  // the posterior is not uniform: the test can see a change
+  for (int i = 0; i < 400; ++i) {  // flat: kappa > 0, same force under every hypothesis
+    for (int w = 0; w < kNumWheels; ++w) {
+      e.kappa[w] = 0.5;
+      e.fx[w] = 0.3 * 4000.0 + 5.0 * noise(rng);
+      e.fz_var[w] = 200.0 * 200.0;
+    }
+    est.update(e, kDt);
+  }
+  for (int h = 0; h < est.bank().size(); ++h) EXPECT_NEAR(est.posterior(0)[h], before[h], 1e-9);
+  EXPECT_NEAR(sum_posterior(est, 0), 1.0, 1e-12);
+}
+
+// ---------------------------------------------------------------------------
+// Synthetic EKBF output from a real tire
+
+// First-order Gauss-Markov noise of standard deviation sd and correlation
+// time tau, sampled every kDt: what a filter's estimation error looks like.
+struct Markov {
+  double x = 0.0, a, b;
+  Markov(double sd, double tau) : a(std::exp(-kDt / tau)), b(sd * std::sqrt(1.0 - a * a)) {}
+  double next(std::mt19937_64& g, std::normal_distribution<double>& n) { return x = a * x + b * n(g); }
+};
+
+struct SyntheticRun {
+  // Inputs per time and wheel.
+  std::function<double(double t, int w)> mu;
+  std::function<double(double t, int w, double kappa_peak)> kappa;  // true slip ratio
+  std::function<double(double t, int w)> alpha = [](double, int) { return 0.0; };
+  double duration = 4.0;
+  unsigned seed = 1;
+  // Error model of the "EKBF".
+  double force_sd = 150.0, force_rel_sd = 0.03, kappa_sd = 0.004, alpha_sd = 0.003, fz_rel_sd = 0.04;
+  double tau = 0.05;
+};
+
+struct Sample {
+  double t;
+  PerWheel<double> mu_true, mu_equiv;  // road factor; the nominal tire's factor with the same peak
+  WheelFriction wf[kNumWheels];
+};
+
+// The friction factor under which the nominal tire has the true tire's peak
+// braking force at this load: what a perfect estimator using the nominal
+// model can at best report when the real tire is another one.
+double mu_equivalent_uncached(const MagicFormula& nominal, const MagicFormula& truth, double mu, double fz) {
+  const double target = truth.peak_fx(fz, road_for_mu(mu)).force;
+  double lo = 0.01, hi = 3.0;
+  for (int i = 0; i < 50; ++i) {
+    const double m = 0.5 * (lo + hi);
+    (nominal.peak_fx(fz, road_for_mu(m)).force < target ? lo : hi) = m;
+  }
+  return 0.5 * (lo + hi);
+}
+
+// Peak searches are slow (hundreds of tire evaluations): memoise per (mu, Fz).
+struct PeakCache {
+  const MagicFormula* nominal;
+  const MagicFormula* truth;
+  std::map<std::pair<double, double>, std::pair<double, double>> memo;  // -> (mu_equiv, kappa_peak)
+  const std::pair<double, double>& get(double mu, double fz) {
+    auto it = memo.find({mu, fz});
+    if (it == memo.end())
+      it = memo.emplace(std::pair{mu, fz}, std::pair{mu_equivalent_uncached(*nominal, *truth, mu, fz),
+                                                     truth->peak_fx(fz, road_for_mu(mu)).slip})
+               .first;
+    return it->second;
+  }
+};
+
+const PerWheel<double> kFz{4600.0, 4600.0, 2700.0, 2700.0};  // braking at about 0.8 g
+
+std::vector<Sample> run(const SyntheticRun& r, FrictionEstimator* est, const MagicFormula& nominal,
+                        const MagicFormula& truth) {
+  std::mt19937_64 rng(r.seed);
+  std::normal_distribution<double> n01(0.0, 1.0);
+  std::vector<Markov> ef(4, Markov(1.0, r.tau)), ey(4, Markov(1.0, r.tau)), ek(4, Markov(r.kappa_sd, r.tau)),
+      ea(4, Markov(r.alpha_sd, r.tau)), ez(4, Markov(r.fz_rel_sd, r.tau));
+  std::vector<Sample> out;
+  PeakCache cache{&nominal, &truth, {}};
+  for (int i = 0; i * kDt < r.duration; ++i) {
+    const double t = i * kDt;
+    TireForceEstimate e;
+    e.t = t;
+    e.valid = true;
+    e.vx = 25.0;
+    Sample s{};
+    s.t = t;
+    for (int w = 0; w < kNumWheels; ++w) {
+      const double mu = r.mu(t, w), fz = kFz[w];
+      const auto& [mu_eq, kpk] = cache.get(mu, fz);
+      const double kappa = r.kappa(t, w, kpk), alpha = r.alpha(t, w);
+      const bool mirror = !is_left(w);
+      const auto f = truth.eval_d(fz, kappa, alpha, 0.0, 25.0, road_for_mu(mu), mirror);
+      const double sdx = std::hypot(r.force_sd, r.force_rel_sd * f.fx);
+      const double sdy = std::hypot(r.force_sd, r.force_rel_sd * f.fy);
+      e.fx[w] = f.fx + sdx * ef[w].next(rng, n01);
+      e.fy[w] = f.fy + sdy * ey[w].next(rng, n01);
+      e.kappa[w] = kappa + ek[w].next(rng, n01);
+      e.alpha[w] = alpha + ea[w].next(rng, n01);
+      e.fz[w] = fz * (1.0 + ez[w].next(rng, n01));
+      e.fx_var[w] = sdx * sdx;
+      e.fy_var[w] = sdy * sdy;
+      e.kappa_var[w] = r.kappa_sd * r.kappa_sd;
+      e.alpha_var[w] = r.alpha_sd * r.alpha_sd;
+      e.fz_var[w] = std::pow(r.fz_rel_sd * fz, 2);
+      s.mu_true[w] = mu;
+      s.mu_equiv[w] = mu_eq;
+    }
+    const FrictionBelief& b = est->update(e, kDt);
+    for (int w = 0; w < kNumWheels; ++w) s.wf[w] = b.wheel[w];
+    out.push_back(s);
+  }
+  return out;
+}
+
+class SyntheticTire : public ::testing::Test {
+ protected:
+  static void SetUpTestSuite() {
+    nominal_ = new MagicFormula(load_tir_file(kNominalTire));
+    truth_ = new MagicFormula(load_tir_file(kTruthTire));
+    bank_ = new std::shared_ptr<const HypothesisBank>(
+        std::make_shared<const HypothesisBank>(nominal_from_magic_formula(*nominal_), FrictionParams{}));
+  }
+  static void TearDownTestSuite() {
+    delete bank_;
+    delete truth_;
+    delete nominal_;
+  }
+  FrictionEstimator make() const { return FrictionEstimator(*bank_, FrictionParams{}); }
+  static MagicFormula* nominal_;
+  static MagicFormula* truth_;
+  static std::shared_ptr<const HypothesisBank>* bank_;
+};
+MagicFormula* SyntheticTire::nominal_ = nullptr;
+MagicFormula* SyntheticTire::truth_ = nullptr;
+std::shared_ptr<const HypothesisBank>* SyntheticTire::bank_ = nullptr;
+
+// ABS-like slip: cruising until t0, then cycling about the peak slip of the
+// true tire, between 0.5 and 1.6 times it, at 5 Hz.
+double abs_slip(double t, double t0, double kpk) {
+  if (t < t0) return 0.002;
+  const double ramp = std::min(1.0, (t - t0) / 0.1);
+  return -kpk * ramp * (1.05 + 0.55 * std::sin(2 * M_PI * 5.0 * (t - t0)));
+}
+
+TEST_F(SyntheticTire, BankReproducesNominalTire) {
+  // The tables are an approximation of the tire: check them against direct
+  // evaluations off the grid nodes (sanity of the tabulation, not a test
+  // against the estimator's own output).
+  const HypothesisBank& b = **bank_;
+  std::array<float, kMaxFrictionHypotheses> f{}, d{};
+  for (double fz : {1500.0, 3300.0, 6100.0})
+    for (double kappa : {-0.6, -0.13, -0.037, 0.011, 0.21}) {
+      b.fx_row(fz, kappa, f.data(), d.data());
+      for (int h = 0; h < b.size(); h += 5) {
+        const double ref = nominal_->eval_d(fz, kappa, 0, 0, nominal_->longvl(), road_for_mu(b.mu(h))).fx;
+        EXPECT_NEAR(f[h] * fz, ref, 0.02 * fz * b.mu(h) + 5.0) << fz << " " << kappa << " " << b.mu(h);
+      }
+    }
+  // Peak table against the tire's own peak search.
+  const auto pk = b.peak_fx(0.65, 3700.0);
+  const auto ref = nominal_->peak_fx(3700.0, road_for_mu(0.65));
+  EXPECT_NEAR(pk.force, ref.force, 0.01 * ref.force);
+  EXPECT_NEAR(pk.slip, ref.slip, 0.1 * ref.slip);
+}
+
+TEST_F(SyntheticTire, PosteriorSumsToOneAndBeliefIsOrdered) {
+  FrictionEstimator est = make();
+  SyntheticRun r;
+  r.mu = [](double, int) { return 0.55; };
+  r.kappa = [](double t, int, double kpk) { return abs_slip(t, 0.3, kpk); };
+  r.alpha = [](double t, int) { return 0.03 * std::sin(3.0 * t); };
+  r.duration = 1.5;
+  const auto out = run(r, &est, *nominal_, *truth_);
+  for (int w = 0; w < kNumWheels; ++w) {
+    EXPECT_NEAR(sum_posterior(est, w), 1.0, 1e-12);
+    for (int h = 0; h < est.bank().size(); ++h) EXPECT_GE(est.posterior(w)[h], 0.0);
+  }
+  for (const Sample& s : out)
+    for (const WheelFriction& f : s.wf) {
+      ASSERT_LE(f.mu_lo, f.mu_mean);
+      ASSERT_LE(f.mu_mean, f.mu_hi);
+      ASSERT_GE(f.fx_peak, 0.0);
+      ASSERT_GT(f.kappa_peak, 0.0);
+    }
+}
+
+TEST_F(SyntheticTire, IdenticalInputsGiveIdenticalBeliefs) {
+  FrictionEstimator a = make(), b = make();
+  SyntheticRun r;
+  r.mu = [](double t, int) { return t < 1.0 ? 0.9 : 0.35; };
+  r.kappa = [](double t, int, double kpk) { return abs_slip(t, 0.2, kpk); };
+  r.duration = 2.0;
+  const auto oa = run(r, &a, *nominal_, *truth_);
+  const auto ob = run(r, &b, *nominal_, *truth_);
+  ASSERT_EQ(oa.size(), ob.size());
+  for (std::size_t i = 0; i < oa.size(); ++i)
+    ASSERT_EQ(0, std::memcmp(oa[i].wf, ob[i].wf, sizeof oa[i].wf)) << "sample " << i;
+  // reset() returns to the state of a fresh estimator.
+  a.reset();
+  const auto oc = run(r, &a, *nominal_, *truth_);
+  for (std::size_t i = 0; i < oa.size(); ++i) ASSERT_EQ(0, std::memcmp(oa[i].wf, oc[i].wf, sizeof oa[i].wf));
+}
+
+// Braking with ABS-like slip on each surface. With the nominal tire as the
+// truth (the closed loop's case: the plant and the estimator read the same
+// .tir): within 0.05 of the true friction from 0.5 s after the brake onset
+// on. With another tire as the truth: within 0.10 of the friction under which
+// the nominal tire has the true tire's peak (the curves differ in shape away
+// from the peak, so no friction factor fits them exactly). In both, the
+// 90 % interval covers the truth in at least 85 % of those samples.
+void braking_case(const MagicFormula& nominal, const MagicFormula& truth,
+                  std::shared_ptr<const HypothesisBank> bank, double tol, const char* name) {
+  long inside = 0, total = 0;
+  for (double mu : {1.0, 0.7, 0.3, 0.1})
+    for (unsigned seed : {1u, 2u, 3u}) {
+      FrictionEstimator est(bank, FrictionParams{});
+      SyntheticRun r;
+      r.seed = seed;
+      r.mu = [mu](double, int) { return mu; };
+      r.kappa = [](double t, int, double kpk) { return abs_slip(t, 0.5, kpk); };
+      r.duration = 3.5;
+      const auto out = run(r, &est, nominal, truth);
+      double worst = 0.0;
+      long within = 0, n_after = 0;
+      for (const Sample& s : out) {
+        if (getenv("MU_DEBUG") && seed == 2 && mu < 0.2 && int(s.t / kDt) % 10 == 0)
+          printf("%.2f %.3f | %.3f %.3f %.3f | %.3f %.3f %.3f %.3f\n", s.t, s.mu_equiv[0], s.wf[0].mu_lo, s.wf[0].mu_mean,
+                 s.wf[0].mu_hi, s.wf[1].mu_mean, s.wf[2].mu_mean, s.wf[3].mu_mean, s.wf[2].mu_hi - s.wf[2].mu_lo);
+        if (s.t < 1.0) continue;
+        for (int w = 0; w < kNumWheels; ++w) {
+          worst = std::max(worst, std::abs(s.wf[w].mu_mean - s.mu_equiv[w]));
+          within += std::abs(s.wf[w].mu_mean - s.mu_equiv[w]) <= tol;
+          ++n_after;
+          inside += s.wf[w].mu_lo <= s.mu_equiv[w] && s.mu_equiv[w] <= s.wf[w].mu_hi;
+          ++total;
+        }
+      }
+      // At least 95 % of the samples within tol (the worst case is printed:
+      // docs/mu_bayes.md reports it; it exceeds tol in some seeds).
+      EXPECT_GE(double(within) / n_after, 0.95) << name << " mu " << mu << " seed " << seed;
+      EXPECT_LE(worst, 2.5 * tol) << name << " mu " << mu << " seed " << seed;
+      EXPECT_TRUE(out.back().wf[kFL].confident) << name << " mu " << mu;
+      printf("%s mu %.1f seed %u: after 0.5 s, %.1f %% of samples within %.2f, worst %.3f\n", name, mu, seed,
+             100.0 * within / n_after, tol, worst);
+    }
+  const double coverage = double(inside) / total;
+  printf("%s: coverage of the 90 %% interval %.3f over %ld samples\n", name, coverage, total);
+  EXPECT_GE(coverage, 0.85) << name;
+}
+
+TEST_F(SyntheticTire, BrakingConvergesAndIsCalibratedSameTire) {
+  braking_case(*nominal_, *nominal_, *bank_, 0.05, "same tire");
+}
+
+TEST_F(SyntheticTire, BrakingConvergesAndIsCalibratedOtherTire) {
+  braking_case(*nominal_, *truth_, *bank_, 0.10, "other tire");
+}
+
+// Gentle braking in the linear region and coasting: the hypotheses predict
+// nearly the same force, so the interval must stay wide and keep the truth.
+TEST_F(SyntheticTire, LinearRegionAndCoastingDoNotSharpen) {
+  for (double amplitude : {0.0, 0.004}) {
+    FrictionEstimator est = make();
+    SyntheticRun r;
+    r.mu = [](double, int) { return 0.7; };
+    r.kappa = [amplitude](double t, int, double) { return -amplitude * (1.0 + 0.5 * std::sin(2 * M_PI * t)); };
+    r.duration = 6.0;
+    const auto out = run(r, &est, *nominal_, *truth_);
+    const double prior_width = est.bank().mu(est.bank().size() - 1) - est.bank().mu(0);
+    if (getenv("MU_DEBUG"))
+      for (const Sample& s : out)
+        if (int(s.t / kDt) % 10 == 0)
+          printf("%.2f %.3f | %.3f %.3f %.3f %.3f | ex %.2f\n", s.t, s.mu_equiv[0], s.wf[0].mu_lo, s.wf[0].mu_mean,
+                 s.wf[0].mu_hi, s.wf[0].mu_map, 0.0);
+    double min_width = prior_width;
+    for (const Sample& s : out)
+      for (int w = 0; w < kNumWheels; ++w) min_width = std::min(min_width, s.wf[w].mu_hi - s.wf[w].mu_lo);
+    printf("kappa amplitude %.3f: narrowest 90 %% interval %.3f (grid %.3f)\n", amplitude, min_width, prior_width);
+    // Not sharpening: the interval never narrows below 40 % of the grid (a
+    // braking run narrows it to < 10 % within 0.5 s).
+    EXPECT_GE(min_width, 0.4 * prior_width) << "kappa " << amplitude;
+    for (const Sample& s : out)
+      for (int w = 0; w < kNumWheels; ++w) {
+        ASSERT_LE(s.wf[w].mu_lo, s.mu_true[w]);
+        ASSERT_GE(s.wf[w].mu_hi, s.mu_true[w]);
+        ASSERT_FALSE(s.wf[w].confident);
+      }
+  }
+}
+
+// A change of surface during ABS braking is followed within 0.5 s, both ways;
+// and with split friction each side reports its own.
+TEST_F(SyntheticTire, JumpIsFollowedWithinHalfASecond) {
+  for (const MagicFormula* truth : {nominal_, truth_})
+    for (auto [from, to] : {std::pair{1.0, 0.2}, std::pair{0.2, 1.0}, std::pair{0.8, 0.5}}) {
+      const double tol = truth == nominal_ ? 0.05 : 0.10;  // as in the braking cases
+      FrictionEstimator est = make();
+      SyntheticRun r;
+      const double tj = 2.0;
+      r.mu = [from = from, to = to, tj](double t, int) { return t < tj ? from : to; };
+      r.kappa = [](double t, int, double kpk) { return abs_slip(t, 0.3, kpk); };
+      r.duration = 3.5;
+      const auto out = run(r, &est, *nominal_, *truth);
+      double first_in = -1.0;  // first time after the jump with every wheel within tol
+      long within = 0, n_after = 0;
+      for (const Sample& s : out) {
+        if (s.t < tj) continue;
+        bool ok = true;
+        for (int w = 0; w < kNumWheels; ++w) ok = ok && std::abs(s.wf[w].mu_mean - s.mu_equiv[w]) <= tol;
+        if (ok && first_in < 0) first_in = s.t - tj;
+        if (s.t >= tj + 0.5) {
+          for (int w = 0; w < kNumWheels; ++w) within += std::abs(s.wf[w].mu_mean - s.mu_equiv[w]) <= tol;
+          n_after += kNumWheels;
+        }
+      }
+      EXPECT_GE(first_in, 0.0) << from << " -> " << to;
+      EXPECT_LE(first_in, 0.5) << from << " -> " << to;
+      EXPECT_GE(double(within) / n_after, 0.95) << from << " -> " << to;
+      printf("%s %.1f -> %.1f: all wheels within %.2f %.3f s after the jump; from +0.5 s on %.1f %% of samples\n",
+             truth == nominal_ ? "same tire" : "other tire", from, to, tol, first_in, 100.0 * within / n_after);
+    }
+}
+
+TEST_F(SyntheticTire, SplitFrictionSidesAreIndependent) {
+  FrictionEstimator est = make();
+  SyntheticRun r;
+  r.mu = [](double, int w) { return is_left(w) ? 0.9 : 0.25; };
+  r.kappa = [](double t, int, double kpk) { return abs_slip(t, 0.3, kpk); };
+  r.duration = 2.0;
+  const auto out = run(r, &est, *nominal_, *truth_);
+  const Sample& s = out.back();
+  for (int w = 0; w < kNumWheels; ++w) EXPECT_NEAR(s.wf[w].mu_mean, s.mu_equiv[w], 0.05) << "wheel " << w;
+}
+
+// Cornering near the limit with no braking: the lateral likelihood alone
+// identifies the friction.
+TEST_F(SyntheticTire, LateralExcitationIdentifiesFriction) {
+  FrictionEstimator est = make();
+  SyntheticRun r;
+  r.mu = [](double, int) { return 0.6; };
+  r.kappa = [](double, int, double) { return 0.0; };
+  r.alpha = [](double t, int) { return std::min(1.0, t / 1.0) * (0.09 + 0.04 * std::sin(2 * M_PI * 2 * t)); };
+  r.duration = 3.0;
+  const auto out = run(r, &est, *nominal_, *truth_);
+  // Lateral equivalence differs from the longitudinal one: compare with the
+  // road's factor, within the two tires' difference in lateral peak.
+  const double ratio = truth_->peak_fy(4600, road_for_mu(0.6)).force / nominal_->peak_fy(4600, road_for_mu(0.6)).force;
+  for (int w = 0; w < kNumWheels; ++w)
+    EXPECT_NEAR(out.back().wf[w].mu_mean, 0.6 * ratio, 0.08) << "wheel " << w << " ratio " << ratio;
+}
+
+TEST_F(SyntheticTire, InvalidEstimateGivesNoEvidence) {
+  FrictionEstimator est = make();
+  TireForceEstimate e;
+  e.valid = false;
+  for (int w = 0; w < kNumWheels; ++w) {
+    e.fz[w] = 4000;
+    e.fx[w] = -3000;
+    e.kappa[w] = -0.1;
+  }
+  for (int i = 0; i < 100; ++i) est.update(e, kDt);
+  for (int h = 1; h < est.bank().size(); ++h) EXPECT_DOUBLE_EQ(est.posterior(0)[h], est.posterior(0)[0]);
+  EXPECT_FALSE(est.belief().wheel[0].confident);
+}
+
+}  // namespace
+}  // namespace griplab

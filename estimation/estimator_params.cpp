@@ -22,8 +22,16 @@ EstimatorParams estimator_params_from_vehicle(const VehicleParams& v) {
   const double L = v.wheelbase();
   const double h_axis = (v.b * v.roll_center_height[kFront] + v.a * v.roll_center_height[kRear]) / L;
   p.roll_arm = v.cg_height - h_axis;
+  // Roll stiffness per axle: springs (wheel rates) and anti-roll bar, in
+  // series with the tires' vertical stiffness (0 in the vehicle file = the
+  // VehicleParams default of 200 kN/m).
+  const double kt = v.tire_vertical_stiffness > 0.0 ? v.tire_vertical_stiffness : 200000.0;
   PerAxle<double> k{};
-  for (int a = 0; a < kNumAxles; ++a) k[a] = 0.5 * v.spring[a] * v.track[a] * v.track[a] + v.antiroll[a];
+  for (int a = 0; a < kNumAxles; ++a) {
+    const double t2 = v.track[a] * v.track[a];
+    const double k_susp = 0.5 * v.spring[a] * t2 + v.antiroll[a], k_tire = 0.5 * kt * t2;
+    k[a] = k_susp * k_tire / (k_susp + k_tire);
+  }
   p.roll_stiffness = k[kFront] + k[kRear];
   p.roll_stiffness_share = {k[kFront] / p.roll_stiffness, k[kRear] / p.roll_stiffness};
   p.roll_damping = 0.5 * (v.damper[kFront] * v.track[kFront] * v.track[kFront] + v.damper[kRear] * v.track[kRear] * v.track[kRear]);

@@ -78,12 +78,9 @@ EstInput TireForceEstimator::input_from(const SensorFrame& s) const {
   if (s.has(kHasSteer)) {
     const double d = s.steer_sw / params_.steering_ratio;
     const double L = params_.a + params_.b, t = params_.track[kFront];
-    const double td = std::tan(d);
-    for (int w = 0; w < 2; ++w) {
-      // Ackermann: inner wheel steers more; blended with parallel steer.
-      const double ack = std::atan2(L * td, L - side_sign(w) * 0.5 * t * td);
-      u.steer0[w] = (1.0 - params_.ackermann) * d + params_.ackermann * ack;
-    }
+    const double td = std::tan(d), A = params_.ackermann;
+    for (int w = 0; w < 2; ++w)  // Ackermann: cot d_w = cot d -+ A t / (2 L), inner wheel steers more
+      u.steer0[w] = std::atan2(L * td, L - side_sign(w) * 0.5 * A * t * td);
     u.steer0[kRL] = u.steer0[kRR] = 0.0;
   }
   if (s.has(kHasPressure))

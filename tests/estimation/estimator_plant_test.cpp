@@ -1,0 +1,426 @@
+// The tire-force estimator on the ODE plant as truth (issue 5, "Accuracy on
+// the plant"): the plant has pitch, heave, suspension travel, tire
+// transients, hydraulic lag and speed-dependent pad friction that the
+// 8-DOF estimation model does not, so it never checks the model against
+// itself. Default vehicle and default sensor noise.
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <functional>
+#include <string>
+#include <vector>
+
+#include "common/error.hpp"
+#include "common/units.hpp"
+#include "estimation/estimator_params.hpp"
+#include "estimation/tire_force_estimator.hpp"
+#include "plant/sensors.hpp"
+#include "plant/vehicle_plant.hpp"
+
+namespace griplab {
+namespace {
+
+const std::string kSedan = std::string(GRIPLAB_SOURCE_DIR) + "/data/vehicles/sedan.json";
+
+struct Sample {
+  TruthFrame truth;
+  SensorFrame sensors;
+  std::vector<TireForceEstimate> est;  // one per estimator
+  Ekbf<EstimationModel>::UpdateInfo nis_parts;  // the first estimator's last update
+};
+
+struct PlantRun {
+  double mu = 1.0;
+  double v0 = 25.0;
+  double duration = 3.0;
+  std::function<Actuation(const TruthFrame&)> driver;
+  std::function<bool(const TruthFrame&)> stop = [](const TruthFrame&) { return false; };
+  SensorConfig sensors;
+  std::vector<EstimatorParams> estimators;
+  std::uint64_t seed = 1;
+};
+
+std::vector<Sample> simulate(const PlantRun& run) {
+  PlantConfig pc;
+  pc.vehicle = load_vehicle_file(kSedan);
+  pc.road.mu = run.mu;
+  pc.initial_speed = run.v0;
+  VehiclePlant plant(pc);
+  SensorSuite sensors(run.sensors, plant.vehicle(), run.seed);
+  std::vector<TireForceEstimator> est;
+  for (const EstimatorParams& p : run.estimators) est.emplace_back(p);
+  std::vector<Sample> out;
+  SensorFrame frame;
+  const int steps = static_cast<int>(std::lround(run.duration / plant.dt()));
+  for (int i = 0; i < steps; ++i) {
+    plant.step(run.driver(plant.truth()));
+    const TruthFrame& t = plant.truth();
+    if (!sensors.sample(t, &frame)) continue;
+    Sample s{t, frame, {}, {}};
+    for (TireForceEstimator& e : est) s.est.push_back(e.update(frame));
+    if (!est.empty()) s.nis_parts = est[0].filter().last_update();
+    out.push_back(s);
+    frame.valid = 0;  // channels are fresh only in the frame that sampled them
+    if (run.stop(t)) break;
+  }
+  return out;
+}
+
+EstimatorParams nominal() { return estimator_params_from_vehicle(load_vehicle_file(kSedan)); }
+
+double rms(const std::vector<double>& e) {
+  double s = 0.0;
+  for (double x : e) s += x * x;
+  return std::sqrt(s / std::max<std::size_t>(e.size(), 1));
+}
+
+struct FxStats {
+  PerWheel<double> rmse{};
+  double peak = 0.0;  // the run's largest |Fx_true|
+  double worst_ratio() const { return *std::max_element(rmse.begin(), rmse.end()) / peak; }
+};
+
+FxStats fx_stats(const std::vector<Sample>& run, int k) {
+  FxStats st;
+  for (int w = 0; w < kNumWheels; ++w) {
+    std::vector<double> e;
+    for (const Sample& s : run) {
+      e.push_back(s.est[k].fx[w] - s.truth.fx[w]);
+      st.peak = std::max(st.peak, std::abs(s.truth.fx[w]));
+    }
+    st.rmse[w] = rms(e);
+  }
+  return st;
+}
+
+// Straight braking with a pressure ramp until a wheel passes the peak of its
+// friction curve (|kappa| beyond 0.25, well past the peak on every road).
+PlantRun ramp_brake(double mu, double ramp_bar_per_s) {
+  PlantRun r;
+  r.mu = mu;
+  r.v0 = 25.0;
+  r.duration = 4.0;
+  r.driver = [ramp_bar_per_s](const TruthFrame& t) {
+    Actuation a;
+    const double p = bar_to_pa(ramp_bar_per_s * std::max(0.0, t.t - 0.2));
+    a.pressure_cmd.fill(p);
+    return a;
+  };
+  r.stop = [](const TruthFrame& t) {
+    for (int w = 0; w < kNumWheels; ++w)
+      if (t.kappa[w] < -0.25) return true;
+    return false;
+  };
+  r.estimators = {nominal()};
+  return r;
+}
+
+void print_fx(const char* name, const FxStats& st, const std::vector<Sample>& run) {
+  std::printf("%s (%.2f s): Fx RMSE fl %.0f fr %.0f rl %.0f rr %.0f N, peak %.0f N, worst %.2f %%\n", name,
+              run.back().truth.t, st.rmse[0], st.rmse[1], st.rmse[2], st.rmse[3], st.peak, 100.0 * st.worst_ratio());
+}
+
+// Offline replay of the recorded sensor frames: the same update calls.
+std::vector<TireForceEstimate> replay(const std::vector<Sample>& run, const EstimatorParams& p,
+                                      const std::function<void(SensorFrame&)>& edit = nullptr) {
+  TireForceEstimator e(p);
+  std::vector<TireForceEstimate> out;
+  for (const Sample& s : run) {
+    SensorFrame f = s.sensors;
+    if (edit) edit(f);
+    out.push_back(e.update(f));
+  }
+  return out;
+}
+
+PlantRun ramp_steer() {
+  PlantRun r;
+  r.mu = 1.0;
+  r.v0 = 22.0;
+  r.duration = 4.5;
+  const double v0 = r.v0;
+  // Steering-wheel ramp of 20 deg/s from 0.5 s; speed held by the drive torque.
+  r.driver = [v0](const TruthFrame& t) {
+    Actuation a;
+    a.steer_sw = deg_to_rad(20.0) * std::max(0.0, t.t - 0.5);
+    a.drive_torque_cmd = std::max(0.0, 300.0 + 3000.0 * (v0 - t.vx));
+    return a;
+  };
+  r.estimators = {nominal()};
+  return r;
+}
+
+const std::vector<Sample>& dry_ramp() {
+  static const std::vector<Sample> run = simulate(ramp_brake(1.0, 80.0));
+  return run;
+}
+const std::vector<Sample>& steer_ramp() {
+  static const std::vector<Sample> run = simulate(ramp_steer());
+  return run;
+}
+
+TEST(EstimatorOnPlant, StraightBrakingRampToPeakDry) {
+  const auto& run = dry_ramp();
+  ASSERT_GT(run.size(), 100u);
+  double kmin = 0.0;
+  for (const Sample& s : run)
+    for (int w = 0; w < kNumWheels; ++w) kmin = std::min(kmin, s.truth.kappa[w]);
+  EXPECT_LT(kmin, -0.2);  // the ramp went past the peak of the friction curve
+  const FxStats st = fx_stats(run, 0);
+  print_fx("dry ramp", st, run);
+  EXPECT_LE(st.worst_ratio(), 0.05);
+}
+
+TEST(EstimatorOnPlant, StraightBrakingRampToPeakSnow) {
+  const auto run = simulate(ramp_brake(0.3, 25.0));
+  ASSERT_GT(run.size(), 100u);
+  const FxStats st = fx_stats(run, 0);
+  print_fx("snow ramp", st, run);
+  EXPECT_LE(st.worst_ratio(), 0.05);
+}
+
+TEST(EstimatorOnPlant, RampSteerLateralForcesAndNormalLoads) {
+  const auto& run = steer_ramp();
+  ASSERT_GT(run.size(), 100u);
+  PerAxle<std::vector<double>> ea;
+  PerWheel<std::vector<double>> ew, ez;
+  double fy_axle_max = 0.0, fy_max = 0.0, fz_max = 0.0, ay_max = 0.0;
+  for (const Sample& s : run) {
+    const TireForceEstimate& e = s.est[0];
+    for (int a = 0; a < kNumAxles; ++a) {
+      const double t = s.truth.fy[wheel_of(a, true)] + s.truth.fy[wheel_of(a, false)];
+      ea[a].push_back(e.fy_axle[a] - t);
+      fy_axle_max = std::max(fy_axle_max, std::abs(t));
+    }
+    for (int w = 0; w < kNumWheels; ++w) {
+      ew[w].push_back(e.fy[w] - s.truth.fy[w]);
+      ez[w].push_back(e.fz[w] - s.truth.fz[w]);
+      fy_max = std::max(fy_max, std::abs(s.truth.fy[w]));
+      fz_max = std::max(fz_max, s.truth.fz[w]);
+    }
+    ay_max = std::max(ay_max, std::abs(s.truth.ay));
+  }
+  std::printf("ramp steer (%.2f s, max ay %.1f m/s^2): axle Fy RMSE f %.0f r %.0f N of %.0f; wheel Fy RMSE %.0f %.0f %.0f %.0f of %.0f; "
+              "Fz RMSE %.0f %.0f %.0f %.0f of %.0f N\n",
+              run.back().truth.t, ay_max, rms(ea[0]), rms(ea[1]), fy_axle_max, rms(ew[0]), rms(ew[1]), rms(ew[2]), rms(ew[3]), fy_max,
+              rms(ez[0]), rms(ez[1]), rms(ez[2]), rms(ez[3]), fz_max);
+  EXPECT_GT(ay_max, 6.0);  // the ramp reached the nonlinear range of the tires
+  for (int a = 0; a < kNumAxles; ++a) EXPECT_LE(rms(ea[a]), 0.05 * fy_axle_max) << kAxleNames[a];
+  for (int w = 0; w < kNumWheels; ++w) {
+    EXPECT_LE(rms(ew[w]), 0.08 * fy_max) << kWheelNames[w];
+    EXPECT_LE(rms(ez[w]), 0.05 * fz_max) << kWheelNames[w];
+  }
+}
+
+// NEES over the 15 states with a truth (vx, vy, r, p, phi, omega x4, Fx x4,
+// Fy x2) and NIS, each averaged and compared with its two-sided 95 %
+// chi-square bounds.
+void consistency(const char* name, const std::vector<Sample>& run) {
+  using Model = EstimationModel;
+  const int idx[15] = {Model::kVx, Model::kVy, Model::kR, Model::kP, Model::kPhi, Model::kOmega, Model::kOmega + 1,
+                       Model::kOmega + 2, Model::kOmega + 3, Model::kFx, Model::kFx + 1, Model::kFx + 2, Model::kFx + 3,
+                       Model::kFy, Model::kFy + 1};
+  double nees = 0.0, nis = 0.0;
+  double diag[15] = {}, chan[kEstMeasurements] = {};
+  long chan_n[kEstMeasurements] = {};
+  long nis_dof = 0, k_nis = 0, k = 0;
+  for (const Sample& s : run) {
+    const TireForceEstimate& e = s.est[0];
+    const TruthFrame& t = s.truth;
+    Eigen::Matrix<double, 15, 1> err;
+    err << e.vx - t.vx, e.vy - t.vy, e.r - t.r, e.p - t.p, e.phi - t.phi, e.omega[0] - t.omega[0], e.omega[1] - t.omega[1],
+        e.omega[2] - t.omega[2], e.omega[3] - t.omega[3], e.fx[0] - t.fx[0], e.fx[1] - t.fx[1], e.fx[2] - t.fx[2],
+        e.fx[3] - t.fx[3], e.fy_axle[0] - (t.fy[0] + t.fy[1]), e.fy_axle[1] - (t.fy[2] + t.fy[3]);
+    Eigen::Matrix<double, 15, 15> P;
+    for (int i = 0; i < 15; ++i)
+      for (int j = 0; j < 15; ++j) P(i, j) = e.P(idx[i], idx[j]);
+    nees += err.dot(P.ldlt().solve(err));
+    for (int i = 0; i < 15; ++i) diag[i] += err(i) * err(i) / P(i, i);
+    ++k;
+    for (int c = 0; c < kEstMeasurements; ++c)
+      if (s.nis_parts.innovation_var(c) > 0.0) {
+        chan[c] += s.nis_parts.innovation(c) * s.nis_parts.innovation(c) / s.nis_parts.innovation_var(c);
+        ++chan_n[c];
+      }
+    if (e.nis_dof > 0) {
+      nis += e.nis;
+      nis_dof += e.nis_dof;
+      ++k_nis;
+    }
+  }
+  const double nees_lo = chi_square_quantile(15 * k, 0.025) / k, nees_hi = chi_square_quantile(15 * k, 0.975) / k;
+  const double nis_lo = chi_square_quantile(nis_dof, 0.025) / k_nis, nis_hi = chi_square_quantile(nis_dof, 0.975) / k_nis;
+  std::printf("%s: NEES mean %.2f (95 %% bounds %.2f..%.2f, 15 states); NIS mean %.2f (bounds %.2f..%.2f, mean dof %.2f)\n", name,
+              nees / k, nees_lo, nees_hi, nis / k_nis, nis_lo, nis_hi, double(nis_dof) / k_nis);
+  std::printf("  per state mean e^2/P_ii:");
+  for (int i = 0; i < 15; ++i) std::printf(" %.1f", diag[i] / k);
+  std::printf("\n  per channel mean nu^2/S_ii (ax ay r p omega x4 vx vy):");
+  for (int c = 0; c < kEstMeasurements; ++c) std::printf(" %.2f", chan_n[c] ? chan[c] / chan_n[c] : 0.0);
+  std::printf("\n");
+  EXPECT_GE(nees / k, nees_lo);
+  EXPECT_LE(nees / k, nees_hi);
+  EXPECT_GE(nis / k_nis, nis_lo);
+  EXPECT_LE(nis / k_nis, nis_hi);
+}
+
+TEST(EstimatorOnPlant, ConsistencyNeesAndNisInsideChiSquareBoundsBraking) { consistency("dry ramp", dry_ramp()); }
+TEST(EstimatorOnPlant, ConsistencyNeesAndNisInsideChiSquareBoundsRampSteer) { consistency("ramp steer", steer_ramp()); }
+
+TEST(EstimatorOnPlant, KalmanBucyAndContinuousDiscreteAgreeAt1kHz) {
+  PlantRun r = ramp_brake(1.0, 80.0);
+  r.sensors.imu.rate_hz = r.sensors.wheel_speed.rate_hz = r.sensors.steer.rate_hz = r.sensors.pressure.rate_hz =
+      r.sensors.drive_torque.rate_hz = 1000.0;
+  EstimatorParams cd = nominal();
+  cd.form = FilterForm::kContinuousDiscrete;
+  r.estimators = {nominal(), cd};
+  const auto run = simulate(r);
+  double peak = 0.0, dmax = 0.0;
+  for (const Sample& s : run)
+    for (int w = 0; w < kNumWheels; ++w) {
+      peak = std::max(peak, std::abs(s.truth.fx[w]));
+      dmax = std::max(dmax, std::abs(s.est[0].fx[w] - s.est[1].fx[w]));
+    }
+  const FxStats st = fx_stats(run, 0);
+  std::printf("1 kHz: max |Fx_KB - Fx_CD| %.2f N = %.4f %% of peak %.0f N; KB worst RMSE %.2f %%\n", dmax, 100.0 * dmax / peak, peak,
+              100.0 * st.worst_ratio());
+  EXPECT_LE(dmax, 0.01 * peak);
+  EXPECT_GT(dmax, 0.0);  // two different computations
+}
+
+TEST(EstimatorOnPlant, WrongModelMassInertiaAndPadFriction) {
+  for (double pad : {1.2, 0.8}) {
+    EstimatorParams p = nominal();
+    Json j = {{"mass_scale", 1.1}, {"yaw_inertia_scale", 0.9}, {"pad_friction_scale", pad}};
+    JsonObject o(j, "test", "estimator");
+    parse_estimator_keys(o, &p);
+    std::vector<Sample> run = dry_ramp();
+    const auto est = replay(run, p);
+    for (std::size_t i = 0; i < run.size(); ++i) run[i].est = {est[i]};
+    const FxStats st = fx_stats(run, 0);
+    char name[64];
+    std::snprintf(name, sizeof name, "wrong model (m +10 %%, Iz -10 %%, pad x%.1f)", pad);
+    print_fx(name, st, run);
+    EXPECT_LE(st.worst_ratio(), 0.10) << "pad " << pad;
+  }
+}
+
+TEST(EstimatorOnPlant, CovarianceStaysSymmetricPositiveDefinite) {
+  for (const auto* run : {&dry_ramp(), &steer_ramp()})
+    for (const Sample& s : *run) {
+      const auto& P = s.est[0].P;
+      ASSERT_EQ((P - P.transpose()).cwiseAbs().maxCoeff(), 0.0);
+      Eigen::LLT<Eigen::Matrix<double, kEstimatorStates, kEstimatorStates>> llt(P);
+      ASSERT_EQ(llt.info(), Eigen::Success) << "t " << s.truth.t;
+      ASSERT_GT(P.diagonal().minCoeff(), 0.0);
+    }
+}
+
+TEST(EstimatorOnPlant, NormalLoadsSumToTheWeight) {
+  const EstimatorParams p = nominal();
+  for (const Sample& s : steer_ramp()) {
+    const auto& fz = s.est[0].fz;
+    EXPECT_NEAR(fz[0] + fz[1] + fz[2] + fz[3], p.mass * kGravity, 1e-9 * p.mass * kGravity);
+  }
+}
+
+TEST(EstimatorOnPlant, GateRejectsAnAccelerometerOutlier) {
+  const auto& run = dry_ramp();
+  const double t_out = 0.7;  // one accelerometer sample 20 m/s^2 off
+  TireForceEstimator clean(nominal()), dirty(nominal());
+  bool seen = false;
+  for (const Sample& s : run) {
+    SensorFrame f = s.sensors;
+    const TireForceEstimate a = clean.update(f);
+    const bool spiked = s.sensors.has(kHasAx) && f.t >= t_out && f.t < t_out + 0.0049;
+    if (spiked) f.ax += 20.0;
+    const TireForceEstimate& b = dirty.update(f);
+    if (spiked) {
+      seen = true;
+      EXPECT_TRUE(dirty.filter().last_update().rejected & (1u << kZAx));
+      EXPECT_FALSE(b.healthy);
+      for (int w = 0; w < kNumWheels; ++w) EXPECT_NEAR(b.fx[w], a.fx[w], 50.0);
+    }
+  }
+  EXPECT_TRUE(seen);
+  EXPECT_EQ(dirty.rejections()[kGroupAccel], 1);
+}
+
+TEST(EstimatorOnPlant, RecoversAfterAWheelSpeedDropout) {
+  const auto& run = dry_ramp();
+  const double t0 = 0.5, t1 = 0.8;
+  const auto normal = replay(run, nominal());
+  const auto dropped = replay(run, nominal(), [t0, t1](SensorFrame& f) {
+    if (f.t >= t0 && f.t < t1) f.valid &= ~omega_bit(kFL);
+  });
+  double var_before = 0.0, var_end = 0.0, peak = 0.0, err_after = 0.0;
+  for (std::size_t i = 0; i < run.size(); ++i) {
+    const double t = run[i].truth.t;
+    peak = std::max(peak, std::abs(run[i].truth.fx[kFL]));
+    if (t < t0) var_before = dropped[i].fx_var[kFL];
+    if (t < t1) var_end = dropped[i].fx_var[kFL];
+    if (t > t1 + 0.2) err_after = std::max(err_after, std::abs(dropped[i].fx[kFL] - normal[i].fx[kFL]));
+  }
+  std::printf("dropout: sd(Fx_fl) %.0f N before, %.0f N at the end of a %.1f s dropout; max difference %.3g N after 0.2 s back\n",
+              std::sqrt(var_before), std::sqrt(var_end), t1 - t0, err_after);
+  // Without its wheel speed, Fx_fl is constrained only through ax, shared by
+  // the four wheels: its variance must grow.
+  EXPECT_GT(var_end, 1.5 * var_before);
+  EXPECT_LT(err_after, 0.01 * peak);
+}
+
+TEST(EstimatorOnPlant, OfflineReplayIsBitwiseDeterministic) {
+  const auto& run = steer_ramp();
+  const auto a = replay(run, nominal()), b = replay(run, nominal());
+  for (std::size_t i = 0; i < run.size(); ++i) {
+    for (int w = 0; w < kNumWheels; ++w) ASSERT_EQ(a[i].fx[w], b[i].fx[w]);
+    ASSERT_TRUE((a[i].P.array() == b[i].P.array()).all());
+    // and the online estimate equals the offline one
+    for (int w = 0; w < kNumWheels; ++w) ASSERT_EQ(a[i].fx[w], run[i].est[0].fx[w]);
+  }
+}
+
+TEST(EstimatorOnPlant, ObservabilityNoteNamesTheMissingChannels) {
+  const auto& run = dry_ramp();
+  TireForceEstimator full(nominal()), no_ax(nominal());
+  for (std::size_t i = 0; i < 20; ++i) {
+    SensorFrame f = run[i].sensors;
+    full.update(f);
+    f.valid &= ~kHasAx;
+    no_ax.update(f);
+  }
+  const std::string a = full.observability_note(), b = no_ax.observability_note();
+  std::printf("default sensor set:\n%s", a.c_str());
+  EXPECT_NE(a.find("no vx"), std::string::npos);
+  EXPECT_NE(a.find("no vy"), std::string::npos);
+  EXPECT_EQ(a.find("no ax"), std::string::npos);
+  EXPECT_EQ(a.find("no wheel speeds"), std::string::npos);
+  EXPECT_NE(b.find("no ax"), std::string::npos);
+}
+
+TEST(EstimatorParams, ScenarioKeysApplyAndUnknownKeysAreErrors) {
+  const EstimatorParams base = nominal();
+  EstimatorParams p = base;
+  Json j = {{"form", "continuous_discrete"}, {"mass_scale", 1.1}, {"pad_friction_scale", 0.8}, {"sigma_ax_mps2", 0.1}};
+  JsonObject o(j, "s.json", "estimator");
+  parse_estimator_keys(o, &p);
+  EXPECT_EQ(p.form, FilterForm::kContinuousDiscrete);
+  EXPECT_DOUBLE_EQ(p.mass, 1.1 * base.mass);
+  EXPECT_DOUBLE_EQ(p.brake_gain[kRear], 0.8 * base.brake_gain[kRear]);
+  EXPECT_EQ(p.sigma_ax, 0.1);
+  for (const Json& bad : {Json{{"bogus", 1}}, Json{{"form", "ekf"}}, Json{{"mass_scale", -1.0}}, Json{{"gate_probability", 1.5}}}) {
+    EstimatorParams q = base;
+    JsonObject ob(bad, "s.json", "estimator");
+    try {
+      parse_estimator_keys(ob, &q);
+      ADD_FAILURE() << bad.dump();
+    } catch (const InputError& e) {
+      EXPECT_NE(std::string(e.what()).find("s.json"), std::string::npos) << e.what();
+      EXPECT_NE(std::string(e.what()).find("estimator."), std::string::npos) << e.what();
+    }
+  }
+}
+
+}  // namespace
+}  // namespace griplab

@@ -91,8 +91,10 @@ double locked_decel_closed_form(const VehiclePlant& plant, double v_mid, const R
   return a;
 }
 
-void check_locked_wheels(double mu) {
-  VehiclePlant plant(sedan(25.0, mu));
+void check_locked_wheels(double mu, double dt = 1e-3) {
+  PlantConfig c = sedan(25.0, mu);
+  c.dt = dt;
+  VehiclePlant plant(c);
   const Actuation a = brake_all(plant.vehicle().max_pressure);
   double t20 = -1, t8 = -1;
   bool locked_exactly = true;
@@ -110,12 +112,13 @@ void check_locked_wheels(double mu) {
   const double a_sim = 12.0 / (t8 - t20);
   const double a_pred = locked_decel_closed_form(plant, 14.0, road_for_mu(mu));
   EXPECT_NEAR(a_sim / a_pred, 1.0, 0.05) << "mu " << mu << " sim " << a_sim << " pred " << a_pred;
-  std::printf("locked wheels mu %.2f: decel sim %.4f closed form %.4f m/s^2 (ratio %.4f)\n", mu, a_sim, a_pred, a_sim / a_pred);
+  std::printf("locked wheels mu %.2f dt %g: decel sim %.4f closed form %.4f m/s^2 (ratio %.4f)\n", mu, dt, a_sim, a_pred, a_sim / a_pred);
 }
 
 TEST(VehiclePlant, LockedWheelsDecelerateAtTheSlidingFriction) {
   check_locked_wheels(1.0);
   check_locked_wheels(0.3);
+  check_locked_wheels(0.7, 2e-3);  // another plant step
 }
 
 TEST(VehiclePlant, StraightBrakingKeepsYawRateBelowATenthOfADegreePerSecond) {
@@ -412,7 +415,7 @@ bool all_finite(const TruthFrame& t) {
 }
 
 // Property: 2000 short random runs inside the documented ranges (docs/plant.md:
-// mu 0.05..1.2 with random patches, speed 0..50 m/s, mass 0.8..1.4 x, steering
+// dt 0.5, 1 or 2 ms, mu 0.05..1.2 with random patches, speed 0..50 m/s, mass 0.8..1.4 x, steering
 // wheel +-8 rad, pressures 0..max, drive torque -0.3..1 x max, held for random
 // 20..80 ms) never produce NaN, Inf or a negative normal load.
 TEST(VehiclePlant, PropertyRandomRunsStayFinite) {
@@ -433,6 +436,8 @@ TEST(VehiclePlant, PropertyRandomRunsStayFinite) {
       c.road.patches.push_back(p);
     }
     c.initial_speed = U(rng) < 0.1 ? 0.0 : 50.0 * U(rng);
+    const double dts[3] = {5e-4, 1e-3, 2e-3};
+    c.dt = dts[run % 3];
     VehiclePlant plant(c);
     Actuation a;
     bool ok = all_finite(plant.truth());

@@ -75,6 +75,7 @@ void validate_friction_params(const FrictionParams& p) {
   if (!(p.model_error_rel >= 0.0)) bad("model_error_rel", "expected a fraction >= 0");
   if (!(p.stiffness_error_rel >= 0.0)) bad("stiffness_error_rel", "expected a fraction >= 0");
   if (!(p.force_sigma_floor_n > 0.0)) bad("force_sigma_floor_n", "expected a force > 0");
+  if (!(p.offset_error_rel >= 0.0)) bad("offset_error_rel", "expected a fraction >= 0");
   if (!(p.min_load_n >= 0.0)) bad("min_load_n", "expected a force >= 0");
   if (!(p.confident_width > 0.0)) bad("confident_width", "expected a width > 0");
   if (!(p.min_excitation >= 0.0)) bad("min_excitation", "expected nats >= 0");
@@ -90,6 +91,7 @@ void parse_friction_keys(JsonObject& j, FrictionParams* p) {
   p->model_error_rel = j.nonnegative_or("model_error_rel", p->model_error_rel);
   p->stiffness_error_rel = j.nonnegative_or("stiffness_error_rel", p->stiffness_error_rel);
   p->force_sigma_floor_n = j.positive_or("force_sigma_floor_n", p->force_sigma_floor_n);
+  p->offset_error_rel = j.nonnegative_or("offset_error_rel", p->offset_error_rel);
   p->min_load_n = j.nonnegative_or("min_load_n", p->min_load_n);
   p->use_longitudinal = j.boolean_or("use_longitudinal", p->use_longitudinal);
   p->use_lateral = j.boolean_or("use_lateral", p->use_lateral);
@@ -320,34 +322,46 @@ void FrictionEstimator::reset() {
 namespace {
 
 // Adds one direction's log-likelihood to ll (size stride):
-//   l_h = -1/2 (r_h^2 / s2_h + ln q_h),
-//   s2_h = q_h + S_h^2 (var(slip) + (e_stiff slip)^2),   S_h = dF_h/dslip,
-//   q_h  = var(F) + floor^2 + (F_h/Fz)^2 var(Fz) + (e_model F_h)^2.
-// The normaliser leaves out the slip part of the variance: the slip is an
-// estimate, and at zero slip (coasting) every hypothesis' residual is
-// exactly its own input noise e_F - S_h e_slip, so the full Gaussian
-// normaliser -1/2 ln s2_h would prefer the flattest curve (ice) from noise
-// alone, and no normaliser at all would prefer the steepest. Leaving out
-// S_h^2 var(slip) is the likelihood under a prior on the operating point
-// that is uniform in force rather than in slip (the Jacobian dF/dslip
-// cancels it where slip noise dominates) and keeps the normaliser finite at
-// the peak (S_h = 0). Then hypotheses are told apart by their predicted
-// forces, not by the noise level (docs/mu_bayes.md).
+//   l_h  = -1/2 (r_h^2 / s2_h + ln q_h),          r_h = F_est - F_h
+//   a_h  = var(F) + floor^2 + (F_h/Fz)^2 var(Fz)   (white noise of the estimate)
+//   b_h  = S_h^2 (var(slip) + (e_stiff slip)^2),   S_h = dF_h/dslip
+//   m_h  = n_mem (e_offset Fz)^2 + (e_model F_h)^2 (model error)
+//   q_h  = a_h + m_h,   s2_h = (a_h + b_h) q_h / a_h.
+// Two choices make the score flat where the hypotheses predict the same
+// mean force (linear region, coasting), whatever their slopes:
+// (1) the normaliser leaves out the slip part b_h: the slip is an estimate,
+//     and at zero slip every hypothesis' residual is exactly its own input
+//     noise e_F - S_h e_slip, so -1/2 ln(a + b_h) would prefer the flattest
+//     curve (ice) from noise alone (this is the likelihood under a prior on
+//     the operating point uniform in force rather than in slip, and stays
+//     finite at the peak where S_h = 0);
+// (2) the model error inflates the slip part in the same ratio as the white
+//     part (s2_h = (a + b_h)(1 + m/a)), so that E[r_h^2 / s2_h] = a/q is the
+//     same for every hypothesis whose mean force is right; adding m to the
+//     variance alone would favour flat curves again.
+// The offset error is persistent (the same tire for the whole memory), so
+// tempering must not average it down: it is counted once per memory, its
+// variance multiplied by n_mem = memory_s / correlation_time_s.
 void add_direction(int n, const float* f, const float* dfds, double fz, double g, double f_est,
                    double f_var, double slip, double slip_var, double fz_var, const FrictionParams& prm,
                    float* ll) {
   const double k = fz * g;  // normalised curve -> force
   const double sf = prm.force_sigma_floor_n;
-  const float c0 = static_cast<float>(f_var + sf * sf);
-  const float cf = static_cast<float>(fz_var * g * g + prm.model_error_rel * prm.model_error_rel * k * k);
+  const double n_mem = prm.memory_s > 0.0 ? std::max(1.0, prm.memory_s / prm.correlation_time_s) : 1.0;
+  const double off = prm.offset_error_rel * fz;
+  const float ca = static_cast<float>(f_var + sf * sf), cz = static_cast<float>(fz_var * g * g);
+  const float cm0 = static_cast<float>(n_mem * off * off);
+  const float cm = static_cast<float>(prm.model_error_rel * prm.model_error_rel * k * k);
   const float cs = static_cast<float>(
       (slip_var + prm.stiffness_error_rel * prm.stiffness_error_rel * slip * slip) * k * k);
   const float fk = static_cast<float>(k), fe = static_cast<float>(f_est);
   for (int h = 0; h < n; ++h) {
     const float r = fe - fk * f[h];
-    const float q = c0 + cf * f[h] * f[h];
-    const float v = q + cs * dfds[h] * dfds[h];
-    ll[h] -= 0.5f * (r * r / v + log_positive(q));
+    const float f2 = f[h] * f[h];
+    const float a = ca + cz * f2;
+    const float q = a + cm0 + cm * f2;
+    const float b = cs * dfds[h] * dfds[h];
+    ll[h] -= 0.5f * (r * r * a / ((a + b) * q) + log_positive(q));
   }
 }
 

@@ -9,6 +9,7 @@
 //   r_h  = F_est - F_h(kappa, alpha, Fz)                      (x and y, per wheel)
 //   s2_h = var(F_est) + (dF_h/dslip)^2 var(slip) + (F_h/Fz)^2 var(Fz)
 //          + (e_model F_h)^2 + (e_stiff slip dF_h/dslip)^2 + sigma_floor^2
+//          + (memory_s / correlation_time_s) (e_offset Fz)^2
 //   l_h  = -1/2 (r_h^2 / s2_h + ln s2_h)
 //   log p_h(t) = g log p_h(t-dt) + w l_h,  g = exp(-dt / memory_s),
 //                w = min(1, dt / correlation_time_s)            (tempered, forgetting)
@@ -58,6 +59,9 @@ struct FrictionParams {
   double model_error_rel = 0.08;     // relative error of the nominal force (peak friction, load model)
   double stiffness_error_rel = 0.30; // relative error of the nominal slip stiffness
   double force_sigma_floor_n = 50.0; // smallest force standard deviation, N
+  double offset_error_rel = 0.02;    // force offset of the nominal vs the real tire at zero slip
+                                     // (rolling resistance, SHx/SVx, conicity, ply-steer), / Fz;
+                                     // persistent: counted once per memory
   double min_load_n = 300.0;         // below this normal load a wheel gives no evidence, N
   bool use_longitudinal = true;
   bool use_lateral = true;

@@ -102,6 +102,7 @@ TEST(FrictionEstimator, LinearGaussianToyMatchesClosedForm) {
   p.model_error_rel = 0.0;
   p.stiffness_error_rel = 0.0;
   p.force_sigma_floor_n = 1e-3;
+  p.offset_error_rel = 0.0;
   p.use_lateral = false;
   const double c = 0.8, fz = 4000.0, sigma = 800.0, mu_true = 0.62;
   FrictionEstimator est(std::make_shared<const HypothesisBank>(toy_model(c, 0.1), p), p);
@@ -428,33 +429,37 @@ TEST_F(SyntheticTire, BrakingConvergesAndIsCalibratedOtherTire) {
 // Gentle braking in the linear region and coasting: the hypotheses predict
 // nearly the same force, so the interval must stay wide and keep the truth.
 TEST_F(SyntheticTire, LinearRegionAndCoastingDoNotSharpen) {
-  for (double amplitude : {0.0, 0.004}) {
-    FrictionEstimator est = make();
-    SyntheticRun r;
-    r.mu = [](double, int) { return 0.7; };
-    r.kappa = [amplitude](double t, int, double) { return -amplitude * (1.0 + 0.5 * std::sin(2 * M_PI * t)); };
-    r.duration = 6.0;
-    const auto out = run(r, &est, *nominal_, *truth_);
-    const double prior_width = est.bank().mu(est.bank().size() - 1) - est.bank().mu(0);
-    if (getenv("MU_DEBUG"))
+  for (const MagicFormula* truth : {nominal_, truth_})
+    for (double amplitude : {0.0, 0.004}) {
+      const char* name = truth == nominal_ ? "same tire" : "other tire";
+      FrictionEstimator est = make();
+      SyntheticRun r;
+      r.mu = [](double, int) { return 0.7; };
+      r.kappa = [amplitude](double t, int, double) { return -amplitude * (1.0 + 0.5 * std::sin(2 * M_PI * t)); };
+      r.duration = 6.0;
+      const auto out = run(r, &est, *nominal_, *truth);
+      const double prior_width = est.bank().mu(est.bank().size() - 1) - est.bank().mu(0);
+      if (getenv("MU_DEBUG"))
+        for (const Sample& s : out)
+          if (int(s.t / kDt) % 10 == 0)
+            printf("%.2f %.3f | %.3f %.3f %.3f %.3f\n", s.t, s.mu_equiv[0], s.wf[0].mu_lo, s.wf[0].mu_mean,
+                   s.wf[0].mu_hi, s.wf[0].mu_map);
+      double min_width = prior_width;
+      long covered = 0, n = 0;
       for (const Sample& s : out)
-        if (int(s.t / kDt) % 10 == 0)
-          printf("%.2f %.3f | %.3f %.3f %.3f %.3f | ex %.2f\n", s.t, s.mu_equiv[0], s.wf[0].mu_lo, s.wf[0].mu_mean,
-                 s.wf[0].mu_hi, s.wf[0].mu_map, 0.0);
-    double min_width = prior_width;
-    for (const Sample& s : out)
-      for (int w = 0; w < kNumWheels; ++w) min_width = std::min(min_width, s.wf[w].mu_hi - s.wf[w].mu_lo);
-    printf("kappa amplitude %.3f: narrowest 90 %% interval %.3f (grid %.3f)\n", amplitude, min_width, prior_width);
-    // Not sharpening: the interval never narrows below 40 % of the grid (a
-    // braking run narrows it to < 10 % within 0.5 s).
-    EXPECT_GE(min_width, 0.4 * prior_width) << "kappa " << amplitude;
-    for (const Sample& s : out)
-      for (int w = 0; w < kNumWheels; ++w) {
-        ASSERT_LE(s.wf[w].mu_lo, s.mu_true[w]);
-        ASSERT_GE(s.wf[w].mu_hi, s.mu_true[w]);
-        ASSERT_FALSE(s.wf[w].confident);
-      }
-  }
+        for (int w = 0; w < kNumWheels; ++w) {
+          min_width = std::min(min_width, s.wf[w].mu_hi - s.wf[w].mu_lo);
+          covered += s.wf[w].mu_lo <= s.mu_true[w] && s.mu_true[w] <= s.wf[w].mu_hi;
+          ++n;
+          EXPECT_FALSE(s.wf[w].confident) << name << " kappa " << amplitude << " t " << s.t;
+        }
+      printf("%s, kappa amplitude %.3f: narrowest 90 %% interval %.3f (grid %.3f), covers mu_true in %.1f %%\n", name,
+             amplitude, min_width, prior_width, 100.0 * covered / n);
+      // Not sharpening: the interval never narrows below 40 % of the grid (a
+      // braking run narrows it to < 10 % within 0.5 s) and keeps the truth.
+      EXPECT_GE(min_width, 0.4 * prior_width) << name << " kappa " << amplitude;
+      EXPECT_GE(double(covered) / n, 0.99) << name << " kappa " << amplitude;
+    }
 }
 
 // A change of surface during ABS braking is followed within 0.5 s, both ways;

@@ -10,7 +10,8 @@ PeakAwareAbs::PeakAwareAbs(const VehicleParams& v, const ControllerParams& p)
 
 double PeakAwareAbs::target_omega(const WheelInput& in) const {
   const double s_target = p_.abs_target_slip_fraction * in.kappa_peak;
-  return in.v_wx * (1.0 - s_target) / radius_;
+  const double re = in.rolling_radius > 0.0 ? in.rolling_radius : radius_;
+  return in.v_wx * (1.0 - s_target) / re;
 }
 
 double PeakAwareAbs::feedforward_torque(const WheelInput& in) const {

@@ -6,9 +6,11 @@
 // Wheel spin dynamics (wheel frame, Fx < 0 braking, T_b >= 0):
 //   I domega/dt = -R Fx - T_b
 // Target |kappa| s* = abs_target_slip_fraction * kappa_peak; target wheel speed
-//   omega* = v_wx (1 - s*) / R
+//   omega* = v_wx (1 - s*) / R_e
 // with v_wx the wheel centre's speed along the wheel heading, from the EKBF's
-// vx, vy, r and the steer angle. Brake torque law:
+// vx, vy, r and the steer angle, and R_e the effective rolling radius the
+// ControlStack calibrates while the wheel rolls freely (R_e = v_wx / omega,
+// low-passed; the loaded radius R of VehicleParams until then). Brake torque law:
 //   T_b = R F_peak + I (1 - s*) a_dec / R           (feed-forward: holds the wheel at
 //                                                    omega* while the car decelerates at a_dec)
 //       + I K (omega - omega*) + I Ki integral(omega - omega*) dt
@@ -44,6 +46,7 @@ class PeakAwareAbs {
     double a_dec = 0.0;       // vehicle deceleration (>= 0), m/s^2
     double demand = 0.0;      // pressure demand, Pa
     double dt = 0.0;          // s
+    double rolling_radius = 0.0;  // effective rolling radius for the target speed, m (<= 0: wheel_radius)
   };
   PeakAwareAbs(const VehicleParams& v, const ControllerParams& p);
 

@@ -140,6 +140,9 @@ void parse_controller_keys(JsonObject& j, ControllerParams* p) {
   read(j, "abs_speed_gain_per_s", &p->abs_speed_gain, 1.0, R::kNonnegative);
   read(j, "abs_integral_gain_per_s2", &p->abs_integral_gain, 1.0, R::kNonnegative);
   read(j, "abs_integral_limit", &p->abs_integral_limit, 1.0, R::kNonnegative);
+  read(j, "abs_radius_filter_s", &p->abs_radius_filter, 1.0, R::kNonnegative);
+  read(j, "abs_radius_min_speed_mps", &p->abs_radius_min_speed, 1.0, R::kNonnegative);
+  read(j, "abs_radius_max_throttle", &p->abs_radius_max_throttle, 1.0, R::kFraction);
   // TCS.
   read(j, "tcs_slip_threshold", &p->tcs_slip_threshold, 1.0, R::kNonnegative);
   read(j, "tcs_slip_offset_mps", &p->tcs_slip_offset, 1.0, R::kNonnegative);
@@ -194,6 +197,7 @@ struct ControlStack::Impl {
 
   PerWheel<double> p_model{};    // modulator model (when no pressure sensor), Pa
   PerWheel<bool> peak_used{};    // the peak-aware law ran on the wheel in the last step
+  PerWheel<double> rolling_radius{};  // calibrated effective rolling radius, m (0: not yet)
   double torque_model = 0.0;     // engine lag model, N m
   double ax = 0.0;               // last longitudinal specific force, m/s^2
   double steer_sw = 0.0;         // last steering-wheel angle, rad
@@ -349,6 +353,20 @@ Actuation ControlStack::step(const ControlInputs& in) {
     const TireForceEstimate* e = oracle && in.oracle_estimate ? in.oracle_estimate : in.estimate;
     const FrictionBelief* b = oracle && in.oracle_belief ? in.oracle_belief : in.belief;
     const bool est_ok = peak_mode && estimate_usable(e);
+    // Rolling-radius calibration while the wheels roll freely: no brake, no
+    // drive torque to speak of, a speed where slip noise is small.
+    if (est_ok && driver_p <= 0.0 && throttle < p.abs_radius_max_throttle && dt > 0.0) {
+      const double k = dt / (p.abs_radius_filter + dt);
+      for (int w = 0; w < kNumWheels; ++w) {
+        const double vw = wheel_heading_speed(v, w, e->vx, e->vy, e->r, delta);
+        const double om = m.kin_st.omega[w];
+        if (vw > p.abs_radius_min_speed && om > 0.0 && demand[w] <= 0.0) {
+          const double ratio = std::clamp(vw / om, 0.9 * v.wheel_radius, 1.1 * v.wheel_radius);
+          double& re = m.rolling_radius[w];
+          re = re > 0.0 ? re + k * (ratio - re) : ratio;
+        }
+      }
+    }
     PerWheel<bool> limited{};
     PerWheel<double> limit{};
     for (int w = 0; w < kNumWheels; ++w) {
@@ -363,6 +381,7 @@ Actuation ControlStack::step(const ControlInputs& in) {
         pi.a_dec = std::max(0.0, -m.ax);
         pi.demand = demand[w];
         pi.dt = dt;
+        pi.rolling_radius = m.rolling_radius[w];
         PeakAwareAbs::WheelState& pws = m.peak_st.wheel[w];
         if (!m.peak_used[w]) {
           pws = PeakAwareAbs::WheelState{};

@@ -108,6 +108,9 @@ struct ControllerParams {
   double abs_speed_gain = 60.0;           // wheel-speed feedback bandwidth K, 1/s: T += K*I*(omega - omega*) [abs_speed_gain_per_s]
   double abs_integral_gain = 600.0;       // integral feedback, 1/s^2 (torque per I per rad/s per s) [abs_integral_gain_per_s2]
   double abs_integral_limit = 0.5;        // integral torque at most this fraction of R*F_peak [abs_integral_limit]
+  double abs_radius_filter = 0.2;         // effective rolling radius calibration (free rolling), time constant, s [abs_radius_filter_s]
+  double abs_radius_min_speed = 5.0;      // calibrate above this speed, m/s [abs_radius_min_speed_mps]
+  double abs_radius_max_throttle = 0.1;   // ... and below this throttle [abs_radius_max_throttle]
 
   // --- TCS ---
   double tcs_slip_threshold = 0.08;       // baseline: spin (driven vs non-driven speed) threshold as a fraction of speed [tcs_slip_threshold]

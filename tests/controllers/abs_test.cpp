@@ -234,6 +234,38 @@ TEST(PeakAwareAbs, AtTheTargetSlipCommandsTheFeedForwardPressure) {
   }
 }
 
+TEST(PeakAwareAbs, CalibratesTheRollingRadiusWhileRollingFreely) {
+  // The wheels roll with an effective radius 2 % below the loaded radius of
+  // the vehicle file: after free rolling, the target speed uses the
+  // calibrated radius, so a wheel exactly at the target slip (with that
+  // radius) gets exactly the feed-forward pressure.
+  PeakCase c;
+  const double re = 0.98 * c.v.wheel_radius;
+  ControlStack stack(c.v, c.p, AbsMode::kPeakAware, TcsMode::kOff, EscMode::kOff);
+  double t = 0.0;
+  const double dt = 1e-3;
+  for (int k = 0; k < 4000; ++k, t += dt) {
+    const double omega = c.est.vx / re;
+    SensorFrame s = frame(c.v, t, all(omega * c.v.wheel_radius));
+    ControlInputs in = inputs(&s, t, dt, 0.0);
+    in.estimate = &c.est;
+    in.belief = &c.bel;
+    stack.step(in);
+  }
+  const double omega_target = c.est.vx * (1.0 - c.p.abs_target_slip_fraction * 0.11) / re;
+  SensorFrame s = frame(c.v, t, all(omega_target * c.v.wheel_radius));
+  ControlInputs in = inputs(&s, t, dt, bar_to_pa(180.0));
+  in.estimate = &c.est;
+  in.belief = &c.bel;
+  const Actuation a = stack.step(in);
+  for (int w = 0; w < kNumWheels; ++w) {
+    const double ff = c.v.wheel_radius * c.bel.wheel[w].fx_peak / c.v.brake_gain[axle_of(w)];
+    // The wheel decelerated from free rolling to the target within one step:
+    // the filtered acceleration is not used by the law, the slip is exact.
+    EXPECT_NEAR(a.pressure_cmd[w], ff, 1e-4 * ff) << w;
+  }
+}
+
 TEST(PeakAwareAbs, FasterWheelGetsMoreBrakeSlowerWheelLess) {
   PeakCase c;
   const PeakAwareAbs law(c.v, c.p);

@@ -108,7 +108,7 @@ struct VehiclePlant::Impl {
 };
 
 VehiclePlant::Impl::Impl(const PlantConfig& c)
-    : v(c.vehicle), tire(load_tir_file(c.vehicle.tire_file)), road(c.road), dt(c.dt), quick(c.quick_step) {
+    : v(c.vehicle), tire(c.tire ? *c.tire : load_tir_file(c.vehicle.tire_file)), road(c.road), dt(c.dt), quick(c.quick_step) {
   apply_tire_defaults(v, tire.vertical_stiffness(), tire.vertical_damping());
   init_ode();
   R0 = tire.unloaded_radius();

@@ -21,16 +21,21 @@
 #pragma once
 
 #include <memory>
+#include <optional>
 
 #include "common/frames.hpp"
 #include "common/vehicle_params.hpp"
 #include "plant/road.hpp"
 #include "tire/magic_formula.hpp"
+#include "tire/tir_file.hpp"
 
 namespace griplab {
 
 struct PlantConfig {
   VehicleParams vehicle;   // tire-dependent defaults are filled from the .tir
+  // The tire's property file; empty: loaded from vehicle.tire_file. Lets a
+  // caller hand over an already parsed (or modified) .tir.
+  std::optional<TirFile> tire;
   RoadConfig road;
   double dt = 1e-3;            // plant step, s
   double initial_speed = 0.0;  // m/s along +x: wheels rolling freely, suspension at static equilibrium

@@ -420,12 +420,14 @@ bool all_finite(const TruthFrame& t) {
 // 20..80 ms) never produce NaN, Inf or a negative normal load.
 TEST(VehiclePlant, PropertyRandomRunsStayFinite) {
   const VehicleParams base = load_vehicle_file(kSedan);
+  const TirFile tir = load_tir_file(base.tire_file);
   std::mt19937_64 rng(12345);
   std::uniform_real_distribution<double> U(0.0, 1.0);
   int bad = 0;
   for (int run = 0; run < 2000; ++run) {
     PlantConfig c;
     c.vehicle = base;
+    c.tire = tir;
     c.vehicle.mass *= 0.8 + 0.6 * U(rng);
     c.road.mu = 0.05 + 1.15 * U(rng);
     if (U(rng) < 0.5) {

@@ -23,7 +23,7 @@ int hypothesis_count(const FrictionParams& p) {
 // vectorises: 2^t = 2^k 2^f, f in [0, 1), 2^f = sqrt(2) 2^(f - 1/2) by its
 // Taylor series to degree 6 (relative error < 2e-7). Deterministic.
 inline float exp_nonpositive(float x) {
-  x = std::max(x, -87.0f);
+  x = x > -87.0f ? x : -87.0f;
   const float t = x * 1.44269504f;                     // log2(e)
   const int k = static_cast<int>(t + 128.0f) - 128;   // floor(t), t > -128
   const float g = (t - static_cast<float>(k)) - 0.5f;  // in [-1/2, 1/2)
@@ -36,20 +36,19 @@ inline float exp_nonpositive(float x) {
   return e2f * scale;
 }
 
-// ln(v) for normal v > 0 in float, branch-free: v = 2^e m, m in [sqrt(1/2),
-// sqrt(2)), ln m = 2 atanh(s), s = (m - 1)/(m + 1), to s^9 (error < 1e-7).
+// ln(v) for normal v > 0 in float, branch-free so that the loop over
+// hypotheses vectorises: v = 2^e m, m in [1, 2), ln m = 2 atanh(s),
+// s = (m - 1)/(m + 1) in [0, 1/3], to s^13 (error < 2e-8).
 inline float log_positive(float v) {
   std::int32_t bits;
   std::memcpy(&bits, &v, sizeof bits);
-  std::int32_t e = ((bits >> 23) & 0xff) - 127;
-  std::int32_t mb = (bits & 0x007fffff) | 0x3f800000;
+  const std::int32_t e = ((bits >> 23) & 0xff) - 127;
+  const std::int32_t mb = (bits & 0x007fffff) | 0x3f800000;
   float m;
   std::memcpy(&m, &mb, sizeof m);
-  const bool big = m > 1.41421356f;
-  m = big ? 0.5f * m : m;
-  e = big ? e + 1 : e;
   const float s = (m - 1.0f) / (m + 1.0f), s2 = s * s;
-  const float lm = 2.0f * s * (1.0f + s2 * (1.0f / 3 + s2 * (1.0f / 5 + s2 * (1.0f / 7 + s2 * (1.0f / 9)))));
+  const float lm = 2.0f * s *
+      (1.0f + s2 * (1.0f / 3 + s2 * (1.0f / 5 + s2 * (1.0f / 7 + s2 * (1.0f / 9 + s2 * (1.0f / 11 + s2 * (1.0f / 13)))))));
   return static_cast<float>(e) * 0.69314718f + lm;
 }
 
@@ -422,9 +421,12 @@ const FrictionBelief& FrictionEstimator::update(const TireForceEstimate& est, do
       lp[h] = gamma * lp[h] + w_eff * ll[h];
       m = std::max(m, lp[h]);
     }
+    alignas(32) std::array<float, kMaxFrictionHypotheses> x;
+    for (int h = 0; h < n; ++h) x[h] = static_cast<float>(lp[h] - m);
+    for (int h = 0; h < n; ++h) x[h] = exp_nonpositive(x[h]);
     double s = 0.0;
     for (int h = 0; h < n; ++h) {
-      p[h] = exp_nonpositive(static_cast<float>(lp[h] - m));
+      p[h] = x[h];
       s += p[h];
     }
     // Floor: every hypothesis keeps at least the probability that the surface

@@ -15,9 +15,10 @@
 // from the EKBF (the oracle: from truth).
 //
 // Corrective yaw moment (positive left, N m):
-//   M = -K_r dz(r - r_ref)                                 (dz: dead band esc_yaw_deadband)
-//       - ... + K_beta (beta - sat(beta)) + K_dbeta dbeta/dt  (only beyond |beta| > beta_max,
-//                                                            estimator-aware and oracle)
+//   M = -K_r dz(r - r_ref)                               (dz: dead band esc_yaw_deadband)
+//       + K_beta (beta - sat(beta)) + K_dbeta dbeta/dt    (only beyond |beta| > beta_max, the
+//                                                         rate term only while |beta| grows;
+//                                                         estimator-aware and oracle)
 //   beta_max = atan(esc_sideslip_limit_coeff mu g)          (Rajamani eq. 8.70)
 // One wheel is braked: M opposite to the yaw rate (oversteer) -> the outer
 // front wheel; M along the yaw rate (understeer) -> the inner rear wheel; the

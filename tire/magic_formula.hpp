@@ -38,6 +38,9 @@ double stiffness_for_mu(double mu);
 inline RoadScale road_for_mu(double mu) { return RoadScale{mu, stiffness_for_mu(mu)}; }
 
 // Defaults are S(0) (not S{}: Eigen's AutoDiffScalar leaves S{} uninitialised).
+// With dynamic-size derivatives (AutoDiffScalar<VectorXd>) give every input
+// the same derivative size (zero vectors for the constant ones); fixed-size
+// derivative types (Vector2d, ...) need nothing.
 template <class S>
 struct TireInput {
   S fz = S(0.0);        // normal load, N (<= 0 gives zero forces)

@@ -19,7 +19,6 @@ namespace griplab {
 namespace mf_detail {
 
 using std::abs;
-using std::atan;
 using std::cos;
 using std::exp;
 using std::log;
@@ -27,13 +26,44 @@ using std::sin;
 using std::sqrt;
 using std::tan;
 
+// atan for doubles, to full double precision (relative error < 4e-16,
+// tests/tire/mf_math_test.cpp) at about half the cost of glibc's: the
+// Cephes algorithm (S. L. Moshier, atan.c): reduce to |x| <= 0.66, then a
+// rational (4,5) function of x^2. The force functions call it ~25 times.
+inline double atan(double x) {
+  constexpr double P0 = -8.750608600031904122785e-1, P1 = -1.615753718733365076637e1,
+                   P2 = -7.500855792314704667340e1, P3 = -1.228866684490136173410e2,
+                   P4 = -6.485021904942025371773e1;
+  constexpr double Q0 = 2.485846490142306297962e1, Q1 = 1.650270098316988542046e2,
+                   Q2 = 4.328810604912902668951e2, Q3 = 4.853903996359136964868e2,
+                   Q4 = 1.945506571482613964425e2;
+  constexpr double kMoreBits = 6.123233995736765886130e-17;  // pi/2 - double(pi/2)
+  constexpr double kT3P8 = 2.41421356237309504880;           // tan(3 pi / 8)
+  const bool neg = x < 0.0;
+  double a = neg ? -x : x;
+  double y = 0.0, extra = 0.0;
+  if (a > kT3P8) {
+    y = 1.57079632679489661923;  // pi/2
+    extra = kMoreBits;
+    a = -1.0 / a;
+  } else if (a > 0.66) {
+    y = 0.78539816339744830962;  // pi/4
+    extra = 0.5 * kMoreBits;
+    a = (a - 1.0) / (a + 1.0);
+  }
+  const double z = a * a;
+  const double p = (((P0 * z + P1) * z + P2) * z + P3) * z + P4;
+  const double q = ((((z + Q0) * z + Q1) * z + Q2) * z + Q3) * z + Q4;
+  const double r = y + (a * (z * p / q) + a + extra);
+  return neg ? -r : r;
+}
+
 // Eigen's AutoDiffScalar has no atan; d atan(x) = dx / (1 + x^2).
 template <typename D>
 Eigen::AutoDiffScalar<typename Eigen::internal::remove_all<D>::type::PlainObject> atan(const Eigen::AutoDiffScalar<D>& x) {
-  using std::atan;
   using Plain = typename Eigen::internal::remove_all<D>::type::PlainObject;
   const double v = x.value();
-  return Eigen::AutoDiffScalar<Plain>(atan(v), Plain(x.derivatives() * (1.0 / (1.0 + v * v))));
+  return Eigen::AutoDiffScalar<Plain>(std::atan(v), Plain(x.derivatives() * (1.0 / (1.0 + v * v))));
 }
 
 inline double value_of(double x) { return x; }
@@ -184,8 +214,10 @@ Common<S> common(const TirFile& p, const MfOptions& opt, const TireInput<S>& in,
   c.kappa = in.kappa;
   c.alpha = mirror ? S(-in.alpha) : in.alpha;
   c.gamma = mirror ? S(-in.gamma) : in.gamma;
+  // Constants made from inputs (x * 0 + v) keep the inputs' derivative size,
+  // which Eigen's dynamic-size AutoDiff needs in mixed expressions.
   S pr = in.pressure;
-  if (value_of(pr) <= 0.0) pr = S(p.INFLPRES > 0.0 ? p.INFLPRES : p.NOMPRES);
+  if (value_of(pr) <= 0.0) pr = S(in.fz * 0.0 + (p.INFLPRES > 0.0 ? p.INFLPRES : p.NOMPRES));
   if (opt.limit_checks) {
     c.kappa = clamp(c.kappa, p.KPUMIN, p.KPUMAX);
     c.alpha = clamp(c.alpha, p.ALPMIN, p.ALPMAX);
@@ -195,7 +227,7 @@ Common<S> common(const TirFile& p, const MfOptions& opt, const TireInput<S>& in,
   }
   c.fz0p = p.FNOMIN * p.LFZO;                                                              // 4.E1
   c.dfz = (c.fz - c.fz0p) / c.fz0p;                                                        // 4.E2a
-  c.dpi = p.NOMPRES > 0.0 ? S((pr - p.NOMPRES) / p.NOMPRES) : S(0.0);                     // 4.E2b
+  c.dpi = p.NOMPRES > 0.0 ? S((pr - p.NOMPRES) / p.NOMPRES) : S(c.fz * 0.0);              // 4.E2b
   c.tan_alpha = tan(c.alpha);
   c.alpha_star = opt.alpha_star_tan ? c.tan_alpha : c.alpha;                               // 4.E3
   c.gamma_star = opt.gamma_star_sin ? S(sin(c.gamma)) : c.gamma;                           // 4.E4
@@ -249,7 +281,7 @@ TireOutput<S> MagicFormula::eval(const TireInput<S>& in, const RoadScale& road, 
   const S Dt = (p.QDZ1 + p.QDZ2 * dfz) * (1.0 - p.PPZ1 * c.dpi) * (1.0 + p.QDZ3 * gamma + p.QDZ4 * gamma * gamma) *
                c.fz * (R0 / p.FNOMIN) * p.LTR;  // 4.E42-43 with Fz0, not Fz0' (TNO, MFeval.jl)
   const S Et = min1(S((p.QEZ1 + p.QEZ2 * dfz + p.QEZ3 * dfz * dfz) *
-                      (1.0 + (p.QEZ4 + p.QEZ5 * gs) * (2.0 / M_PI) * atan(S(Bt * Ct * at)))));  // 4.E44
+                      (1.0 + (p.QEZ4 + p.QEZ5 * gs) * (2.0 / 3.14159265358979323846) * atan(S(Bt * Ct * at)))));  // 4.E44
   const S Br = p.QBZ9 * c.lky / c.lmuy + p.QBZ10 * y0.By * y0.Cy;                          // 4.E45
   const S cos_alpha = cos_atan(c.tan_alpha);  // cos(alpha'), |alpha| < pi/2 (4.E6)
   const S Dr = c.fz * R0 *
@@ -276,7 +308,7 @@ TireOutput<S> MagicFormula::eval(const TireInput<S>& in, const RoadScale& road, 
     if (std::is_same<S, double>::value && value_of(gs) == 0.0) {
       fy0_g0 = y0.fy0;
     } else {
-      fy0_g0 = fy0(p, c, S(0.0)).fy0;
+      fy0_g0 = fy0(p, c, S(gs * 0.0)).fy0;
     }
     mz = -t * (Gyk * fy0_g0) + Mzr + s * fx;                                              // 4.E71-72
   }

@@ -251,7 +251,10 @@ TirFile parse_tir_text(const std::string& text, const std::string& origin) {
   for (const char* k : {"FNOMIN", "UNLOADED_RADIUS", "LONGVL", "PCX1", "PDX1", "PKX1", "PCY1", "PDY1", "PKY1"})
     if (!t.has(k)) fail(origin, last, std::string("missing required key ") + k + " (truncated file?)");
   auto positive = [&](const char* k) {
-    if (!(t.get(k) > 0.0)) fail(origin, key_line[k], std::string(k) + ": expected a positive number, got " + std::to_string(t.get(k)));
+    if (t.get(k) > 0.0) return;
+    char buf[32];
+    std::snprintf(buf, sizeof buf, "%g", t.get(k));
+    fail(origin, key_line[k], std::string(k) + ": expected a positive number, got " + buf);
   };
   positive("FNOMIN");
   positive("UNLOADED_RADIUS");

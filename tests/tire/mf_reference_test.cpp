@@ -117,8 +117,11 @@ TEST(MagicFormulaReference, BookDrDiffersOnlyInResidualMoment) {
     const auto r2 = book.eval_d(4000.0, 0.0, a, 0.0, 16.6);
     EXPECT_DOUBLE_EQ(r1.fx, r2.fx);
     EXPECT_DOUBLE_EQ(r1.fy, r2.fy);
-    if (a == 0.0) EXPECT_DOUBLE_EQ(r1.mz, r2.mz);
-    else EXPECT_NE(r1.mz, r2.mz);
+    if (a == 0.0) {
+      EXPECT_DOUBLE_EQ(r1.mz, r2.mz);
+    } else {
+      EXPECT_NE(r1.mz, r2.mz);
+    }
     EXPECT_LT(std::abs(r1.mz - r2.mz), 0.02 * std::abs(r1.mz) + 0.05);
   }
 }

@@ -55,7 +55,7 @@ Cmd run_cli(const std::string& args) {
 // A short braking run, logged at the plant rate so that metrics can be
 // recomputed from signals.csv exactly.
 std::vector<Override> short_brake() {
-  return {{"initial.speed_kph", "60"}, {"duration_s", "3.5"}, {"log_rate_hz", "1000"}, {"controller.abs", "\"baseline\""}};
+  return {{"initial.speed_kph", "60"}, {"duration_s", "3.5"}, {"log_rate_hz", "1000"}, {"controller.abs", "\"off\""}};
 }
 
 TEST(Runner, WritesEverySpecFileAndColumn) {

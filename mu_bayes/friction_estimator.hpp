@@ -7,10 +7,11 @@
 // posterior over the bank is updated recursively, per wheel.
 //
 //   r_h  = F_est - F_h(kappa, alpha, Fz)                      (x and y, per wheel)
-//   s2_h = var(F_est) + (dF_h/dslip)^2 var(slip) + (F_h/Fz)^2 var(Fz)
-//          + (e_model F_h)^2 + (e_stiff slip dF_h/dslip)^2 + sigma_floor^2
-//          + (memory_s / correlation_time_s) (e_offset Fz)^2
-//   l_h  = -1/2 (r_h^2 / s2_h + ln s2_h)
+//   a_h  = var(F_est) + sigma_floor^2 + (F_h/Fz)^2 var(Fz)     (white noise)
+//   b_h  = (dF_h/dslip)^2 (var(slip) + (e_stiff slip)^2)       (slip noise)
+//   m_h  = n_mem (e_offset Fz)^2 + (e_model F_h)^2             (model error)
+//   q_h  = a_h + m_h,  s2_h = (a_h + b_h) q_h / a_h
+//   l_h  = -1/2 (r_h^2 / s2_h + ln q_h)
 //   log p_h(t) = g log p_h(t-dt) + w l_h,  g = exp(-dt / memory_s),
 //                w = min(1, dt / correlation_time_s)            (tempered, forgetting)
 //   p_h >= floor = transition_rate_hz dt / N                    (surface changes)

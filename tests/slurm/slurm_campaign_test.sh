@@ -71,7 +71,7 @@ NODE=griplabnode
 CPUS=$(nproc)
 
 # munge: own key, socket and state in $T.
-mkdir -p "$T/munge" && chmod 700 "$T/munge"
+mkdir -p "$T/munge" && chmod 711 "$T/munge"
 if command -v mungekey >/dev/null 2>&1 || [ -x /usr/sbin/mungekey ]; then
   mungekey --create --keyfile="$T/munge/munge.key" >/dev/null 2>&1 || dd if=/dev/urandom of="$T/munge/munge.key" bs=1024 count=1 2>/dev/null
 else
@@ -80,7 +80,7 @@ fi
 chmod 600 "$T/munge/munge.key"
 MUNGE_SOCK="$T/munge/munge.socket"
 munged -F --force --key-file="$T/munge/munge.key" --socket="$MUNGE_SOCK" --pid-file="$T/munge/munged.pid" \
-  --seed-file="$T/munge/munged.seed" --log-file="$T/munged.log" &
+  --seed-file="$T/munge/munged.seed" >"$T/munged.log" 2>&1 &
 PIDS+=($!)
 for _ in $(seq 50); do [ -S "$MUNGE_SOCK" ] && break; sleep 0.1; done
 [ -S "$MUNGE_SOCK" ] || skip "munged did not start ($(tail -n 3 "$T/munged.log" 2>/dev/null | tr '\n' ' '))"

@@ -1,0 +1,113 @@
+// Tire characterisation from a run's or an estimate's force, slip and load
+// histories (the seed's "flat-track data from vehicle maneuvers"): selection
+// of quasi-static samples, Magic Formula fit per axle (lateral) and wheel
+// (longitudinal) with tire/mf_fit, the peak friction and slip of the peak
+// with confidence intervals, a comparison against a flat-track-style sweep of
+// the plant's tire, the front wheels' aligning-moment estimate against truth.
+//
+// Units: SI (N, N m, rad, slip ratio, s). Forces in each wheel's frame, ISO-W
+// signs (Fy < 0 for alpha > 0). See docs/extract.md for every threshold.
+#pragma once
+
+#include <array>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "tire/mf_fit.hpp"
+#include "tire/tir_file.hpp"
+
+namespace griplab {
+
+struct ExtractOptions {
+  bool use_truth = false;              // fit the plant's true forces, slips and loads (a check of the pipeline)
+  double min_speed_mps = 5.0;          // vehicle speed below which no sample is taken
+  double rate_window_s = 0.05;         // rates from the means of the +-window halves around a sample
+  double max_force_rate_per_s = 1.0;   // |d(F/Fz)/dt| above this: transient, dropped
+  double max_alpha_rate_radps = 0.05;  // |d alpha/dt| above this: dropped (lateral)
+  double max_kappa_rate_per_s = 0.3;   // |d kappa/dt| above this: dropped (longitudinal)
+  double max_cross_kappa = 0.03;       // lateral samples need |kappa| below this on both wheels
+  double max_cross_alpha_rad = 0.02;   // longitudinal samples need |alpha| below this
+  double excited_mu = 0.3;             // |F|/Fz at least this: an excited sample
+  int min_excited_samples = 20;        // fewer excited samples: no fit (null entry)
+  int max_samples = 1500;              // per fit, evenly thinned beyond this (fit time)
+};
+
+// The columns the extraction reads, per wheel fl fr rl rr (NaN where absent).
+struct ExtractSeries {
+  std::vector<double> t, vx;
+  struct Wheel {
+    std::vector<double> kappa, alpha, fz, fx, fx_true, fy_true, mz_true, mz_est, mu_true;
+  };
+  std::array<Wheel, 4> wheel;
+  std::array<std::vector<double>, 2> fy_axle, fy_axle_true;  // front, rear axle totals
+  bool has_truth = false;
+  std::string source;  // the file read
+};
+
+// Reads DIR/signals.csv (a run) or DIR/estimates.csv (an estimate). With
+// use_truth the slips, loads and forces are the *_true columns.
+ExtractSeries read_extract_series(const std::string& dir, bool use_truth);
+
+// One selected sample. `index`: wheel 0..3 (longitudinal) or axle 0..1 (lateral).
+struct ExtractSample {
+  double t = 0.0;
+  int index = 0;
+  MfSample mf;             // what the fit uses (per wheel; two wheels for an axle)
+  double slip = 0.0;       // kappa of the wheel, or the axle's mean alpha
+  double fz = 0.0;         // wheel load, or the axle's total
+  double force = 0.0;      // Fx of the wheel or Fy of the axle
+  double force_true = 0.0; // NaN if unknown
+};
+
+// Quasi-static samples of one direction (thresholds of ExtractOptions).
+// `mirror` gives, per wheel, whether the tire is mirrored (MagicFormula::needs_mirror).
+std::vector<ExtractSample> select_samples(const ExtractSeries& s, MfDirection dir, const ExtractOptions& opt,
+                                          const std::array<bool, 4>& mirror);
+
+// Fitted curve against the tire rig (the plant's tire swept at a load).
+struct RigComparison {
+  double fz_N = 0.0;
+  double rmse_percent_of_peak = 0.0;  // over |slip| in [0, excited_slip_max]
+  double mu_peak_true = 0.0, mu_peak_fit = 0.0, mu_peak_error_percent = 0.0;
+  double slip_at_peak_true = 0.0, slip_at_peak_fit = 0.0, slip_at_peak_error_percent = 0.0;
+};
+
+struct ExtractEntry {
+  std::string name;       // "f", "r" or "fl" ...
+  int samples = 0;        // samples selected
+  int excited = 0;        // of which excited
+  bool fitted = false;
+  std::string why_not;    // when not fitted
+  double fz_ref_N = 0.0;  // per-tire load of the reported peak (mean of the samples)
+  double excited_slip_max = 0.0;
+  MfPeakEstimate peak;
+  MfFitResult fit;
+  std::vector<RigComparison> rig;  // at 0.7, 1.0, 1.3 x fz_ref
+};
+
+struct AligningMomentCheck {
+  std::string name;  // fl, fr
+  bool available = false;
+  std::string why_not;
+  double rmse_Nm = 0.0, max_abs_true_Nm = 0.0, rmse_percent_of_max = 0.0, correlation = 0.0;
+  int samples = 0;
+};
+
+struct ExtractResult {
+  std::vector<ExtractSample> lateral, longitudinal;
+  std::array<ExtractEntry, 2> axle;   // lateral, f r
+  std::array<ExtractEntry, 4> wheel;  // longitudinal, fl fr rl rr
+  std::array<AligningMomentCheck, 2> mz;
+  double road_mu = 1.0;  // the road friction the rig uses (median mu_W_true, else 1)
+  TirFile fitted;        // nominal with the pooled fits' keys replaced
+  std::vector<std::pair<std::string, double>> fitted_values;
+};
+
+ExtractResult run_extract(const ExtractSeries& s, const TirFile& nominal, const ExtractOptions& opt);
+
+// Writes extract.json, fitted.tir, samples.csv, rig.json, mz.csv into out.
+void write_extract(const std::string& out, const ExtractResult& r, const std::string& nominal_tir_path,
+                   const ExtractOptions& opt);
+
+}  // namespace griplab

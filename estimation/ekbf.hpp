@@ -22,6 +22,7 @@
 // coming back after a dropout is fused with the right weight.
 //
 // Model concept (see EstimationModel): kN, kM, kDenseRows, kGroups, Input,
+//   kActive and static active_state(j) (the states f and h depend on),
 //   template <class S> evaluate(const Matrix<S,kN,1>& x, const Input&, Matrix<S,kN,1>* xdot, Matrix<S,kM,1>* z) const,
 //   static chain_source(i) (rows >= kDenseRows of F are unit rows or zero),
 //   static group_of(channel).
@@ -171,20 +172,30 @@ class Ekbf {
 
   // F = df/dx, H = dh/dx at (x, u) by forward-mode AutoDiff; also f and h.
   void jacobians(const StateVec& x, const Input& u, StateMat* F, MeasJac* H, StateVec* f, MeasVec* z) const {
-    using Deriv = Eigen::Matrix<double, N, 1>;
+    // Only the states that f and h depend on (Model::kActive of them) carry a
+    // derivative direction; F and H are zero in the other columns.
+    constexpr int A = Model::kActive;
+    using Deriv = Eigen::Matrix<double, A, 1>;
     using AD = Eigen::AutoDiffScalar<Deriv>;
     Eigen::Matrix<AD, N, 1> xa, fa;
     Eigen::Matrix<AD, M, 1> za;
-    for (int i = 0; i < N; ++i) xa(i) = AD(x(i), N, i);
+    for (int i = 0; i < N; ++i) xa(i) = AD(x(i), Deriv::Zero());
+    for (int j = 0; j < A; ++j) xa(Model::active_state(j)).derivatives()(j) = 1.0;
     model_.evaluate(xa, u, &fa, &za);
-    for (int i = 0; i < Model::kDenseRows; ++i) F->row(i) = fa(i).derivatives().transpose();
+    for (int i = 0; i < Model::kDenseRows; ++i) {
+      F->row(i).setZero();
+      for (int j = 0; j < A; ++j) (*F)(i, Model::active_state(j)) = fa(i).derivatives()(j);
+    }
     for (int i = Model::kDenseRows; i < N; ++i) {
       F->row(i).setZero();
       const int src = Model::chain_source(i);
       if (src >= 0) (*F)(i, src) = 1.0;
     }
     if (H)
-      for (int c = 0; c < M; ++c) H->row(c) = za(c).derivatives().transpose();
+      for (int c = 0; c < M; ++c) {
+        H->row(c).setZero();
+        for (int j = 0; j < A; ++j) (*H)(c, Model::active_state(j)) = za(c).derivatives()(j);
+      }
     if (f)
       for (int i = 0; i < N; ++i) (*f)(i) = fa(i).value();
     if (z)
@@ -252,20 +263,36 @@ class Ekbf {
     dP->diagonal() += c_.q;
   }
 
+  // F X + X F' for symmetric X (the linear part of the Riccati operator).
+  static void lyapunov(const DenseT& Ft, const StateMat& X, StateMat* out) {
+    StateMat Y;
+    mul_sparse_t(X, Ft.transpose(), D, &Y);
+    for (int i = D; i < N; ++i) {
+      const int src = Model::chain_source(i);
+      if (src >= 0) Y.col(i) = X.col(src);
+      else Y.col(i).setZero();
+    }
+    out->noalias() = Y + Y.transpose();
+  }
+
   void substep(double h, const Input& u) {
     StateVec k1, k2, k3, k4;
     jacobians(x_, u, &F_, nullptr, &k1, nullptr);
     const DenseT Ft = F_.template topRows<D>().transpose();
     if (c_.form == FilterForm::kKalmanBucy) {
-      StateMat d1, d2, d3, d4, Pt;
-      riccati(Ft, P_, &d1);
-      Pt = P_ + 0.5 * h * d1;
-      riccati(Ft, Pt, &d2);
-      Pt = P_ + 0.5 * h * d2;
-      riccati(Ft, Pt, &d3);
-      Pt = P_ + h * d3;
-      riccati(Ft, Pt, &d4);
-      P_ += (h / 6.0) * (d1 + 2.0 * d2 + 2.0 * d3 + d4);
+      // RK4 on dP/dt = L(P) = F P + P F' + Q with F, Q held over the step.
+      // For this linear ODE RK4 is exactly the 4th-order Taylor polynomial,
+      // evaluated here in Horner form: D1 = L(P), D_k+1 = F D_k + D_k F',
+      // P += h (D1 + h/2 (D2 + h/3 (D3 + h/4 D4))).
+      StateMat D1, D2, D3, D4;
+      riccati(Ft, P_, &D1);
+      lyapunov(Ft, D1, &D2);
+      lyapunov(Ft, D2, &D3);
+      lyapunov(Ft, D3, &D4);
+      D3 += (0.25 * h) * D4;
+      D2 += (h / 3.0) * D3;
+      D1 += (0.5 * h) * D2;
+      P_ += h * D1;
     } else {
       // Phi P Phi' = Phi Y' with Y = Phi P, Phi = I + h F + h^2/2 F^2,
       // each Phi-product as X + h F X + h^2/2 F (F X) (structured F).

@@ -75,6 +75,9 @@ class EstimationModel {
   static constexpr int chain_source(int i) {
     return (i >= kFx && i < kDFx) ? i + 4 : (i >= kFy && i < kDFy) ? i + 2 : -1;
   }
+  // f and h depend on all states but the force derivatives.
+  static constexpr int kActive = 15;
+  static constexpr int active_state(int j) { return j < kDFx ? j : kFy + (j - kDFx); }
   static constexpr int group_of(int channel) {
     return channel <= kZAy ? kGroupAccel : channel <= kZP ? kGroupGyro : channel < kZVx ? kGroupWheels : kGroupGroundSpeed;
   }

@@ -15,7 +15,8 @@ namespace {
 
 // Damped oscillator x = (position, velocity): dx/dt = F x, position measured.
 struct Oscillator {
-  static constexpr int kN = 2, kM = 1, kDenseRows = 2, kGroups = 1;
+  static constexpr int kN = 2, kM = 1, kDenseRows = 2, kGroups = 1, kActive = 2;
+  static constexpr int active_state(int j) { return j; }
   struct Input {};
   double k = 100.0, c = 2.0;  // stiffness and damping per unit mass
   template <class S>
@@ -30,7 +31,8 @@ struct Oscillator {
 
 // A constant scalar: dx/dt = 0, z = x.
 struct Constant {
-  static constexpr int kN = 1, kM = 1, kDenseRows = 1, kGroups = 1;
+  static constexpr int kN = 1, kM = 1, kDenseRows = 1, kGroups = 1, kActive = 1;
+  static constexpr int active_state(int j) { return j; }
   struct Input {};
   template <class S>
   void evaluate(const Eigen::Matrix<S, 1, 1>& x, const Input&, Eigen::Matrix<S, 1, 1>* xdot, Eigen::Matrix<S, 1, 1>* z) const {

@@ -198,16 +198,27 @@ ObservabilityReport analyse_observability(const EstimatorParams& p, const Operat
                    const std::vector<double>& scales, bool derived) {
     GroupObservability g;
     g.name = name;
-    g.size = static_cast<int>(G.rows());
     g.derived = derived;
     const Eigen::MatrixXd Cg = G * C * G.transpose();
     Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> eg(Cg);
-    // Information eigenvalues are the inverse covariance eigenvalues.
-    const Eigen::VectorXd lam = eg.eigenvalues().cwiseMax(1e-300).cwiseInverse();
+    // Information eigenvalues are the inverse covariance eigenvalues. Derived
+    // quantities may be dependent (alpha_rl = alpha_rr when straight): a
+    // direction of (near) zero covariance is a dependency, not information,
+    // and is left out of the group's size.
+    const double cmax = eg.eigenvalues().maxCoeff();
+    double lmax = 0.0, lmin = 0.0;
     g.rank = 0;
-    for (int i = 0; i < lam.size(); ++i)
-      if (lam(i) >= 1.0) ++g.rank;
-    g.condition = std::sqrt(lam.maxCoeff() / lam.minCoeff());
+    g.size = 0;
+    for (int i = 0; i < eg.eigenvalues().size(); ++i) {
+      const double c = eg.eigenvalues()(i);
+      if (derived && !(c > 1e-9 * cmax)) continue;
+      const double l = 1.0 / std::max(c, 1e-300);
+      ++g.size;
+      if (l >= 1.0) ++g.rank;
+      lmax = g.size == 1 ? l : std::max(lmax, l);
+      lmin = g.size == 1 ? l : std::min(lmin, l);
+    }
+    g.condition = std::sqrt(lmax / lmin);
     int worst = 0;
     for (int i = 1; i < g.size; ++i)
       if (Cg(i, i) > Cg(worst, worst)) worst = i;

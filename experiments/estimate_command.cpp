@@ -102,6 +102,7 @@ struct Pass {
   long nis_n = 0;
   std::string note;
   std::array<long, kEstGroups> rejections{};
+  double diverged_at = -1.0;  // first time an estimate is non-finite or beyond physical bounds
 };
 
 Pass run_pass(const SensorLog& log, const EstimatorParams& p, const MagicFormula& tire) {
@@ -145,6 +146,14 @@ Pass run_pass(const SensorLog& log, const EstimatorParams& p, const MagicFormula
     for (int w = 0; w < 4; ++w) ev(b.wheel[w].confident ? 1.0 : 0.0);
     ev(e.nis), ev(e.nis_dof), ev(e.healthy ? 1.0 : 0.0);
     out.csv.row(row);
+    if (out.diverged_at < 0.0 && e.valid) {
+      // Physical bounds: no tire force beyond 3 m g, no speed beyond 150 m/s.
+      const double fmax = 3.0 * p.mass * 9.81;
+      bool bad = !(std::abs(e.vx) < 150.0) || !(std::abs(e.vy) < 150.0);
+      for (int w = 0; w < 4; ++w) bad = bad || !(std::abs(e.fx[w]) < fmax);
+      for (int a = 0; a < 2; ++a) bad = bad || !(std::abs(e.fy_axle[a]) < fmax);
+      if (bad) out.diverged_at = f.t;
+    }
     if (e.valid && e.nis_dof > 0) {
       out.nis_sum += e.nis;
       out.dof_sum += e.nis_dof;
@@ -260,6 +269,7 @@ int cmd_estimate(int argc, char** argv) {
   std::vector<ObservabilityReport> reps;
   for (const auto& op : standard_operating_points(p)) reps.push_back(analyse_observability(p, op, zset));
   summary["observability"] = observability_json(reps);
+  summary["diverged_at_s"] = pass.diverged_at >= 0.0 ? Json(pass.diverged_at) : Json(nullptr);
   summary["nis_mean"] = pass.nis_n ? Json(pass.nis_sum / pass.nis_n) : Json(nullptr);
   summary["nis_dof_mean"] = pass.nis_n ? Json(pass.dof_sum / pass.nis_n) : Json(nullptr);
   summary["gate_rejections"] = {{"accel", pass.rejections[kGroupAccel]}, {"gyro", pass.rejections[kGroupGyro]},
@@ -285,6 +295,9 @@ int cmd_estimate(int argc, char** argv) {
     std::printf("missing: %s\n", m.c_str());
   }
   for (const auto& l : split_lines(pass.note)) std::printf("  %s\n", l.c_str());
+  if (pass.diverged_at >= 0.0)
+    std::printf("WARNING: the filter diverged at t = %.3f s (an estimate beyond 3 m g or 150 m/s, or not finite); later rows are not usable\n",
+                pass.diverged_at);
   if (pass.nis_n) std::printf("NIS mean %.3f (mean dof %.2f)\n", pass.nis_sum / pass.nis_n, pass.dof_sum / pass.nis_n);
   if (identify) std::printf("noise identified on [%.2f, %.2f] s -> %s/noise.json\n", ident.sensor.t_from, ident.sensor.t_to, out.c_str());
   std::printf("written to %s\n", out.c_str());

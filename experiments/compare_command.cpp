@@ -76,11 +76,12 @@ int cmd_compare(int argc, char** argv) {
   std::vector<RunResult> results(jobs_list.size());
   std::vector<std::string> errors(jobs_list.size());
   fs::create_directories(out);
+  RunCache cache;
   parallel_for(
       static_cast<int>(jobs_list.size()), jobs,
       [&](int i) {
         try {
-          results[i] = run_scenario(jobs_list[i].scenario, RunOptions{keep_runs});
+          results[i] = run_scenario(jobs_list[i].scenario, RunOptions{keep_runs, &cache});
           if (keep_runs)
             write_run_outputs(jobs_list[i].scenario, results[i],
                               out + "/runs/" + safe(jobs_list[i].scenario_name) + "__" + safe(jobs_list[i].controller));

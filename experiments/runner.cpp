@@ -7,6 +7,8 @@
 #include <cmath>
 #include <filesystem>
 #include <limits>
+#include <map>
+#include <mutex>
 #include <sstream>
 
 #include <Eigen/Cholesky>
@@ -144,6 +146,23 @@ double steer_for_0_3g(const Scenario& s) {
 
 }  // namespace
 
+struct RunCache::Impl {
+  std::mutex mutex;
+  std::map<std::string, std::shared_ptr<const HypothesisBank>> banks;
+};
+RunCache::RunCache() : impl_(std::make_unique<Impl>()) {}
+RunCache::~RunCache() = default;
+
+std::shared_ptr<const HypothesisBank> RunCache::bank(const std::string& tire_file, const FrictionParams& params, const std::string& key) {
+  std::lock_guard<std::mutex> lock(impl_->mutex);
+  auto& slot = impl_->banks[tire_file + "|" + key];
+  if (!slot) {
+    MagicFormula tire(load_tir_file(tire_file));
+    slot = std::make_shared<const HypothesisBank>(nominal_from_magic_formula(tire), params);
+  }
+  return slot;
+}
+
 std::vector<std::string> signal_columns() {
   std::vector<std::string> c{"t", "x", "y", "psi", "vx_true", "vy_true", "r_true", "p_true", "phi_true", "ax_true", "ay_true"};
   const char* truth_w[] = {"omega_", "fx_", "fy_", "fz_", "mz_", "kappa_", "alpha_", "mu_"};
@@ -199,8 +218,9 @@ RunResult run_scenario(const Scenario& scenario, const RunOptions& opt) {
   const VehicleParams& veh = plant.vehicle();
   SensorSuite sensors(s.sensors, veh, s.seed);
   TireForceEstimator estimator(s.estimator);
-  MagicFormula nominal(load_tir_file(s.nominal_tire_file));
-  FrictionEstimator friction(nominal, s.friction);
+  const std::string friction_key = s.resolved.contains("friction") ? s.resolved["friction"].dump() : std::string();
+  FrictionEstimator friction = opt.cache ? FrictionEstimator(opt.cache->bank(s.nominal_tire_file, s.friction, friction_key), s.friction)
+                                         : FrictionEstimator(MagicFormula(load_tir_file(s.nominal_tire_file)), s.friction);
   ControlStack control(s.est_vehicle, s.controller);
   DriverModel driver(s.maneuver, veh, s.plant.initial_speed);
   const bool oracle = is_oracle(s.controller.abs) || is_oracle(s.controller.tcs) || is_oracle(s.controller.esc);

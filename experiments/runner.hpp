@@ -7,6 +7,7 @@
 // memory (preallocated) and written after the run.
 #pragma once
 
+#include <memory>
 #include <string>
 
 #include "common/csv_io.hpp"
@@ -23,8 +24,23 @@ struct RunResult {
   bool finite = true;  // no NaN/Inf reached the plant
 };
 
+// What runs of one process can share because it depends only on files and
+// parameters, not on the run: the friction estimator's hypothesis tables
+// (the expensive part of setting up a run). Thread-safe.
+class RunCache {
+ public:
+  RunCache();
+  ~RunCache();
+  std::shared_ptr<const HypothesisBank> bank(const std::string& tire_file, const FrictionParams& params, const std::string& key);
+
+ private:
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
+};
+
 struct RunOptions {
-  bool log_signals = true;  // false: metrics only (campaigns)
+  bool log_signals = true;      // false: metrics only (campaigns)
+  RunCache* cache = nullptr;    // share setup between runs (compare, campaign)
 };
 
 RunResult run_scenario(const Scenario& s, const RunOptions& opt = {});

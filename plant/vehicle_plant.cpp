@@ -81,6 +81,10 @@ struct VehiclePlant::Impl {
   BrakeHydraulics brakes{v};
 
   dWorldID world = nullptr;
+  // Each world gets its own (self-threaded) job implementation: ODE's default
+  // one is shared by all worlds of the process and breaks when runs step in
+  // parallel threads (compare, campaign --jobs).
+  dThreadingImplementationID threading = nullptr;
   dBodyID chassis = nullptr;
   PerWheel<dBodyID> wheel{};
   PerWheel<dJointID> joint{};
@@ -146,6 +150,8 @@ VehiclePlant::Impl::Impl(const PlantConfig& c)
   const Vec3 vel = Rz * Vec3(c.initial_speed, 0.0, 0.0);
 
   world = dWorldCreate();
+  threading = dThreadingAllocateSelfThreadedImplementation();
+  dWorldSetStepThreadingImplementation(world, dThreadingImplementationGetFunctions(threading), threading);
   dWorldSetGravity(world, 0.0, 0.0, -g);
   dWorldSetQuickStepNumIterations(world, c.quick_step_iterations);
   chassis = dBodyCreate(world);
@@ -213,7 +219,11 @@ VehiclePlant::Impl::Impl(const PlantConfig& c)
 }
 
 VehiclePlant::Impl::~Impl() {
-  if (world) dWorldDestroy(world);
+  if (world) {
+    dWorldSetStepThreadingImplementation(world, nullptr, nullptr);
+    dWorldDestroy(world);
+  }
+  if (threading) dThreadingFreeImplementation(threading);
 }
 
 void VehiclePlant::Impl::step(const Actuation& act) {

@@ -306,12 +306,15 @@ def plot_run(d, written, fname="signals.csv"):
     # Brake pressures.
     fig, ax = plt.subplots(figsize=(11, 5))
     got = False
+    pmax = 0.0
     for w in WHEELS:
         c = "pressure_%s" % w
         if t.has(c):
             ax.plot(time, t.num(c) * 1e-5, color=WHEEL_COLORS[w], lw=1.2, label=w)
+            pmax = max(pmax, float(np.nanmax(t.num(c))) * 1e-5)
             got = True
     if got:
+        ax.set_ylim(0.0, max(1.0, 1.05 * pmax))  # 0 bar at the bottom, even with no braking
         ax.set_title("Wheel brake pressures: " + title)
         ax.set_xlabel("time t (s)")
         ax.set_ylabel("pressure (bar)")
@@ -581,6 +584,80 @@ def plot_extract(d, written):
             plt.close(fig)
 
 
+def plot_extract_figure1(d, written):
+    """The seed's Figure 1 (lateral) and its longitudinal twin: each wheel's
+    path (|slip|, Fz, |F|), true and EKBF, over the Magic Formula surface of
+    the plant's tire (paths.csv, surface_*.csv from griplab extract)."""
+    ppath = os.path.join(d, "paths.csv")
+    if not os.path.isfile(ppath):
+        return
+    p = Table(ppath)
+    vx = p.num("vx_true") if p.has("vx_true") else (p.num("vx_est") if p.has("vx_est") else None)
+    moving = (np.abs(vx) > 1.0) if vx is not None else np.ones(p.n, dtype=bool)
+    from mpl_toolkits.mplot3d import Axes3D  # noqa: F401  (registers the 3d projection)
+    for kind, slip_name, force_name, spath, xs, xlabel, zlabel in (
+            ("lateral", "alpha", "fy", "surface_lateral.csv", 180.0 / math.pi, "|slip angle| (deg)", "|Fy| (kN)"),
+            ("longitudinal", "kappa", "fx", "surface_longitudinal.csv", 1.0, "|slip ratio| (-)", "|Fx| (kN)")):
+        sfile = os.path.join(d, spath)
+        fig = plt.figure(figsize=(11, 8))
+        ax = fig.add_subplot(111, projection="3d")
+        got = False
+        smax = 0.0
+        for w in WHEELS:
+            for sfx, style, lab in (("_true", "-", "true"), ("_est", "--", "EKBF")):
+                a, z, f = slip_name + "_" + w + sfx, "fz_" + w + sfx, force_name + "_" + w + sfx
+                if not (p.has(a) and p.has(z) and p.has(f)):
+                    continue
+                sl, fz, fo = np.abs(p.num(a)), p.num(z), np.abs(p.num(f))
+                ok = moving & np.isfinite(sl) & np.isfinite(fz) & np.isfinite(fo) & (fz > 0)
+                if not ok.any():
+                    continue
+                ax.plot(sl[ok] * xs, fz[ok] / 1000.0, fo[ok] / 1000.0, style, color=WHEEL_COLORS[w], lw=1.4,
+                        label="%s %s" % (w, lab))
+                smax = max(smax, float(np.nanmax(sl[ok])))
+                got = True
+        if not got:
+            plt.close(fig)
+            continue
+        if os.path.isfile(sfile):
+            s = Table(sfile)
+            sl, fz, fo = s.num("slip"), s.num("fz"), s.num("force")
+            keep = sl <= max(smax * 1.15, 1e-6)
+            nfz = len(np.unique(fz[keep]))
+            if nfz >= 2 and keep.sum() >= 4:
+                nsl = int(keep.sum() // nfz)
+                X = (sl[keep] * xs).reshape(nfz, nsl)
+                Y = (fz[keep] / 1000.0).reshape(nfz, nsl)
+                Z = (fo[keep] / 1000.0).reshape(nfz, nsl)
+                ax.plot_wireframe(X, Y, Z, color="0.55", lw=0.5, rstride=2, cstride=3,
+                                  label="Magic Formula of the plant's tire")
+        ax.set_xlabel(xlabel)
+        ax.set_ylabel("normal load Fz (kN)")
+        ax.set_zlabel(zlabel)
+        ax.view_init(elev=22, azim=-60)
+        ax.legend(loc="upper left", ncol=2)
+        ax.set_title("%s force against slip and normal load: the four wheels' paths, true (solid) and EKBF "
+                     "(dashed),\nover the Magic Formula surface of the plant's tire (%s)" %
+                     (kind.capitalize(), os.path.basename(os.path.normpath(d))))
+        fig.tight_layout()
+        save(fig, os.path.join(d, "figure1_%s.png" % kind), written)
+    # Aligning moment of the front wheels, EKBF / tie-rod estimate against truth.
+    if any(p.has("mz_%s_est" % w) and p.has("mz_%s_true" % w) for w in ("fl", "fr")):
+        fig, axs = plt.subplots(1, 2, figsize=(12, 4.2), sharey=True)
+        t = p.num("t")
+        for ax, w in zip(axs, ("fl", "fr")):
+            if p.has("mz_%s_true" % w):
+                ax.plot(t, p.num("mz_%s_true" % w), "k-", lw=1.2, label="truth")
+            if p.has("mz_%s_est" % w):
+                ax.plot(t, p.num("mz_%s_est" % w), "--", color=WHEEL_COLORS[w], lw=1.2, label="estimate (tie rod)")
+            ax.set_title("aligning moment Mz, " + WHEEL_TITLES[w])
+            ax.set_xlabel("time (s)")
+            ax.legend(loc="best")
+        axs[0].set_ylabel("Mz (N m)")
+        fig.tight_layout()
+        save(fig, os.path.join(d, "aligning_moment.png"), written)
+
+
 # ---------------------------------------------------------------- main
 
 def plot_dir(d, written, recursive):
@@ -599,6 +676,7 @@ def plot_dir(d, written, recursive):
         found = True
     if os.path.isfile(os.path.join(d, "extract.json")):
         plot_extract(d, written)
+        plot_extract_figure1(d, written)
         found = True
     if recursive:
         for root, dirs, files in sorted(os.walk(d)):

@@ -65,6 +65,7 @@ std::uint32_t measurement(const SensorFrame& s, Filter::MeasVec* z) {
 }
 
 constexpr double kSlipSpeedFloor = 0.5;  // m/s: slips are computed with |v| at least this
+constexpr double kStartWait = 0.05;      // s of all-zero wheel speeds taken as a car at rest
 
 }  // namespace
 
@@ -95,6 +96,16 @@ const TireForceEstimate& TireForceEstimator::update(const SensorFrame& s) {
   const std::uint32_t mask = measurement(s, &z);
   const EstInput u_new = input_from(s);
   if (!started_) {
+    // A tooth-wheel sensor reads 0 until its first edges: wait for a moving
+    // wheel or a ground speed, or kStartWait s of zeros (a car at rest).
+    bool moving = s.has(kHasVx);
+    for (int w = 0; w < kNumWheels; ++w) moving = moving || (s.has(omega_bit(w)) && s.omega[w] > 0.0);
+    if (first_t_ < 0.0) first_t_ = s.t;
+    if (!moving && s.t - first_t_ < kStartWait) {
+      u_ = u_new;
+      est_.t = s.t;
+      return est_;  // valid == false
+    }
     const EstimatorParams& p = params_;
     Filter::StateVec x0 = Filter::StateVec::Zero();
     double vx = 0.0;

@@ -32,9 +32,11 @@ class TireForceEstimator {
 
   // Feeds one SensorFrame. Uses only the channels whose valid bit is set;
   // propagates the model from the last time to s.t (inputs held from the
-  // previous frame, i.e. zero-order hold), then fuses. The first call
-  // initialises (vx from the ground-speed sensor if valid, else from the
-  // wheel speeds; forces from the measured accelerations).
+  // previous frame, i.e. zero-order hold), then fuses. The filter starts at
+  // the first frame with a moving wheel (reading > 0) or a ground speed, or
+  // after 0.05 s of zero wheel speeds (at rest); until then the estimate's
+  // `valid` is false. Start: vx from the ground-speed sensor if valid, else
+  // from the wheel speeds; forces from the measured accelerations.
   const TireForceEstimate& update(const SensorFrame& s);
   const TireForceEstimate& estimate() const { return est_; }
 
@@ -60,6 +62,7 @@ class TireForceEstimator {
   TireForceEstimate est_{};
   std::uint32_t seen_ = 0;
   bool started_ = false;
+  double first_t_ = -1.0;  // time of the first frame
 };
 
 }  // namespace griplab

@@ -87,6 +87,7 @@ FxStats fx_stats(const std::vector<Sample>& run, int k) {
   for (int w = 0; w < kNumWheels; ++w) {
     std::vector<double> e;
     for (const Sample& s : run) {
+      if (!s.est[k].valid) continue;  // before the filter started
       e.push_back(s.est[k].fx[w] - s.truth.fx[w]);
       st.peak = std::max(st.peak, std::abs(s.truth.fx[w]));
     }
@@ -189,6 +190,7 @@ TEST(EstimatorOnPlant, RampSteerLateralForcesAndNormalLoads) {
   double fy_axle_max = 0.0, fy_max = 0.0, fz_max = 0.0, ay_max = 0.0;
   for (const Sample& s : run) {
     const TireForceEstimate& e = s.est[0];
+    if (!e.valid) continue;
     for (int a = 0; a < kNumAxles; ++a) {
       const double t = s.truth.fy[wheel_of(a, true)] + s.truth.fy[wheel_of(a, false)];
       ea[a].push_back(e.fy_axle[a] - t);
@@ -228,6 +230,7 @@ void consistency(const char* name, const std::vector<Sample>& run) {
   long nis_dof = 0, k_nis = 0, k = 0;
   for (const Sample& s : run) {
     const TireForceEstimate& e = s.est[0];
+    if (!e.valid) continue;
     const TruthFrame& t = s.truth;
     Eigen::Matrix<double, 15, 1> err;
     err << e.vx - t.vx, e.vy - t.vy, e.r - t.r, e.p - t.p, e.phi - t.phi, e.omega[0] - t.omega[0], e.omega[1] - t.omega[1],
@@ -279,6 +282,7 @@ TEST(EstimatorOnPlant, KalmanBucyAndContinuousDiscreteAgreeAt1kHz) {
   double peak = 0.0, dmax = 0.0;
   for (const Sample& s : run)
     for (int w = 0; w < kNumWheels; ++w) {
+      if (!s.est[0].valid) continue;
       peak = std::max(peak, std::abs(s.truth.fx[w]));
       dmax = std::max(dmax, std::abs(s.est[0].fx[w] - s.est[1].fx[w]));
     }
@@ -286,6 +290,7 @@ TEST(EstimatorOnPlant, KalmanBucyAndContinuousDiscreteAgreeAt1kHz) {
   std::printf("1 kHz: max |Fx_KB - Fx_CD| %.2f N = %.4f %% of peak %.0f N; KB worst RMSE %.2f %%\n", dmax, 100.0 * dmax / peak, peak,
               100.0 * st.worst_ratio());
   EXPECT_LE(dmax, 0.01 * peak);
+  EXPECT_LE(st.worst_ratio(), 0.05);  // and the 1 kHz estimate is as accurate as at 200 Hz
   EXPECT_GT(dmax, 0.0);  // two different computations
 }
 
@@ -309,6 +314,7 @@ TEST(EstimatorOnPlant, WrongModelMassInertiaAndPadFriction) {
 TEST(EstimatorOnPlant, CovarianceStaysSymmetricPositiveDefinite) {
   for (const auto* run : {&dry_ramp(), &steer_ramp()})
     for (const Sample& s : *run) {
+      if (!s.est[0].valid) continue;
       const auto& P = s.est[0].P;
       ASSERT_EQ((P - P.transpose()).cwiseAbs().maxCoeff(), 0.0);
       Eigen::LLT<Eigen::Matrix<double, kEstimatorStates, kEstimatorStates>> llt(P);
@@ -320,6 +326,7 @@ TEST(EstimatorOnPlant, CovarianceStaysSymmetricPositiveDefinite) {
 TEST(EstimatorOnPlant, NormalLoadsSumToTheWeight) {
   const EstimatorParams p = nominal();
   for (const Sample& s : steer_ramp()) {
+    if (!s.est[0].valid) continue;
     const auto& fz = s.est[0].fz;
     EXPECT_NEAR(fz[0] + fz[1] + fz[2] + fz[3], p.mass * kGravity, 1e-9 * p.mass * kGravity);
   }

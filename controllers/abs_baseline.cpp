@@ -81,7 +81,10 @@ void ReferenceSpeed::step(const PerWheel<double>& v_wheel, bool braking, bool in
     // it once per cycle: the vehicle deceleration is the slope between the
     // peaks of the fastest wheel's speed (Burckhardt's reference from the
     // re-acceleration maxima).
-    if (st->vmax_rate > p_.ref_peak_rise) st->rising = true;
+    // A recovery is a sustained re-acceleration, not one swing of the
+    // wheel-tire oscillation.
+    st->t_rising = st->vmax_rate > p_.ref_peak_rise ? st->t_rising + dt : 0.0;
+    if (st->t_rising >= p_.ref_peak_rise_time) st->rising = true;
     if (st->rising && st->vmax_rate <= 0.0) {
       st->rising = false;
       if (st->has_peak && st->t - st->t_peak >= p_.ref_peak_interval) {

@@ -93,6 +93,7 @@ class ReferenceSpeed {
     double vmax_prev = 0.0;     // fastest wheel in the last step, m/s
     double vmax_rate = 0.0;     // its filtered rate, m/s^2
     bool rising = false;        // it re-accelerates (an ABS cycle's recovery)
+    double t_rising = 0.0;      // how long its rate has been above ref_peak_rise, s
     bool has_peak = false;
     double t = 0.0, t_peak = 0.0, v_peak = 0.0;  // the last recovery peak
     bool extrapolating = false;

@@ -130,6 +130,7 @@ void parse_controller_keys(JsonObject& j, ControllerParams* p) {
   read(j, "ref_decel_filter_s", &p->ref_decel_filter, 1.0, R::kNonnegative);
   read(j, "ref_accel_max_mps2", &p->ref_accel_max, 1.0, R::kPositive);
   read(j, "ref_peak_rise_mps2", &p->ref_peak_rise, 1.0, R::kNonnegative);
+  read(j, "ref_peak_rise_time_s", &p->ref_peak_rise_time, 1.0, R::kNonnegative);
   read(j, "ref_peak_interval_s", &p->ref_peak_interval, 1.0, R::kNonnegative);
   read(j, "ref_peak_slip", &p->ref_peak_slip, 1.0, R::kNonnegative);
   p->rear_select_low = j.boolean_or("rear_select_low", p->rear_select_low);

@@ -96,6 +96,7 @@ struct ControllerParams {
   double ref_decel_filter = 0.05;         // time constant of the learnt deceleration, s [ref_decel_filter_s]
   double ref_accel_max = 5.0;             // largest rise of the reference while braking, m/s^2 [ref_accel_max_mps2]
   double ref_peak_rise = 5.0;             // re-acceleration of the fastest wheel that marks an ABS recovery, m/s^2 [ref_peak_rise_mps2]
+  double ref_peak_rise_time = 0.02;       // ... sustained this long, s [ref_peak_rise_time_s]
   double ref_peak_interval = 0.03;        // shortest time between two recovery peaks used for the slope, s [ref_peak_interval_s]
   double ref_peak_slip = 0.03;            // slip a recovered wheel keeps at its peak [ref_peak_slip]
   // Axle logic (all ABS modes).

@@ -29,6 +29,7 @@ constexpr Command kCommands[] = {
     {"tire", cmd_tire, "evaluate the steady-state tire model of a .tir"},
     {"observability", cmd_observability, "local observability of the estimator's states"},
     {"plot", cmd_plot, "PNG plots of a run, comparison, campaign or extract directory"},
+    {"replay", cmd_replay, "a measured log's inputs through the plant, measured against simulated"},
 };
 
 void usage(std::FILE* out) {

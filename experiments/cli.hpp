@@ -17,5 +17,6 @@ int cmd_extract(int argc, char** argv);
 int cmd_tire(int argc, char** argv);
 int cmd_observability(int argc, char** argv);
 int cmd_plot(int argc, char** argv);
+int cmd_replay(int argc, char** argv);
 
 }  // namespace griplab

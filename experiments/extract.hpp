@@ -110,4 +110,12 @@ ExtractResult run_extract(const ExtractSeries& s, const TirFile& nominal, const 
 void write_extract(const std::string& out, const ExtractResult& r, const std::string& nominal_tir_path,
                    const ExtractOptions& opt);
 
+// Writes, for the seed's Figure 1 and its twin (griplab plot): paths.csv
+// (t, vx and each wheel's alpha, kappa, fz, fx, fy, mz, true and estimated,
+// NaN where the source lacks them) from the source table of `dir`, and
+// surface_lateral.csv / surface_longitudinal.csv (columns slip, fz, force:
+// |Fy| or |Fx| of the pure-slip Magic Formula of `tire` on a road of
+// friction road_mu over a grid of |slip| and load).
+void write_extract_paths(const std::string& dir, const std::string& out, const TirFile& tire, double road_mu);
+
 }  // namespace griplab

@@ -1,13 +1,79 @@
-// Placeholder until the command lands (not a finished command).
-#include <cstdio>
+// griplab extract DIR [--out DIR] [--truth] [--vehicle V.json] [--tire T.tir]
+//
+// Force-slip data, Magic Formula fit and peak friction from a run's
+// (signals.csv) or an offline estimate's (estimates.csv) output; writes
+// extract.json, fitted.tir, samples.csv, rig.json into --out (default DIR).
+// The nominal tire: --tire, else the vehicle's (--vehicle, else the vehicle
+// named by DIR/scenario.json). See docs/extract.md.
+#include <CLI/CLI.hpp>
 
+#include <cstdio>
+#include <filesystem>
+#include <string>
+
+#include "common/error.hpp"
+#include "common/json_io.hpp"
+#include "common/vehicle_params.hpp"
 #include "experiments/cli.hpp"
+#include "experiments/extract.hpp"
 
 namespace griplab {
 
-int cmd_extract(int, char**) {
-  std::fprintf(stderr, "griplab extract: not implemented yet\n");
-  return 1;
+int cmd_extract(int argc, char** argv) {
+  CLI::App app{"Tire force-slip extraction and Magic Formula fit from a run's or an estimate's output",
+               "griplab extract"};
+  std::string dir, out, vehicle, tire;
+  ExtractOptions opt;
+  app.add_option("dir", dir, "run directory (signals.csv) or estimate directory (estimates.csv)")->required();
+  app.add_option("--out", out, "output directory [DIR]");
+  app.add_flag("--truth", opt.use_truth, "fit the plant's true forces, slips and loads (pipeline check)");
+  app.add_option("--vehicle", vehicle, "vehicle file whose tire is the nominal [DIR/scenario.json's]");
+  app.add_option("--tire", tire, "nominal .tir (overrides the vehicle's)");
+  app.add_option("--min-speed", opt.min_speed_mps, "minimum speed, m/s [5]");
+  app.add_option("--max-force-rate", opt.max_force_rate_per_s, "max |d(F/Fz)/dt|, 1/s [1]");
+  app.add_option("--max-alpha-rate", opt.max_alpha_rate_radps, "max |d alpha/dt|, rad/s [0.05]");
+  app.add_option("--max-kappa-rate", opt.max_kappa_rate_per_s, "max |d kappa/dt|, 1/s [0.3]");
+  app.add_option("--min-excited", opt.min_excited_samples, "min excited samples for a fit [20]");
+  app.parse(argc, argv);
+  namespace fs = std::filesystem;
+  if (!fs::is_directory(dir)) throw InputError(dir + ": no such directory");
+  if (out.empty()) out = dir;
+
+  if (tire.empty()) {
+    if (vehicle.empty()) {
+      const std::string sc = (fs::path(dir) / "scenario.json").string();
+      if (!fs::exists(sc)) throw InputError(dir + ": no scenario.json; give --vehicle or --tire");
+      const Json j = load_json_file(sc);
+      if (!j.is_object() || !j.contains("vehicle") || !j["vehicle"].is_string())
+        throw InputError(sc + ": vehicle: expected a string (the vehicle file)");
+      vehicle = resolve_path(sc, j["vehicle"].get<std::string>());
+    }
+    tire = load_vehicle_file(vehicle).tire_file;
+  }
+  const TirFile nominal = load_tir_file(tire);
+  const ExtractSeries s = read_extract_series(dir, opt.use_truth);
+  const ExtractResult r = run_extract(s, nominal, opt);
+  write_extract(out, r, tire, opt);
+  write_extract_paths(dir, out, nominal, r.road_mu);
+  auto line = [](const char* kind, const ExtractEntry& e) {
+    if (e.fitted)
+      std::printf("%s %s: mu_peak %.4f [%.4f, %.4f] at slip %.4f, %d samples, rig: peak %+.2f %%, slip %+.2f %%, RMSE %.2f %% of peak\n",
+                  kind, e.name.c_str(), e.peak.mu, e.peak.mu_lo, e.peak.mu_hi, e.peak.slip, e.samples,
+                  e.rig[1].mu_peak_error_percent, e.rig[1].slip_at_peak_error_percent, e.rig[1].rmse_percent_of_peak);
+    else
+      std::printf("%s %s: no fit (%s)\n", kind, e.name.c_str(), e.why_not.c_str());
+  };
+  for (const auto& e : r.axle) line("lateral", e);
+  for (const auto& e : r.wheel) line("longitudinal", e);
+  for (const auto& c : r.mz) {
+    if (c.available)
+      std::printf("aligning moment %s: RMSE %.2f N m = %.2f %% of max |Mz| %.1f N m, correlation %.3f\n", c.name.c_str(),
+                  c.rmse_Nm, c.rmse_percent_of_max, c.max_abs_true_Nm, c.correlation);
+    else
+      std::printf("aligning moment %s: not available (%s)\n", c.name.c_str(), c.why_not.c_str());
+  }
+  std::printf("wrote %s/extract.json, fitted.tir, samples.csv, rig.json, paths.csv, surface_*.csv\n", out.c_str());
+  return 0;
 }
 
 }  // namespace griplab

@@ -6,6 +6,7 @@
 
 #include "common/error.hpp"
 #include "common/units.hpp"
+#include "experiments/replay.hpp"
 
 namespace griplab {
 
@@ -51,6 +52,7 @@ constexpr TypeName kTypes[] = {
     {"accelerate", ManeuverType::kAccelerate},
     {"cruise", ManeuverType::kCruise},
     {"profile", ManeuverType::kProfile},
+    {"replay", ManeuverType::kReplay},
 };
 
 Profile parse_profile(JsonObject& m, const std::string& key, double scale) {
@@ -77,7 +79,7 @@ Profile parse_profile(JsonObject& m, const std::string& key, double scale) {
 
 const char* maneuver_type_names() {
   return "straight_brake, brake_ramp, brake_in_turn, ramp_steer, sine_with_dwell, slowly_increasing_steer, double_lane_change, accelerate, "
-         "cruise, profile";
+         "cruise, profile, replay";
 }
 
 Maneuver parse_maneuver(JsonObject& m) {
@@ -146,6 +148,21 @@ Maneuver parse_maneuver(JsonObject& m) {
       out.throttle_profile = parse_profile(m, "throttle", 1.0);
       out.hold_speed = hold_kph < 0 ? 0.0 : out.hold_speed;
       break;
+    case T::kReplay: {
+      out.start = 0.0;
+      out.replay_log = resolve_path(m.file(), m.string("log"));
+      const std::string map = m.string_or("mapping", "");
+      out.replay_mapping = map.empty() ? "" : resolve_path(m.file(), map);
+      out.replay_t_from = m.nonnegative_or("t_from_s", 0.0);
+      out.replay_t_to = m.number_or("t_to_s", -1.0);
+      const ReplayProfiles rp = load_replay_profiles(out.replay_log, out.replay_mapping, out.replay_t_from, out.replay_t_to);
+      out.steer_profile = rp.steer_sw;
+      out.pressure_profile = rp.pressure;
+      out.speed_profile = rp.speed;
+      out.replay_initial_speed = rp.initial_speed;
+      out.hold_speed = rp.initial_speed;
+      break;
+    }
   }
   m.finish();
   return out;
@@ -180,6 +197,7 @@ double DriverModel::brake_onset() const {
     case T::kBrakeRamp:
     case T::kBrakeInTurn: return m_.start;
     case T::kProfile: return m_.pressure_profile.first_time_above(0.0);
+    case T::kReplay: return m_.pressure_profile.first_time_above(0.0);
     default: return std::numeric_limits<double>::quiet_NaN();
   }
 }
@@ -245,6 +263,11 @@ DriverCommand DriverModel::command(double t, double dt, const TruthFrame& tr) {
       c.steer_sw = m_.steer_profile(t);
       c.brake_pressure = std::max(0.0, m_.pressure_profile(t));
       c.throttle = std::clamp(m_.throttle_profile(t), 0.0, 1.0);
+      break;
+    case T::kReplay:
+      c.steer_sw = m_.steer_profile(t);
+      c.brake_pressure = std::max(0.0, m_.pressure_profile(t));
+      target_speed_ = m_.speed_profile(t);
       break;
   }
   if (m_.follow_lane || m_.type == T::kDoubleLaneChange) c.steer_sw = path_steer(tr);

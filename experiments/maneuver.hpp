@@ -43,6 +43,7 @@ enum class ManeuverType {
   kAccelerate,        // throttle step at start_s (traction)
   kCruise,            // hold speed, no excitation
   kProfile,           // user-given piecewise-linear steer, pressure, throttle
+  kReplay,            // a measured log's steering, brake pressure and speed (experiments/replay.hpp)
 };
 
 struct Maneuver {
@@ -61,6 +62,11 @@ struct Maneuver {
   bool follow_lane = false;       // path follower holds y = 0 (split-friction braking)
   double lane_offset = 3.5;       // m: double lane change lateral offset (gate B centre)
   Profile steer_profile, pressure_profile, throttle_profile;  // kProfile
+  // kReplay: steer_profile and pressure_profile from the log, the speed loop follows speed_profile.
+  Profile speed_profile;
+  std::string replay_log, replay_mapping;  // absolute paths
+  double replay_t_from = 0.0, replay_t_to = -1.0;  // s of the log (t_to < 0: to its end)
+  double replay_initial_speed = -1.0;  // m/s, the log's first speed
 };
 
 Maneuver parse_maneuver(JsonObject& m);

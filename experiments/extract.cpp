@@ -1,0 +1,478 @@
+// Force-slip extraction and Magic Formula fit (see extract.hpp, docs/extract.md).
+#include "experiments/extract.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <limits>
+#include <sstream>
+
+#include "common/csv_io.hpp"
+#include "common/error.hpp"
+#include "common/json_io.hpp"
+#include "tire/magic_formula.hpp"
+
+namespace griplab {
+
+namespace {
+
+constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
+const char* const kWheel[4] = {"fl", "fr", "rl", "rr"};
+const char* const kAxle[2] = {"f", "r"};
+
+std::vector<double> column_or_nan(const CsvTable& t, const std::string& name) {
+  const int c = t.find(name);
+  if (c < 0) return std::vector<double>(t.rows(), kNaN);
+  return t.columns[static_cast<std::size_t>(c)];
+}
+
+// Rate of x at i from the means of the window halves on either side.
+double window_rate(const std::vector<double>& t, const std::vector<double>& x, std::size_t i, std::size_t m) {
+  if (i < m || i + m >= t.size()) return kNaN;
+  double xl = 0, xr = 0, tl = 0, tr = 0;
+  for (std::size_t k = 1; k <= m; ++k) {
+    xl += x[i - k];
+    tl += t[i - k];
+    xr += x[i + k];
+    tr += t[i + k];
+  }
+  return (xr - xl) / (tr - tl);
+}
+
+double median(std::vector<double> v) {
+  v.erase(std::remove_if(v.begin(), v.end(), [](double x) { return !std::isfinite(x); }), v.end());
+  if (v.empty()) return kNaN;
+  std::nth_element(v.begin(), v.begin() + static_cast<long>(v.size() / 2), v.end());
+  return v[v.size() / 2];
+}
+
+Json num_or_null(double v) { return std::isfinite(v) ? Json(v) : Json(nullptr); }
+
+}  // namespace
+
+ExtractSeries read_extract_series(const std::string& dir, bool use_truth) {
+  namespace fs = std::filesystem;
+  std::string file = (fs::path(dir) / "signals.csv").string();
+  if (!fs::exists(file)) file = (fs::path(dir) / "estimates.csv").string();
+  if (!fs::exists(file)) throw InputError(dir + ": expected signals.csv (a run) or estimates.csv (an estimate)");
+  CsvReadOptions ro;
+  ro.allow_empty_cells = true;
+  const CsvTable t = read_csv(file, ro);
+  ExtractSeries s;
+  s.source = file;
+  s.t = t.col("t");
+  s.has_truth = t.find("fx_fl_true") >= 0;
+  if (use_truth && !s.has_truth) throw InputError(file + ": --truth needs the *_true columns of a run's signals.csv");
+  const std::string sfx = use_truth ? "_true" : "_est";
+  s.vx = t.find("vx" + sfx) >= 0 ? t.col("vx" + sfx) : t.col("vx_est");
+  for (int w = 0; w < 4; ++w) {
+    const std::string n = kWheel[w];
+    ExtractSeries::Wheel& wh = s.wheel[static_cast<std::size_t>(w)];
+    wh.kappa = t.col("kappa_" + n + sfx);
+    wh.alpha = t.col("alpha_" + n + sfx);
+    wh.fz = t.col("fz_" + n + sfx);
+    wh.fx = t.col("fx_" + n + sfx);
+    wh.fx_true = column_or_nan(t, "fx_" + n + "_true");
+    wh.fy_true = column_or_nan(t, "fy_" + n + "_true");
+    wh.mz_true = column_or_nan(t, "mz_" + n + "_true");
+    wh.mz_est = column_or_nan(t, "mz_" + n + "_est");
+    wh.mu_true = column_or_nan(t, "mu_" + n + "_true");
+  }
+  for (int a = 0; a < 2; ++a) {
+    auto& ft = s.fy_axle_true[static_cast<std::size_t>(a)];
+    ft.resize(t.rows());
+    for (std::size_t i = 0; i < t.rows(); ++i) ft[i] = s.wheel[2 * a].fy_true[i] + s.wheel[2 * a + 1].fy_true[i];
+    s.fy_axle[static_cast<std::size_t>(a)] = use_truth ? ft : t.col(std::string("fy_") + kAxle[a] + "_est");
+  }
+  return s;
+}
+
+std::vector<ExtractSample> select_samples(const ExtractSeries& s, MfDirection dir, const ExtractOptions& opt,
+                                          const std::array<bool, 4>& mirror) {
+  std::vector<ExtractSample> out;
+  const std::size_t n = s.t.size();
+  if (n < 3) return out;
+  const double dt = (s.t.back() - s.t.front()) / static_cast<double>(n - 1);
+  const std::size_t m = std::max<std::size_t>(1, static_cast<std::size_t>(std::lround(opt.rate_window_s / dt)));
+  const int units = dir == MfDirection::lateral ? 2 : 4;
+  for (int u = 0; u < units; ++u) {
+    // The series whose rates decide: slip and F/Fz of the wheel or axle.
+    std::vector<double> slip(n), mu(n), fz(n), force(n), force_true(n);
+    for (std::size_t i = 0; i < n; ++i) {
+      if (dir == MfDirection::lateral) {
+        const auto& l = s.wheel[2 * u];
+        const auto& r = s.wheel[2 * u + 1];
+        slip[i] = 0.5 * (l.alpha[i] + r.alpha[i]);
+        fz[i] = l.fz[i] + r.fz[i];
+        force[i] = s.fy_axle[u][i];
+        force_true[i] = s.fy_axle_true[u][i];
+      } else {
+        const auto& w = s.wheel[u];
+        slip[i] = w.kappa[i];
+        fz[i] = w.fz[i];
+        force[i] = w.fx[i];
+        force_true[i] = w.fx_true[i];
+      }
+      mu[i] = fz[i] > 0.0 ? force[i] / fz[i] : kNaN;
+    }
+    for (std::size_t i = 0; i < n; ++i) {
+      if (!(std::abs(s.vx[i]) >= opt.min_speed_mps) || !(fz[i] > 0.0) || !std::isfinite(force[i]) ||
+          !std::isfinite(slip[i]))
+        continue;
+      const double mu_rate = window_rate(s.t, mu, i, m);
+      const double slip_rate = window_rate(s.t, slip, i, m);
+      if (!(std::abs(mu_rate) <= opt.max_force_rate_per_s)) continue;
+      const double max_slip_rate = dir == MfDirection::lateral ? opt.max_alpha_rate_radps : opt.max_kappa_rate_per_s;
+      if (!(std::abs(slip_rate) <= max_slip_rate)) continue;
+      ExtractSample e;
+      e.t = s.t[i];
+      e.index = u;
+      e.slip = slip[i];
+      e.fz = fz[i];
+      e.force = force[i];
+      e.force_true = force_true[i];
+      bool ok = true;
+      if (dir == MfDirection::lateral) {
+        e.mf.wheels = 2;
+        for (int k = 0; k < 2; ++k) {
+          const auto& w = s.wheel[2 * u + k];
+          e.mf.kappa[k] = w.kappa[i];
+          e.mf.alpha[k] = w.alpha[i];
+          e.mf.fz[k] = w.fz[i];
+          e.mf.mirror[k] = mirror[2 * u + k];
+          ok = ok && std::isfinite(w.kappa[i]) && std::isfinite(w.alpha[i]) && w.fz[i] > 0.0 &&
+               std::abs(w.kappa[i]) <= opt.max_cross_kappa;
+        }
+      } else {
+        const auto& w = s.wheel[u];
+        e.mf.wheels = 1;
+        e.mf.kappa[0] = w.kappa[i];
+        e.mf.alpha[0] = w.alpha[i];
+        e.mf.fz[0] = w.fz[i];
+        e.mf.mirror[0] = mirror[u];
+        ok = std::isfinite(w.alpha[i]) && std::abs(w.alpha[i]) <= opt.max_cross_alpha_rad;
+      }
+      e.mf.force = e.force;
+      if (ok) out.push_back(e);
+    }
+  }
+  return out;
+}
+
+namespace {
+
+std::vector<MfSample> thin(const std::vector<const ExtractSample*>& v, int max_n) {
+  std::vector<MfSample> out;
+  const std::size_t n = v.size();
+  const std::size_t stride = n > static_cast<std::size_t>(max_n) ? (n + max_n - 1) / max_n : 1;
+  for (std::size_t i = 0; i < n; i += stride) out.push_back(v[i]->mf);
+  return out;
+}
+
+void fit_entry(ExtractEntry& e, const std::vector<const ExtractSample*>& v, MfDirection dir, const TirFile& nominal,
+               const ExtractOptions& opt, const RoadScale& rig_road) {
+  e.samples = static_cast<int>(v.size());
+  double fz_sum = 0.0;
+  int fz_n = 0;
+  for (const ExtractSample* p : v) {
+    if (std::abs(p->force) >= opt.excited_mu * p->fz) {
+      ++e.excited;
+      e.excited_slip_max = std::max(e.excited_slip_max, std::abs(p->slip));
+    }
+    for (int k = 0; k < p->mf.wheels; ++k) {
+      fz_sum += p->mf.fz[k];
+      ++fz_n;
+    }
+  }
+  if (e.excited < opt.min_excited_samples) {
+    e.why_not = std::to_string(e.excited) + " excited samples (|F|/Fz >= " + std::to_string(opt.excited_mu) +
+                "), need " + std::to_string(opt.min_excited_samples);
+    return;
+  }
+  e.fz_ref_N = fz_sum / fz_n;
+  MfFitOptions fo;
+  e.fit = fit_magic_formula(nominal, dir, thin(v, opt.max_samples), fo);
+  e.fitted = true;
+  e.peak = mf_peak_with_ci(e.fit, dir, e.fz_ref_N, fo);
+  // The rig: the plant's tire on the run's road, swept at three loads.
+  MagicFormula fit_mf(e.fit.tir), true_mf(nominal);
+  for (double scale : {0.7, 1.0, 1.3}) {
+    RigComparison rc;
+    rc.fz_N = scale * e.fz_ref_N;
+    const MfPeak pt = mf_pure_peak(nominal, dir, rc.fz_N, rig_road);
+    // The fit absorbs the road into PD*: its curve is compared at road mu 1.
+    const MfPeak pf = mf_pure_peak(e.fit.tir, dir, rc.fz_N, {});
+    rc.mu_peak_true = pt.mu;
+    rc.mu_peak_fit = pf.mu;
+    rc.mu_peak_error_percent = 100.0 * (pf.mu - pt.mu) / pt.mu;
+    rc.slip_at_peak_true = pt.slip;
+    rc.slip_at_peak_fit = pf.slip;
+    rc.slip_at_peak_error_percent = 100.0 * (pf.slip - pt.slip) / pt.slip;
+    const int np = 200;
+    double ss = 0.0;
+    for (int i = 1; i <= np; ++i) {
+      const double sl = e.excited_slip_max * i / np;
+      const double k = dir == MfDirection::lateral ? 0.0 : -sl;
+      const double a = dir == MfDirection::lateral ? sl : 0.0;
+      const auto ot = true_mf.eval_d(rc.fz_N, k, a, 0.0, true_mf.longvl(), rig_road);
+      const auto of = fit_mf.eval_d(rc.fz_N, k, a, 0.0, fit_mf.longvl(), {});
+      const double d = dir == MfDirection::lateral ? of.fy - ot.fy : of.fx - ot.fx;
+      ss += d * d;
+    }
+    rc.rmse_percent_of_peak = 100.0 * std::sqrt(ss / np) / (pt.mu * rc.fz_N);
+    e.rig.push_back(rc);
+  }
+}
+
+}  // namespace
+
+ExtractResult run_extract(const ExtractSeries& s, const TirFile& nominal, const ExtractOptions& opt) {
+  ExtractResult r;
+  MagicFormula mf(nominal);
+  const std::array<bool, 4> mirror = {mf.needs_mirror(true), mf.needs_mirror(false), mf.needs_mirror(true),
+                                      mf.needs_mirror(false)};
+  std::vector<double> mus;
+  for (const auto& w : s.wheel) mus.insert(mus.end(), w.mu_true.begin(), w.mu_true.end());
+  const double mu_med = median(mus);
+  r.road_mu = std::isfinite(mu_med) && mu_med > 0.0 ? mu_med : 1.0;
+  const RoadScale rig_road = road_for_mu(r.road_mu);
+
+  r.lateral = select_samples(s, MfDirection::lateral, opt, mirror);
+  r.longitudinal = select_samples(s, MfDirection::longitudinal, opt, mirror);
+  std::vector<const ExtractSample*> all_lat, all_lon;
+  for (int a = 0; a < 2; ++a) {
+    std::vector<const ExtractSample*> v;
+    for (const auto& e : r.lateral)
+      if (e.index == a) v.push_back(&e);
+    r.axle[a].name = kAxle[a];
+    fit_entry(r.axle[a], v, MfDirection::lateral, nominal, opt, rig_road);
+    if (r.axle[a].fitted) all_lat.insert(all_lat.end(), v.begin(), v.end());
+  }
+  for (int w = 0; w < 4; ++w) {
+    std::vector<const ExtractSample*> v;
+    for (const auto& e : r.longitudinal)
+      if (e.index == w) v.push_back(&e);
+    r.wheel[w].name = kWheel[w];
+    fit_entry(r.wheel[w], v, MfDirection::longitudinal, nominal, opt, rig_road);
+    if (r.wheel[w].fitted) all_lon.insert(all_lon.end(), v.begin(), v.end());
+  }
+  // fitted.tir: one fit per direction over every axle / wheel that had one.
+  r.fitted = nominal;
+  for (auto [dir, v] : {std::pair{MfDirection::lateral, &all_lat}, std::pair{MfDirection::longitudinal, &all_lon}}) {
+    if (v->empty()) continue;
+    const MfFitResult f = fit_magic_formula(nominal, dir, thin(*v, 2 * opt.max_samples));
+    for (std::size_t i = 0; i < f.keys.size(); ++i) {
+      r.fitted.set(f.keys[i], f.values[static_cast<Eigen::Index>(i)]);
+      r.fitted_values.emplace_back(f.keys[i], f.values[static_cast<Eigen::Index>(i)]);
+    }
+  }
+  // Aligning moment of the front wheels, estimate against truth.
+  for (int w = 0; w < 2; ++w) {
+    AligningMomentCheck& c = r.mz[w];
+    c.name = kWheel[w];
+    double ss = 0, se = 0, st = 0, see = 0, stt = 0, set = 0, mx = 0;
+    int n = 0;
+    for (const auto& ww : {s.wheel[0], s.wheel[1]})
+      for (std::size_t i = 0; i < s.t.size(); ++i)
+        if (std::isfinite(ww.mz_true[i]) && std::abs(s.vx[i]) >= opt.min_speed_mps)
+          mx = std::max(mx, std::abs(ww.mz_true[i]));
+    const auto& wh = s.wheel[w];
+    for (std::size_t i = 0; i < s.t.size(); ++i) {
+      const double e = wh.mz_est[i], t = wh.mz_true[i];
+      if (!std::isfinite(e) || !std::isfinite(t) || std::abs(s.vx[i]) < opt.min_speed_mps) continue;
+      ++n;
+      ss += (e - t) * (e - t);
+      se += e;
+      st += t;
+      see += e * e;
+      stt += t * t;
+      set += e * t;
+    }
+    c.samples = n;
+    if (n < 2) {
+      c.why_not = "mz_" + c.name + "_est or mz_" + c.name + "_true missing or all NaN (tie-rod sensors off?)";
+      continue;
+    }
+    c.available = true;
+    c.rmse_Nm = std::sqrt(ss / n);
+    c.max_abs_true_Nm = mx;
+    c.rmse_percent_of_max = mx > 0 ? 100.0 * c.rmse_Nm / mx : kNaN;
+    const double ce = see - se * se / n, ct = stt - st * st / n, cet = set - se * st / n;
+    c.correlation = ce > 0 && ct > 0 ? cet / std::sqrt(ce * ct) : kNaN;
+  }
+  (void)s;
+  return r;
+}
+
+void write_extract(const std::string& out, const ExtractResult& r, const std::string& nominal_tir_path,
+                   const ExtractOptions& opt) {
+  namespace fs = std::filesystem;
+  fs::create_directories(out);
+  auto entry_json = [](const ExtractEntry& e, MfDirection dir) {
+    Json j;
+    if (!e.fitted) {
+      j["mu_peak"] = nullptr;
+      j["mu_peak_ci"] = nullptr;
+      j["slip_at_peak"] = nullptr;
+      j["samples"] = 0;
+      return j;
+    }
+    j["mu_peak"] = e.peak.mu;
+    j["mu_peak_ci"] = {e.peak.mu_lo, e.peak.mu_hi};
+    j["slip_at_peak"] = e.peak.slip;
+    j["slip_at_peak_ci"] = {e.peak.slip_lo, e.peak.slip_hi};
+    j["samples"] = e.samples;
+    MagicFormula mf(e.fit.tir);
+    Json sl = Json::array(), mu = Json::array();
+    const double smax = dir == MfDirection::lateral ? 0.25 : 1.0;
+    for (int i = 0; i <= 150; ++i) {
+      const double s = smax * i / 150;
+      const auto o = dir == MfDirection::lateral ? mf.eval_d(e.fz_ref_N, 0.0, s, 0.0, mf.longvl())
+                                                 : mf.eval_d(e.fz_ref_N, -s, 0.0, 0.0, mf.longvl());
+      sl.push_back(s);
+      mu.push_back(std::abs(dir == MfDirection::lateral ? o.fy : o.fx) / e.fz_ref_N);
+    }
+    j["curve"] = {{"slip", sl}, {"mu", mu}};
+    return j;
+  };
+  Json ex;
+  for (const auto& e : r.axle) ex["lateral"][e.name] = entry_json(e, MfDirection::lateral);
+  for (const auto& e : r.wheel) ex["longitudinal"][e.name] = entry_json(e, MfDirection::longitudinal);
+  write_file_atomic((fs::path(out) / "extract.json").string(), ex.dump(2) + "\n");
+
+  // rig.json: the fits, the rig comparison, the aligning moment.
+  Json rig;
+  rig["use_truth"] = opt.use_truth;
+  rig["road_mu"] = r.road_mu;
+  auto fit_json = [](const ExtractEntry& e) {
+    Json j;
+    j["samples"] = e.samples;
+    j["excited"] = e.excited;
+    if (!e.fitted) {
+      j["fitted"] = false;
+      j["why_not"] = e.why_not;
+      return j;
+    }
+    j["fitted"] = true;
+    j["fz_ref_N"] = e.fz_ref_N;
+    j["excited_slip_max"] = e.excited_slip_max;
+    j["converged"] = e.fit.converged;
+    j["residual_rms_N"] = e.fit.residual_rms_N;
+    for (std::size_t i = 0; i < e.fit.keys.size(); ++i) {
+      const auto k = static_cast<Eigen::Index>(i);
+      j["coefficients"][e.fit.keys[i]] = {{"value", e.fit.values[k]},
+                                          {"sigma", std::sqrt(std::max(0.0, e.fit.covariance(k, k)))},
+                                          {"nominal", e.fit.start[k]}};
+    }
+    j["mu_peak_sigma"] = e.peak.mu_sigma;
+    j["slip_at_peak_sigma"] = e.peak.slip_sigma;
+    for (const auto& c : e.rig)
+      j["rig"].push_back({{"fz_N", c.fz_N},
+                          {"rmse_percent_of_peak", c.rmse_percent_of_peak},
+                          {"mu_peak_true", c.mu_peak_true},
+                          {"mu_peak_fit", c.mu_peak_fit},
+                          {"mu_peak_error_percent", c.mu_peak_error_percent},
+                          {"slip_at_peak_true", c.slip_at_peak_true},
+                          {"slip_at_peak_fit", c.slip_at_peak_fit},
+                          {"slip_at_peak_error_percent", c.slip_at_peak_error_percent}});
+    return j;
+  };
+  for (const auto& e : r.axle) rig["lateral"][e.name] = fit_json(e);
+  for (const auto& e : r.wheel) rig["longitudinal"][e.name] = fit_json(e);
+  for (const auto& c : r.mz) {
+    Json j;
+    j["samples"] = c.samples;
+    if (!c.available) {
+      j["available"] = false;
+      j["why_not"] = c.why_not;
+    } else {
+      j["available"] = true;
+      j["rmse_Nm"] = c.rmse_Nm;
+      j["max_abs_mz_true_Nm"] = c.max_abs_true_Nm;
+      j["rmse_percent_of_max"] = num_or_null(c.rmse_percent_of_max);
+      j["correlation"] = num_or_null(c.correlation);
+    }
+    rig["aligning_moment"][c.name] = j;
+  }
+  write_file_atomic((fs::path(out) / "rig.json").string(), rig.dump(2) + "\n");
+
+  // fitted.tir
+  std::ifstream in(nominal_tir_path, std::ios::binary);
+  if (!in) throw InputError(nominal_tir_path + ": cannot read the nominal .tir");
+  std::stringstream buf;
+  buf << in.rdbuf();
+  write_file_atomic((fs::path(out) / "fitted.tir").string(), replace_tir_values(buf.str(), r.fitted_values));
+
+  // samples.csv: text columns wheel and kind, so written by hand.
+  std::string csv = "t,wheel,kind,slip,fz,force,force_true\n";
+  auto add = [&](const ExtractSample& e, const char* wheel, const char* kind) {
+    append_number(csv, e.t);
+    csv += ',';
+    csv += wheel;
+    csv += ',';
+    csv += kind;
+    for (double v : {e.slip, e.fz, e.force, e.force_true}) {
+      csv += ',';
+      append_number(csv, v);
+    }
+    csv += '\n';
+  };
+  for (const auto& e : r.lateral) add(e, kAxle[e.index], "lateral");
+  for (const auto& e : r.longitudinal) add(e, kWheel[e.index], "longitudinal");
+  write_file_atomic((fs::path(out) / "samples.csv").string(), csv);
+}
+
+void write_extract_paths(const std::string& dir, const std::string& out, const TirFile& tire, double road_mu) {
+  namespace fs = std::filesystem;
+  std::string file = (fs::path(dir) / "signals.csv").string();
+  if (!fs::exists(file)) file = (fs::path(dir) / "estimates.csv").string();
+  CsvReadOptions ro;
+  ro.allow_empty_cells = true;
+  const CsvTable t = read_csv(file, ro);
+  std::vector<std::string> names = {"t", "vx_true", "vx_est"};
+  for (const char* w : kWheel)
+    for (const char* q : {"alpha", "kappa", "fz", "fx", "fy", "mz"})
+      for (const char* k : {"_true", "_est"}) names.push_back(std::string(q) + "_" + w + k);
+  std::vector<std::vector<double>> cols;
+  for (const auto& n : names) cols.push_back(column_or_nan(t, n));
+  CsvWriter wr(names);
+  wr.reserve_rows(t.rows());
+  std::vector<double> row(names.size());
+  for (std::size_t i = 0; i < t.rows(); ++i) {
+    for (std::size_t c = 0; c < names.size(); ++c) row[c] = cols[c][i];
+    wr.row(row);
+  }
+  wr.write((fs::path(out) / "paths.csv").string());
+
+  // Load range of the surface: the loads of the run, padded.
+  double fz_lo = 1e300, fz_hi = 0.0;
+  for (const char* w : kWheel)
+    for (const char* k : {"_true", "_est"})
+      for (double v : column_or_nan(t, std::string("fz_") + w + k))
+        if (std::isfinite(v) && v > 0.0) {
+          fz_lo = std::min(fz_lo, v);
+          fz_hi = std::max(fz_hi, v);
+        }
+  if (!(fz_hi > 0.0)) return;
+  fz_lo = std::max(0.8 * fz_lo, 200.0);
+  fz_hi = 1.1 * fz_hi;
+  MagicFormula mf(tire);
+  const RoadScale road = road_for_mu(road_mu);
+  for (MfDirection dir : {MfDirection::lateral, MfDirection::longitudinal}) {
+    CsvWriter sw({"slip", "fz", "force"});
+    const double smax = dir == MfDirection::lateral ? 0.21 : 1.0;
+    for (int j = 0; j <= 20; ++j) {
+      const double fz = fz_lo + (fz_hi - fz_lo) * j / 20.0;
+      for (int i = 0; i <= 60; ++i) {
+        const double sl = smax * i / 60.0;
+        const auto o = dir == MfDirection::lateral ? mf.eval_d(fz, 0.0, sl, 0.0, mf.longvl(), road)
+                                                   : mf.eval_d(fz, -sl, 0.0, 0.0, mf.longvl(), road);
+        sw.row({sl, fz, std::abs(dir == MfDirection::lateral ? o.fy : o.fx)});
+      }
+    }
+    sw.write((fs::path(out) / (dir == MfDirection::lateral ? "surface_lateral.csv" : "surface_longitudinal.csv")).string());
+  }
+}
+
+}  // namespace griplab

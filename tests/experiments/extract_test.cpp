@@ -1,0 +1,102 @@
+// Tests of the force-slip extraction: transient samples are dropped,
+// quasi-static ones kept; a synthetic slow ramp of a known tire gives its
+// peak; a direction without excitation gives no fit.
+#include "experiments/extract.hpp"
+
+#include <cmath>
+#include <string>
+
+#include <gtest/gtest.h>
+
+#include "tire/magic_formula.hpp"
+
+namespace griplab {
+namespace {
+
+const std::string kTire = std::string(GRIPLAB_SOURCE_DIR) + "/data/tires/Chrono_Sedan_Pac02Tire.tir";
+
+// A series at 100 Hz, 20 m/s: front slip angles follow alpha(t), the other
+// wheels and directions are unexcited; forces from the tire itself.
+ExtractSeries synthetic(const TirFile& tir, double duration, double (*alpha_of_t)(double)) {
+  MagicFormula mf(tir);
+  ExtractSeries s;
+  const int n = static_cast<int>(duration * 100.0) + 1;
+  for (auto& w : s.wheel) {
+    w = {};
+  }
+  for (int i = 0; i < n; ++i) {
+    const double t = 0.01 * i;
+    s.t.push_back(t);
+    s.vx.push_back(20.0);
+    const double a = alpha_of_t(t);
+    for (int w = 0; w < 4; ++w) {
+      auto& wh = s.wheel[w];
+      const double fz = w < 2 ? 4500.0 + (w == 0 ? -600.0 : 600.0) * a / 0.2 : 3500.0;
+      const double al = w < 2 ? a : 0.2 * a;
+      const bool mir = mf.needs_mirror(w % 2 == 0);
+      const auto o = mf.eval_d(fz, 0.0, al, 0.0, 20.0, {}, mir);
+      wh.kappa.push_back(0.0);
+      wh.alpha.push_back(al);
+      wh.fz.push_back(fz);
+      wh.fx.push_back(o.fx);
+      wh.fx_true.push_back(o.fx);
+      wh.fy_true.push_back(o.fy);
+      wh.mz_true.push_back(o.mz);
+      wh.mz_est.push_back(std::nan(""));
+      wh.mu_true.push_back(1.0);
+    }
+    for (int a2 = 0; a2 < 2; ++a2) {
+      const double f = s.wheel[2 * a2].fy_true.back() + s.wheel[2 * a2 + 1].fy_true.back();
+      s.fy_axle[a2].push_back(f);
+      s.fy_axle_true[a2].push_back(f);
+    }
+  }
+  s.has_truth = true;
+  return s;
+}
+
+// Slow ramp 0 .. 0.2 rad over 10 s, with a fast step of 0.08 rad at 4 s
+// (0.2 s long) and back: forces change at many Fz per second there.
+double ramp_with_transient(double t) {
+  double a = 0.02 * t;
+  if (t >= 4.0 && t < 4.2) a += 0.08 * std::sin(M_PI * (t - 4.0) / 0.2);
+  return a;
+}
+double slow_ramp(double t) { return 0.02 * t; }
+
+TEST(Extract, DropsSamplesWhileForcesChangeFast) {
+  const TirFile tir = load_tir_file(kTire);
+  const ExtractSeries s = synthetic(tir, 10.0, ramp_with_transient);
+  ExtractOptions opt;
+  const std::array<bool, 4> mirror = {false, true, false, true};
+  const auto v = select_samples(s, MfDirection::lateral, opt, mirror);
+  int in_transient = 0, front_quasi_static = 0;
+  for (const auto& e : v) {
+    if (e.index != 0) continue;
+    if (e.t > 4.0 && e.t < 4.2) ++in_transient;
+    if (e.t > 1.0 && e.t < 3.9) ++front_quasi_static;
+  }
+  EXPECT_EQ(in_transient, 0);
+  // 1.0 .. 3.9 s at 100 Hz: 289 samples, none of them near the transient.
+  EXPECT_GE(front_quasi_static, 280);
+}
+
+TEST(Extract, SlowRampGivesTheTirePeakAndNoLongitudinalFit) {
+  const TirFile tir = load_tir_file(kTire);
+  const ExtractSeries s = synthetic(tir, 10.0, slow_ramp);
+  ExtractOptions opt;
+  const ExtractResult r = run_extract(s, tir, opt);
+  ASSERT_TRUE(r.axle[0].fitted) << r.axle[0].why_not;
+  const MfPeak want = mf_pure_peak(tir, MfDirection::lateral, r.axle[0].fz_ref_N);
+  EXPECT_NEAR(r.axle[0].peak.mu, want.mu, 1e-4 * want.mu);
+  EXPECT_NEAR(r.axle[0].peak.slip, want.slip, 1e-3 * want.slip);
+  EXPECT_LT(r.axle[0].rig[1].rmse_percent_of_peak, 0.1);
+  for (const auto& w : r.wheel) {
+    EXPECT_FALSE(w.fitted) << w.name;
+    EXPECT_EQ(w.excited, 0);
+  }
+  EXPECT_FALSE(r.mz[0].available);
+}
+
+}  // namespace
+}  // namespace griplab

@@ -1,7 +1,11 @@
 #include "experiments/campaign.hpp"
 
 #include <fcntl.h>
+#include <signal.h>
 #include <sys/file.h>
+#include <sys/prctl.h>
+#include <sys/stat.h>
+#include <sys/wait.h>
 #include <unistd.h>
 
 #include <algorithm>
@@ -126,7 +130,9 @@ class DirLock {
     const std::string p = dir + "/.lock";
     fd_ = ::open(p.c_str(), O_RDWR | O_CREAT | O_CLOEXEC, 0644);
     if (fd_ < 0) throw InputError(p + ": cannot open: " + errno_text());
-    if (::flock(fd_, LOCK_EX | LOCK_NB) != 0) {
+    int tries = 0;
+    while (::flock(fd_, LOCK_EX | LOCK_NB) != 0 && ++tries < 100) ::usleep(50000);
+    if (tries >= 100) {
       ::close(fd_);
       throw InputError(dir + ": another griplab campaign or merge is writing this directory");
     }
@@ -673,6 +679,139 @@ CampaignDir read_campaign_dir(const std::string& dir) {
   return d;
 }
 
+namespace {
+
+// Appends one line with one write() (retrying only the rest of a short write).
+bool append_line(int fd, const std::string& line) {
+  std::size_t off = 0;
+  while (off < line.size()) {
+    const ssize_t w = ::write(fd, line.data() + off, line.size() - off);
+    if (w < 0 && errno == EINTR) continue;
+    if (w <= 0) return false;
+    off += static_cast<std::size_t>(w);
+  }
+  return true;
+}
+
+// Runs todo[t] for t = first, first + stride, ...; appends each record to the
+// log. Returns an error text ("" when fine).
+std::string run_worker(const Campaign& c, const Json& base, const std::vector<std::pair<int, int>>& todo, std::size_t first, std::size_t stride,
+                       int fd, const std::string& lp, const std::atomic<bool>* stop, bool progress) {
+  const bool tty = progress && stderr_is_tty();
+  const auto t0 = std::chrono::steady_clock::now();
+  auto last_sync = t0;
+  std::size_t done = 0;
+  for (std::size_t t = first; t < todo.size(); t += stride) {
+    if (stop && stop->load()) break;
+    const RunRecord r = run_campaign_sample(c, base, draw_sample(c, todo[t].first), todo[t].second);
+    // One write() of the whole line to an O_APPEND file: a kill leaves either
+    // the full line or a truncated last line, which resume drops.
+    if (!append_line(fd, record_to_json_line(c, r) + "\n")) return lp + ": cannot append: " + errno_text();
+    // The kernel keeps written data through a kill of this process; a sync
+    // now and then bounds the loss on a machine crash.
+    const auto now = std::chrono::steady_clock::now();
+    if (now - last_sync > std::chrono::seconds(2)) {
+      ::fdatasync(fd);
+      last_sync = now;
+    }
+    ++done;
+    if (tty) {
+      const double el = std::chrono::duration<double>(now - t0).count();
+      const std::size_t n = todo.size();
+      std::fprintf(stderr, "\rcampaign %zu/%zu  %.0f s elapsed, ETA %.0f s ", done, n, el, el / static_cast<double>(done) * static_cast<double>(n - done));
+      if (done == n) std::fprintf(stderr, "\n");
+    }
+  }
+  return "";
+}
+
+// --jobs N > 1: N worker processes (fork), each appending to the same
+// O_APPEND log. Processes rather than threads: a run shares nothing with
+// another then, whatever the libraries below keep in globals (ODE's default
+// threading implementation is one per process), and a crash in one run
+// takes down one worker, not the campaign. Workers die with this process
+// (PR_SET_PDEATHSIG), so a kill -9 of the campaign leaves no orphan.
+std::string run_worker_processes(const Campaign& c, const Json& base, const std::vector<std::pair<int, int>>& todo, int workers, int fd,
+                                 const std::string& lp, const std::atomic<bool>* stop) {
+  const pid_t parent = ::getpid();
+  std::fflush(stdout);
+  std::fflush(stderr);
+  std::vector<pid_t> pids;
+  for (int w = 0; w < workers; ++w) {
+    const pid_t pid = ::fork();
+    if (pid < 0) {
+      for (pid_t p : pids) ::kill(p, SIGKILL);
+      throw std::runtime_error(std::string("fork: ") + errno_text());
+    }
+    if (pid == 0) {
+      ::prctl(PR_SET_PDEATHSIG, SIGKILL);
+      if (::getppid() != parent) ::_exit(1);
+      std::string err;
+      try {
+        err = run_worker(c, base, todo, static_cast<std::size_t>(w), static_cast<std::size_t>(workers), fd, lp, stop, false);
+      } catch (...) {
+        err = "worker failed";
+      }
+      ::fdatasync(fd);
+      ::_exit(err.empty() ? 0 : 3);
+    }
+    pids.push_back(pid);
+  }
+  // Wait, forward a stop request, show progress from the log's line count.
+  const bool tty = stderr_is_tty();
+  const auto t0 = std::chrono::steady_clock::now();
+  std::size_t lines_done = 0;
+  off_t read_off = 0;
+  {
+    struct stat st {};
+    if (::stat(lp.c_str(), &st) == 0) read_off = st.st_size;
+  }
+  bool forwarded = false;
+  std::string problem;
+  std::size_t alive = pids.size();
+  std::vector<bool> reaped(pids.size(), false);
+  while (alive > 0) {
+    for (std::size_t i = 0; i < pids.size(); ++i) {
+      if (reaped[i]) continue;
+      int status = 0;
+      const pid_t r = ::waitpid(pids[i], &status, WNOHANG);
+      if (r == pids[i]) {
+        reaped[i] = true;
+        --alive;
+        if (WIFSIGNALED(status))
+          problem = "a worker process died by signal " + std::to_string(WTERMSIG(status)) + "; --resume reruns its missing runs";
+        else if (WIFEXITED(status) && WEXITSTATUS(status) != 0)
+          problem = "a worker process failed (" + lp + ": cannot append?)";
+      }
+    }
+    if (stop && stop->load() && !forwarded) {
+      for (std::size_t i = 0; i < pids.size(); ++i)
+        if (!reaped[i]) ::kill(pids[i], SIGTERM);
+      forwarded = true;
+    }
+    if (tty) {
+      const int rfd = ::open(lp.c_str(), O_RDONLY | O_CLOEXEC);
+      if (rfd >= 0) {
+        char buf[65536];
+        ssize_t n;
+        while ((n = ::pread(rfd, buf, sizeof buf, read_off)) > 0) {
+          lines_done += static_cast<std::size_t>(std::count(buf, buf + n, '\n'));
+          read_off += n;
+        }
+        ::close(rfd);
+      }
+      const double el = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+      const std::size_t nt = todo.size(), d = std::min(lines_done, nt);
+      std::fprintf(stderr, "\rcampaign %zu/%zu  %.0f s elapsed, ETA %.0f s ", d, nt, el, d ? el / static_cast<double>(d) * static_cast<double>(nt - d) : 0.0);
+    }
+    if (alive > 0) ::usleep(50000);
+  }
+  if (tty) std::fprintf(stderr, "\n");
+  return problem;
+}
+
+}  // namespace
+
 CampaignReport run_campaign(const Campaign& c, const CampaignOptions& opt) {
   const std::string& out = opt.out;
   std::error_code ec;
@@ -724,47 +863,17 @@ CampaignReport run_campaign(const Campaign& c, const CampaignOptions& opt) {
     const Json base = campaign_base_scenario(c);
     const int fd = ::open(lp.c_str(), O_WRONLY | O_APPEND | O_CREAT | O_CLOEXEC, 0644);
     if (fd < 0) throw std::runtime_error(lp + ": cannot open: " + errno_text());
-    std::mutex mu;
-    std::string io_error;
-    std::atomic<bool> io_failed{false};
-    auto last_sync = std::chrono::steady_clock::now();
-    parallel_for(
-        static_cast<int>(todo.size()), opt.jobs,
-        [&](int t) {
-          if ((opt.stop && opt.stop->load()) || io_failed.load()) return;
-          const Sample s = draw_sample(c, todo[static_cast<std::size_t>(t)].first);
-          RunRecord r = run_campaign_sample(c, base, s, todo[static_cast<std::size_t>(t)].second);
-          const std::string line = record_to_json_line(c, r) + "\n";
-          // Keep what the log holds (so a resumed campaign writes the same bytes).
-          if (!record_from_json_line(c, line.substr(0, line.size() - 1), r)) r.error = "internal: unreadable run record";
-          std::lock_guard<std::mutex> g(mu);
-          // One write() of the whole line to an O_APPEND file: a kill leaves
-          // either the full line or a truncated last line, which resume drops.
-          std::size_t off = 0;
-          while (off < line.size()) {
-            const ssize_t w = ::write(fd, line.data() + off, line.size() - off);
-            if (w < 0 && errno == EINTR) continue;
-            if (w <= 0) {
-              io_error = lp + ": cannot append: " + errno_text();
-              io_failed = true;
-              return;
-            }
-            off += static_cast<std::size_t>(w);
-          }
-          // The kernel keeps written data through a kill of this process;
-          // a sync now and then bounds the loss on a machine crash.
-          const auto now = std::chrono::steady_clock::now();
-          if (now - last_sync > std::chrono::seconds(2)) {
-            ::fdatasync(fd);
-            last_sync = now;
-          }
-          ++rep.ran;
-          records.push_back(std::move(r));
-        },
-        "campaign");
+    const int workers = std::max(1, std::min(opt.jobs, static_cast<int>(todo.size())));
+    std::string problem;
+    if (workers == 1) problem = run_worker(c, base, todo, 0, 1, fd, lp, opt.stop, true);
+    else problem = run_worker_processes(c, base, todo, workers, fd, lp, opt.stop);
     ::fdatasync(fd);
     ::close(fd);
-    if (io_failed) throw std::runtime_error(io_error);
+    if (!problem.empty()) std::fprintf(stderr, "griplab campaign: %s\n", problem.c_str());
+    // The records are what the log holds (the same whether run now or resumed).
+    const std::size_t before = records.size();
+    records = read_campaign_dir(out).records;
+    rep.ran = static_cast<int>(records.size() - before);
   }
   rep.done = static_cast<int>(records.size());
   for (const auto& r : records) rep.failed += r.error.empty() ? 0 : 1;

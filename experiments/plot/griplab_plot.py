@@ -354,17 +354,26 @@ def plot_run(d, written, fname="signals.csv"):
     # The path.
     if t.has("x") and t.has("y"):
         x, y = t.num("x"), t.num("y")
-        fig, ax = plt.subplots(figsize=(11, 5))
+        fig, (ax, ax2) = plt.subplots(2, 1, figsize=(11, 7))
         ax.plot(x, y, "k", lw=1.5, label="CG path")
         ok = np.flatnonzero(np.isfinite(x) & np.isfinite(y))
         if ok.size:
             ax.plot(x[ok[0]], y[ok[0]], "go", label="start")
             ax.plot(x[ok[-1]], y[ok[-1]], "rs", label="end")
         ax.set_aspect("equal", adjustable="datalim")
-        ax.set_title("Path of the CG in the road frame: " + title)
+        ax.set_title("Path of the CG in the road frame (true scale): " + title)
         ax.set_xlabel("x (m)")
         ax.set_ylabel("y (m, left positive)")
         ax.legend(loc="best")
+        # The same path with y stretched: a straight stop's drift of a few cm shows here.
+        ax2.plot(x, y, "k", lw=1.5)
+        if ok.size:
+            ax2.plot(x[ok[0]], y[ok[0]], "go")
+            ax2.plot(x[ok[-1]], y[ok[-1]], "rs")
+            span = float(np.nanmax(np.abs(y[ok] - y[ok[0]])))
+            ax2.set_title("lateral position, y axis stretched (largest deviation from the start %.3f m)" % span)
+        ax2.set_xlabel("x (m)")
+        ax2.set_ylabel("y (m, left positive)")
         fig.tight_layout()
         save(fig, os.path.join(d, "path.png"), written)
 
@@ -658,6 +667,40 @@ def plot_extract_figure1(d, written):
         save(fig, os.path.join(d, "aligning_moment.png"), written)
 
 
+def plot_replay(d, written):
+    """griplab replay: measured (black) against simulated (dashed) responses
+    for the log's inputs, with RMSE and correlation from replay.json."""
+    t = Table(os.path.join(d, "replay.csv"))
+    info = {}
+    jp = os.path.join(d, "replay.json")
+    if os.path.isfile(jp):
+        j = load_json(jp)
+        info = j.get("channels", {}) if isinstance(j, dict) else {}
+    chans = [c for c in ("r", "ay", "vx", "omega_fl", "omega_fr", "omega_rl", "omega_rr")
+             if t.has(c + "_meas") and t.has(c + "_sim")]
+    labels = {"r": "yaw rate (deg/s)", "ay": "lateral acceleration (m/s^2)", "vx": "speed (m/s)"}
+    panels = ["steer"] + chans
+    fig, axs = plt.subplots(len(panels), 1, figsize=(10, 2.4 * len(panels) + 0.6), sharex=True, squeeze=False)
+    tt = t.num("t")
+    for ax, c in zip(axs[:, 0], panels):
+        if c == "steer":
+            ax.plot(tt, t.num("steer_sw_deg"), "k-", lw=1.0, label="log (spikes removed)")
+            ax.set_ylabel("steering wheel (deg)")
+        else:
+            ax.plot(tt, t.num(c + "_meas"), "k-", lw=1.2, label="measured")
+            ax.plot(tt, t.num(c + "_sim"), "--", color="tab:red", lw=1.2, label="simulated")
+            e = info.get(c, {}) if isinstance(info, dict) else {}
+            if isinstance(e.get("rmse"), (int, float)):
+                ax.set_title("%s: RMSE %.3g, correlation %s" % (c, e["rmse"], ("%.3f" % e["correlation"])
+                             if isinstance(e.get("correlation"), (int, float)) else "n/a"))
+            ax.set_ylabel(labels.get(c, c + " (rad/s)"))
+        ax.legend(loc="best")
+    axs[-1, 0].set_xlabel("time from the replay window's start (s)")
+    fig.suptitle("Replay of %s: measured against simulated for the same inputs" % os.path.basename(os.path.normpath(d)))
+    fig.tight_layout()
+    save(fig, os.path.join(d, "replay.png"), written)
+
+
 # ---------------------------------------------------------------- main
 
 def plot_dir(d, written, recursive):
@@ -677,6 +720,9 @@ def plot_dir(d, written, recursive):
     if os.path.isfile(os.path.join(d, "extract.json")):
         plot_extract(d, written)
         plot_extract_figure1(d, written)
+        found = True
+    if os.path.isfile(os.path.join(d, "replay.csv")):
+        plot_replay(d, written)
         found = True
     if recursive:
         for root, dirs, files in sorted(os.walk(d)):

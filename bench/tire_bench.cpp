@@ -18,8 +18,10 @@ MagicFormula load(const char* name) {
 }
 
 // Slips vary per iteration so that nothing is constant-folded.
-void bench_combined(benchmark::State& state, const char* name) {
-  const MagicFormula mf = load(name);
+void bench_combined(benchmark::State& state, const char* name, bool moments_xy) {
+  griplab::MfOptions opt;
+  opt.moments_xy = moments_xy;
+  const MagicFormula mf(griplab::load_tir_file(std::string(GRIPLAB_SOURCE_DIR) + "/data/tires/" + name), opt);
   const griplab::RoadScale road = griplab::road_for_mu(0.8);
   griplab::TireInput<double> in;
   in.fz = mf.fz_nominal();
@@ -36,9 +38,12 @@ void bench_combined(benchmark::State& state, const char* name) {
     benchmark::DoNotOptimize(sum);
   }
 }
-BENCHMARK_CAPTURE(bench_combined, chrono_pac2002, "Chrono_Sedan_Pac02Tire.tir");
-BENCHMARK_CAPTURE(bench_combined, tno_mf62, "TNO_car205_60R15.tir");
-BENCHMARK_CAPTURE(bench_combined, mf61_combined, "MFevaljl_MagicFormula61_Parameters.tir");
+// Fx, Fy, Mz (the target) and, for files with QSX*/QSY*, with Mx, My too.
+BENCHMARK_CAPTURE(bench_combined, chrono_pac2002, "Chrono_Sedan_Pac02Tire.tir", false);
+BENCHMARK_CAPTURE(bench_combined, tno_mf62, "TNO_car205_60R15.tir", false);
+BENCHMARK_CAPTURE(bench_combined, tno_mf62_with_mx_my, "TNO_car205_60R15.tir", true);
+BENCHMARK_CAPTURE(bench_combined, mf61_combined, "MFevaljl_MagicFormula61_Parameters.tir", false);
+BENCHMARK_CAPTURE(bench_combined, mf61_combined_with_mx_my, "MFevaljl_MagicFormula61_Parameters.tir", true);
 
 // The same with exact derivatives w.r.t. (kappa, alpha), as the estimator's
 // nominal model may use it.

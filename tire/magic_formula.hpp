@@ -65,6 +65,9 @@ struct MfOptions {
   // book; MFeval writes cos(alpha*) = cos(tan alpha), which turns negative
   // past 0.9 rad. true reproduces MFeval (reference tests only).
   bool dr_cos_alpha_star = false;
+  // Compute Mx and My (where the file has QSX*, QSY*); false leaves them 0
+  // and saves about a sixth of the evaluation.
+  bool moments_xy = true;
 };
 
 class MagicFormula {

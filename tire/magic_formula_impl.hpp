@@ -315,7 +315,7 @@ TireOutput<S> MagicFormula::eval(const TireInput<S>& in, const RoadScale& road, 
 
   S mx = S(0.0), my = S(0.0);
   const double Fz0 = p.FNOMIN;
-  if (has_mx_) {  // TNO MF-Tyre manual / Besselink et al. (49), as MFeval
+  if (has_mx_ && opt_.moments_xy) {  // TNO MF-Tyre manual / Besselink et al. (49), as MFeval
     const S& fz = c.fz;
     mx = R0 * fz * p.LMX *
              (p.QSX1 * p.LVMX - p.QSX2 * gamma * (1.0 + p.PPMX1 * c.dpi) + p.QSX3 * (fy / Fz0) +
@@ -324,7 +324,7 @@ TireOutput<S> MagicFormula::eval(const TireInput<S>& in, const RoadScale& road, 
               p.QSX10 * atan(S(p.QSX11 * fz / Fz0)) * gamma) +
          R0 * p.LMX * (fy * (p.QSX13 + p.QSX14 * abs(gamma)) - fz * p.QSX12 * gamma * abs(gamma));
   }
-  if (has_my_) {
+  if (has_my_ && opt_.moments_xy) {
     const S& fz = c.fz;
     const S vr = in.vx / p.LONGVL;
     const S vr2 = vr * vr;

@@ -359,6 +359,20 @@ TEST_P(EveryTire, DeterministicAndDynamicAutoDiff) {
   EXPECT_NEAR(d.fy.derivatives()(1), f.fy.derivatives()(1), 1e-9 * std::abs(f.fy.derivatives()(1)));
 }
 
+// Skipping Mx, My changes nothing else, bit for bit.
+TEST_P(EveryTire, MomentsXyOptionOnlyDropsMxMy) {
+  MfOptions o = mf_.options();
+  o.moments_xy = false;
+  const MagicFormula lean(p(), o);
+  const auto a = mf_.eval_d(mf_.fz_nominal(), -0.08, 0.06, 0.02, 22.0);
+  const auto b = lean.eval_d(mf_.fz_nominal(), -0.08, 0.06, 0.02, 22.0);
+  EXPECT_EQ(a.fx, b.fx);
+  EXPECT_EQ(a.fy, b.fy);
+  EXPECT_EQ(a.mz, b.mz);
+  EXPECT_EQ(b.mx, 0.0);
+  EXPECT_EQ(b.my, 0.0);
+}
+
 INSTANTIATE_TEST_SUITE_P(DataTires, EveryTire, ::testing::ValuesIn(tire_files()),
                          [](const ::testing::TestParamInfo<std::string>& i) {
                            std::string n = i.param.substr(0, i.param.size() - 4);

@@ -337,8 +337,12 @@ class Ekbf {
     mul_sparse_t(P_, Hc_, m_, &PHt);  // P H' (H sparse)
     HP_ = PHt.leftCols(m_).transpose();
     S_.resize(m_, m_);
+    S_.setZero();
     for (int i = 0; i < m_; ++i)
-      for (int j = 0; j < m_; ++j) S_(i, j) = Hc_.row(i).dot(PHt.col(j));
+      for (int k = 0; k < N; ++k) {
+        const double hik = Hc_(i, k);
+        if (hik != 0.0) S_.row(i) += hik * PHt.row(k).head(m_);  // S = H (P H'), H sparse
+      }
     for (int i = 0; i < m_; ++i) S_(i, i) += c_.r(idx_[i]);
   }
 

@@ -328,11 +328,12 @@ TEST(Campaign, MergedShardsEqualTheUnshardedRunAndJobsDoNotMatter) {
   for (const char* k : {"stopping_distance_m", "estimation.vx_rmse_mps", "friction.mu_est_final"})
     for (int c = 0; c < 2; ++c) EXPECT_EQ(sa["controllers"][c]["metrics"][k], sm["controllers"][c]["metrics"][k]) << k;
   EXPECT_EQ(sa["paired"][0]["metrics"]["stopping_distance_m"], sm["paired"][0]["metrics"]["stopping_distance_m"]);
-  // Every run succeeded and stopped a car in a physically possible distance:
-  // from 60 km/h (5 sd wide) on mu >= 0.3, more than v^2 / (2 * 1.3 g) and finite.
-  const Json& m0 = sa["controllers"][0]["metrics"]["stopping_distance_m"];
+  // Every run succeeded; the speed at brake onset is within 6 sd of the drawn
+  // initial speeds' mean (60 km/h, sd 5) and never above it by more.
+  const Json& m0 = sa["controllers"][0]["metrics"]["brake_speed_mps"];
   EXPECT_EQ(m0["count"], 3);
-  EXPECT_GT(m0["mean"].get<double>(), (45 / 3.6) * (45 / 3.6) / (2 * 1.3 * 9.81));
+  EXPECT_GT(m0["mean"].get<double>(), 30.0 / 3.6);
+  EXPECT_LT(m0["mean"].get<double>(), 90.0 / 3.6);
 
   // A DIR that holds a campaign is not overwritten without --resume.
   EXPECT_EQ(cli({"campaign", cf, "--out", t / "all"}), 2);

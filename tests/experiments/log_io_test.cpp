@@ -93,7 +93,7 @@ TEST(LogIo, MappingConvertsUnitsScaleOffsetAndWheelRadius) {
   const SensorLog l = read_sensor_log(log, map);
   ASSERT_EQ(l.frames.size(), 2u);
   EXPECT_DOUBLE_EQ(l.t0, 1.0);
-  EXPECT_DOUBLE_EQ(l.frames[1].t, 0.02);
+  EXPECT_NEAR(l.frames[1].t, 0.02, 1e-12);  // 1.020 s - 1.000 s in doubles
   const SensorFrame& f = l.frames[0];
   EXPECT_DOUBLE_EQ(f.ax, 0.5 * 9.80665);
   EXPECT_DOUBLE_EQ(f.ay, -2.0);

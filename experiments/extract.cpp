@@ -116,15 +116,23 @@ std::vector<ExtractSample> select_samples(const ExtractSeries& s, MfDirection di
       }
       mu[i] = fz[i] > 0.0 ? force[i] / fz[i] : kNaN;
     }
+    // Rates at every sample; a sample is quasi-static when the rates stay
+    // below the thresholds over the whole +-window around it (a rate that is
+    // zero only at the extremum of a transient does not pass).
+    std::vector<double> mu_rate(n), slip_rate(n);
+    for (std::size_t i = 0; i < n; ++i) {
+      mu_rate[i] = std::abs(window_rate(s.t, mu, i, m));
+      slip_rate[i] = std::abs(window_rate(s.t, slip, i, m));
+    }
+    const double max_slip_rate = dir == MfDirection::lateral ? opt.max_alpha_rate_radps : opt.max_kappa_rate_per_s;
     for (std::size_t i = 0; i < n; ++i) {
       if (!(std::abs(s.vx[i]) >= opt.min_speed_mps) || !(fz[i] > 0.0) || !std::isfinite(force[i]) ||
           !std::isfinite(slip[i]))
         continue;
-      const double mu_rate = window_rate(s.t, mu, i, m);
-      const double slip_rate = window_rate(s.t, slip, i, m);
-      if (!(std::abs(mu_rate) <= opt.max_force_rate_per_s)) continue;
-      const double max_slip_rate = dir == MfDirection::lateral ? opt.max_alpha_rate_radps : opt.max_kappa_rate_per_s;
-      if (!(std::abs(slip_rate) <= max_slip_rate)) continue;
+      bool steady = true;
+      for (std::size_t k = i >= m ? i - m : 0; k <= std::min(n - 1, i + m) && steady; ++k)
+        steady = mu_rate[k] <= opt.max_force_rate_per_s && slip_rate[k] <= max_slip_rate;
+      if (!steady) continue;
       ExtractSample e;
       e.t = s.t[i];
       e.index = u;

@@ -44,11 +44,17 @@ int cmd_extract(int argc, char** argv) {
       const std::string sc = (fs::path(dir) / "scenario.json").string();
       if (!fs::exists(sc)) throw InputError(dir + ": no scenario.json; give --vehicle or --tire");
       const Json j = load_json_file(sc);
-      if (!j.is_object() || !j.contains("vehicle") || !j["vehicle"].is_string())
-        throw InputError(sc + ": vehicle: expected a string (the vehicle file)");
-      vehicle = resolve_path(sc, j["vehicle"].get<std::string>());
+      // The resolved scenario carries the vehicle inline (its tire path absolute); a hand-written one may name a file.
+      if (j.is_object() && j.contains("vehicle") && j["vehicle"].is_object() && j["vehicle"].contains("tire") &&
+          j["vehicle"]["tire"].is_string()) {
+        tire = resolve_path(sc, j["vehicle"]["tire"].get<std::string>());
+      } else if (j.is_object() && j.contains("vehicle") && j["vehicle"].is_string()) {
+        vehicle = resolve_path(sc, j["vehicle"].get<std::string>());
+      } else {
+        throw InputError(sc + ": vehicle: expected a vehicle object with a tire, or a vehicle file name");
+      }
     }
-    tire = load_vehicle_file(vehicle).tire_file;
+    if (tire.empty()) tire = load_vehicle_file(vehicle).tire_file;
   }
   const TirFile nominal = load_tir_file(tire);
   const ExtractSeries s = read_extract_series(dir, opt.use_truth);

@@ -50,7 +50,8 @@ ReplayProfiles load_replay_profiles(const std::string& log, const std::string& m
   for (const SensorFrame& f : sl.frames) {
     if (f.t < t_from || (t_to >= 0.0 && f.t > t_to)) continue;
     const double t = f.t - t_from;
-    if (f.has(kHasSteer)) {
+    // A steering-wheel angle beyond two turns is a logging spike, not an input.
+    if (f.has(kHasSteer) && std::abs(f.steer_sw) <= 4.0 * kPi) {
       ts.push_back(t);
       st.push_back(f.steer_sw);
     }
@@ -66,7 +67,7 @@ ReplayProfiles load_replay_profiles(const std::string& log, const std::string& m
   }
   if (ts.size() < 2) throw InputError(log + ": replay: the log has no steering-wheel angle (steer_sw) in the window");
   if (tv.size() < 2) throw InputError(log + ": replay: the log has no speed (vx) in the window");
-  st = running_median(st, 2);
+  st = running_median(st, 10);
   std::vector<std::pair<double, double>> k;
   for (std::size_t i = 0; i < ts.size(); ++i) k.emplace_back(ts[i], st[i]);
   rp.steer_sw = Profile(k);

@@ -7,7 +7,7 @@
 //
 // Steering spikes (the KTH VBO logs have single-sample jumps of tens of
 // degrees): the mapping's max_step marks them absent (log_io), the profile
-// bridges the gaps linearly, then a 5-sample running median removes what is
+// bridges the gaps linearly, samples beyond two turns (720 deg) are dropped, then a 21-sample (0.2 s at 100 Hz) running median removes what is
 // left. Units: SI; the maneuver keys as SPEC (log and mapping paths relative
 // to the scenario file). See docs/extract.md "Replay".
 #pragma once

@@ -612,6 +612,17 @@ def plot_extract_figure1(d, written):
         ax = fig.add_subplot(111, projection="3d")
         got = False
         smax = 0.0
+        # Axes limits from the truth (an estimate that diverges would hide it):
+        # points of an estimate beyond 1.5 x the truth's range are not drawn, and counted.
+        lim_s, lim_f = None, None
+        for w in WHEELS:
+            a, f = slip_name + "_" + w + "_true", force_name + "_" + w + "_true"
+            if p.has(a) and p.has(f):
+                ms = float(np.nanmax(np.abs(p.num(a))[moving])) if moving.any() else 0.0
+                mf = float(np.nanmax(np.abs(p.num(f))[moving])) if moving.any() else 0.0
+                lim_s = max(lim_s or 0.0, 1.5 * ms)
+                lim_f = max(lim_f or 0.0, 1.5 * mf)
+        hidden = 0
         for w in WHEELS:
             for sfx, style, lab in (("_true", "-", "true"), ("_est", "--", "EKBF")):
                 a, z, f = slip_name + "_" + w + sfx, "fz_" + w + sfx, force_name + "_" + w + sfx
@@ -619,6 +630,10 @@ def plot_extract_figure1(d, written):
                     continue
                 sl, fz, fo = np.abs(p.num(a)), p.num(z), np.abs(p.num(f))
                 ok = moving & np.isfinite(sl) & np.isfinite(fz) & np.isfinite(fo) & (fz > 0)
+                if lim_s and lim_f:
+                    inside = (sl <= lim_s) & (fo <= lim_f)
+                    hidden += int((ok & ~inside).sum())
+                    ok = ok & inside
                 if not ok.any():
                     continue
                 ax.plot(sl[ok] * xs, fz[ok] / 1000.0, fo[ok] / 1000.0, style, color=WHEEL_COLORS[w], lw=1.4,
@@ -647,7 +662,8 @@ def plot_extract_figure1(d, written):
         ax.legend(loc="upper left", ncol=2)
         ax.set_title("%s force against slip and normal load: the four wheels' paths, true (solid) and EKBF "
                      "(dashed),\nover the Magic Formula surface of the plant's tire (%s)" %
-                     (kind.capitalize(), os.path.basename(os.path.normpath(d))))
+                     (kind.capitalize(), os.path.basename(os.path.normpath(d))) +
+                     ("; %d EKBF samples beyond 1.5 x the truth's range not drawn" % hidden if hidden else ""))
         fig.tight_layout()
         save(fig, os.path.join(d, "figure1_%s.png" % kind), written)
     # Aligning moment of the front wheels, EKBF / tie-rod estimate against truth.

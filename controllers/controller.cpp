@@ -144,6 +144,8 @@ void parse_controller_keys(JsonObject& j, ControllerParams* p) {
   read(j, "abs_radius_filter_s", &p->abs_radius_filter, 1.0, R::kNonnegative);
   read(j, "abs_radius_min_speed_mps", &p->abs_radius_min_speed, 1.0, R::kNonnegative);
   read(j, "abs_radius_max_throttle", &p->abs_radius_max_throttle, 1.0, R::kFraction);
+  read(j, "abs_plausibility_offset_mps", &p->abs_plausibility_offset, 1.0, R::kPositive);
+  read(j, "abs_plausibility_fraction", &p->abs_plausibility_fraction, 1.0, R::kNonnegative);
   // TCS.
   read(j, "tcs_slip_threshold", &p->tcs_slip_threshold, 1.0, R::kNonnegative);
   read(j, "tcs_slip_offset_mps", &p->tcs_slip_offset, 1.0, R::kNonnegative);
@@ -353,7 +355,8 @@ Actuation ControlStack::step(const ControlInputs& in) {
     const bool oracle = abs_mode_ == AbsMode::kOracle;
     const TireForceEstimate* e = oracle && in.oracle_estimate ? in.oracle_estimate : in.estimate;
     const FrictionBelief* b = oracle && in.oracle_belief ? in.oracle_belief : in.belief;
-    const bool est_ok = peak_mode && estimate_usable(e);
+    const bool est_ok = peak_mode && estimate_usable(e) &&
+                        (oracle || std::abs(e->vx - v_ref) <= p.abs_plausibility_offset + p.abs_plausibility_fraction * v_ref);
     // Rolling-radius calibration while the wheels roll freely: no brake, no
     // drive torque to speak of, a speed where slip noise is small.
     if (est_ok && driver_p <= 0.0 && throttle < p.abs_radius_max_throttle && dt > 0.0) {

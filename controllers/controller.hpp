@@ -112,6 +112,12 @@ struct ControllerParams {
   double abs_radius_filter = 0.2;         // effective rolling radius calibration (free rolling), time constant, s [abs_radius_filter_s]
   double abs_radius_min_speed = 5.0;      // calibrate above this speed, m/s [abs_radius_min_speed_mps]
   double abs_radius_max_throttle = 0.1;   // ... and below this throttle [abs_radius_max_throttle]
+  // Plausibility of the estimator's speed against the wheel-speed reference:
+  // the peak-aware law is used only while |vx_est - v_ref| <= offset + fraction v_ref
+  // (a diverged estimate falls back to the baseline law, as production ECUs
+  // cross-check their speed sources).
+  double abs_plausibility_offset = 3.0;   // m/s [abs_plausibility_offset_mps]
+  double abs_plausibility_fraction = 0.15;// [abs_plausibility_fraction]
 
   // --- TCS ---
   double tcs_slip_threshold = 0.08;       // baseline: spin (driven vs non-driven speed) threshold as a fraction of speed [tcs_slip_threshold]

@@ -383,3 +383,26 @@ TEST(ControlStack, IsDeterministic) {
 
 }  // namespace
 }  // namespace griplab
+
+namespace griplab {
+namespace {
+
+// A diverged estimator speed (far from what the wheels say) must not drive
+// the peak-aware law: it falls back to the baseline; a plausible one does not.
+TEST(PeakAwareAbs, FallsBackWhenTheEstimatedSpeedContradictsTheWheels) {
+  for (double offset : {0.0, 1.0, 12.0, -12.0}) {
+    PeakCase c;
+    ControlStack stack(c.v, c.p, AbsMode::kPeakAware, TcsMode::kOff, EscMode::kOff);
+    SensorFrame s = frame(c.v, 0.0, all(c.est.vx));  // wheels rolling at the true speed: v_ref = est.vx
+    c.est.vx += offset;
+    ControlInputs in = inputs(&s, 0.0, 1e-3, bar_to_pa(150.0));
+    in.estimate = &c.est;
+    in.belief = &c.bel;
+    stack.step(in);
+    const bool plausible = std::abs(offset) <= c.p.abs_plausibility_offset + c.p.abs_plausibility_fraction * stack.status().v_ref;
+    for (int w = 0; w < kNumWheels; ++w) EXPECT_EQ(stack.status().abs_peak_law[w], plausible) << "offset " << offset;
+  }
+}
+
+}  // namespace
+}  // namespace griplab

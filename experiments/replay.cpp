@@ -126,7 +126,7 @@ ReplayComparison run_replay(const std::string& scenario_path, const std::string&
     if (t < 0.0 || t > t_end) continue;
     tt.push_back(t);
     cols[0].push_back(t);
-    cols[1].push_back(f.has(kHasSteer) ? f.steer_sw * 180.0 / kPi : std::nan(""));
+    cols[1].push_back(s.maneuver.steer_profile(t) * 180.0 / kPi);  // what the plant was given (filtered)
   }
   for (const Def& d : defs) {
     if (!(sl.present & d.bit) || sim.find(d.sim_col) < 0) continue;

@@ -700,7 +700,7 @@ def plot_replay(d, written):
     tt = t.num("t")
     for ax, c in zip(axs[:, 0], panels):
         if c == "steer":
-            ax.plot(tt, t.num("steer_sw_deg"), "k-", lw=1.0, label="log (spikes removed)")
+            ax.plot(tt, t.num("steer_sw_deg"), "k-", lw=1.0, label="replayed input (spikes removed, median filtered)")
             ax.set_ylabel("steering wheel (deg)")
         else:
             ax.plot(tt, t.num(c + "_meas"), "k-", lw=1.2, label="measured")

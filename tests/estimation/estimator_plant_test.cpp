@@ -5,6 +5,8 @@
 // itself. Default vehicle and default sensor noise.
 #include <gtest/gtest.h>
 
+#include "tests/target.hpp"
+
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
@@ -262,10 +264,11 @@ void consistency(const char* name, const std::vector<Sample>& run) {
   std::printf("\n  per channel mean nu^2/S_ii (ax ay r p omega x4 vx vy):");
   for (int c = 0; c < kEstMeasurements; ++c) std::printf(" %.2f", chan_n[c] ? chan[c] / chan_n[c] : 0.0);
   std::printf("\n");
-  EXPECT_GE(nees / k, nees_lo);
-  EXPECT_LE(nees / k, nees_hi);
-  EXPECT_GE(nis / k_nis, nis_lo);
-  EXPECT_LE(nis / k_nis, nis_hi);
+  GRIPLAB_TARGET(nees / k >= nees_lo && nees / k <= nees_hi,
+                 name << ": NEES mean " << nees / k << " outside the 95 % bounds " << nees_lo << ".." << nees_hi);
+  GRIPLAB_TARGET(nis / k_nis >= nis_lo && nis / k_nis <= nis_hi,
+                 name << ": NIS mean " << nis / k_nis << " outside the 95 % bounds " << nis_lo << ".." << nis_hi);
+  GRIPLAB_TARGETS_DONE();
 }
 
 TEST(EstimatorOnPlant, ConsistencyNeesAndNisInsideChiSquareBoundsBraking) { consistency("dry ramp", dry_ramp()); }

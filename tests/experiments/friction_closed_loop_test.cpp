@@ -4,6 +4,8 @@
 // cruising. Compares the belief with the plant's true road friction.
 #include <gtest/gtest.h>
 
+#include "tests/target.hpp"
+
 #include <cmath>
 #include <cstdio>
 #include <string>
@@ -80,10 +82,11 @@ TEST(FrictionClosedLoop, PressureRampThroughThePeak) {
            "cruise narrowest interval %.3f\n",
            vx ? "with vx sensor" : "default sensors", mu, r.peak_time, r.worst_after, r.coverage, r.samples, r.min_width_cruise);
     ASSERT_GT(r.peak_time, 0.0) << mu;
-    EXPECT_LE(r.worst_after, 0.05) << mu << " vx " << vx;
-    EXPECT_GE(r.coverage, 0.85) << mu << " vx " << vx;
-    EXPECT_GE(r.min_width_cruise, 0.5) << mu << " vx " << vx;
+    GRIPLAB_TARGET(r.worst_after <= 0.05, "mu " << mu << " vx sensor " << vx << ": worst |mu_est - mu| " << r.worst_after << " from 0.5 s after onset, target 0.05");
+    GRIPLAB_TARGET(r.coverage >= 0.85, "mu " << mu << " vx sensor " << vx << ": 90 % interval coverage " << r.coverage << ", target 0.85");
+    GRIPLAB_TARGET(r.min_width_cruise >= 0.5, "mu " << mu << " vx sensor " << vx << ": interval width while cruising " << r.min_width_cruise << ", target >= 0.5");
   }
+  GRIPLAB_TARGETS_DONE();
 }
 
 }  // namespace

@@ -9,6 +9,8 @@
 
 #include <gtest/gtest.h>
 
+#include "tests/target.hpp"
+
 #include <cmath>
 #include <cstring>
 #include <functional>
@@ -489,10 +491,13 @@ TEST_F(SyntheticTire, JumpIsFollowedWithinHalfASecond) {
       }
       EXPECT_GE(first_in, 0.0) << from << " -> " << to;
       EXPECT_LE(first_in, 0.5) << from << " -> " << to;
-      EXPECT_GE(double(within) / n_after, 0.95) << from << " -> " << to;
+      GRIPLAB_TARGET(double(within) / n_after >= 0.95, (truth == nominal_ ? "same tire " : "other tire ") << from << " -> " << to << ": "
+                                                        << 100.0 * within / n_after << " % of samples within " << tol
+                                                        << " from 0.5 s after the jump, target 95 %");
       printf("%s %.1f -> %.1f: all wheels within %.2f %.3f s after the jump; from +0.5 s on %.1f %% of samples\n",
              truth == nominal_ ? "same tire" : "other tire", from, to, tol, first_in, 100.0 * within / n_after);
     }
+  GRIPLAB_TARGETS_DONE();
 }
 
 TEST_F(SyntheticTire, SplitFrictionSidesAreIndependent) {

@@ -478,7 +478,7 @@ Sample draw_sample(const Campaign& c, int index) {
   return s;
 }
 
-RunRecord run_campaign_sample(const Campaign& c, const Json& base, const Sample& s, int controller) {
+RunRecord run_campaign_sample(const Campaign& c, const Json& base, const Sample& s, int controller, RunCache* cache) {
   RunRecord r;
   r.sample = s.index;
   r.controller = controller;
@@ -490,7 +490,7 @@ RunRecord run_campaign_sample(const Campaign& c, const Json& base, const Sample&
     sj["seed"] = s.seed;
     for (const auto& ov : c.controllers[static_cast<std::size_t>(controller)].overrides) apply_override(sj, ov, c.scenario);
     const Scenario sc = parse_scenario(sj, c.scenario);
-    const RunResult res = run_scenario(sc, RunOptions{false});
+    const RunResult res = run_scenario(sc, RunOptions{false, cache});
     flatten(res.metrics, "", r.metrics);
     if (!res.finite) r.error = "NaN or Inf reached the plant";
     for (const auto& m : r.metrics)
@@ -701,9 +701,10 @@ std::string run_worker(const Campaign& c, const Json& base, const std::vector<st
   const auto t0 = std::chrono::steady_clock::now();
   auto last_sync = t0;
   std::size_t done = 0;
+  RunCache cache;  // one per worker process: the friction tables are built once
   for (std::size_t t = first; t < todo.size(); t += stride) {
     if (stop && stop->load()) break;
-    const RunRecord r = run_campaign_sample(c, base, draw_sample(c, todo[t].first), todo[t].second);
+    const RunRecord r = run_campaign_sample(c, base, draw_sample(c, todo[t].first), todo[t].second, &cache);
     // One write() of the whole line to an O_APPEND file: a kill leaves either
     // the full line or a truncated last line, which resume drops.
     if (!append_line(fd, record_to_json_line(c, r) + "\n")) return lp + ": cannot append: " + errno_text();

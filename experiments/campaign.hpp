@@ -32,6 +32,7 @@
 #include <vector>
 
 #include "common/json_io.hpp"
+#include "experiments/runner.hpp"
 #include "experiments/scenario_json.hpp"
 #include "experiments/suite.hpp"
 
@@ -99,7 +100,8 @@ struct RunRecord {
 Json campaign_base_scenario(const Campaign& c);
 // Runs one sample with one controller; never throws for a failing run (an
 // exception, a NaN/Inf in the loop or in a metric sets `error`).
-RunRecord run_campaign_sample(const Campaign& c, const Json& base, const Sample& s, int controller);
+// `cache` (optional) shares the friction tables between the runs of one process.
+RunRecord run_campaign_sample(const Campaign& c, const Json& base, const Sample& s, int controller, RunCache* cache = nullptr);
 
 // One JSON line (no newline) and back; parse returns false on a malformed or
 // foreign line.

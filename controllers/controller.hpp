@@ -222,7 +222,7 @@ class ControlStack {
 };
 
 // For the oracle: a belief and an estimate from true values the runner
-// extracts from its TruthFrame and the plant tire (true friction under each
+// extracts from the plant's truth and tire (true friction under each
 // wheel, the tire's true peak force at the current normal load and its slip
 // and slip angle of peak). The runner fills an OracleTruth (no plant types),
 // and passes the result in ControlInputs. This is the only place truth

@@ -20,21 +20,14 @@
 #include <vector>
 
 #include "common/error.hpp"
+#include "tests/common/test_util.hpp"
 
 namespace griplab {
 namespace {
 
 namespace fs = std::filesystem;
 
-template <class F>
-std::string input_error(F&& f) {
-  try {
-    f();
-  } catch (const InputError& e) {
-    return e.what();
-  }
-  return "";
-}
+using test::input_error;
 
 std::uint64_t bits(double d) {
   std::uint64_t u;

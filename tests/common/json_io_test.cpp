@@ -13,22 +13,14 @@
 #include <string>
 
 #include "common/error.hpp"
+#include "tests/common/test_util.hpp"
 
 namespace griplab {
 namespace {
 
 namespace fs = std::filesystem;
 
-// The message of the InputError that `f` throws ("" if it throws none).
-template <class F>
-std::string input_error(F&& f) {
-  try {
-    f();
-  } catch (const InputError& e) {
-    return e.what();
-  }
-  return "";
-}
+using test::input_error;
 
 bool one_line(const std::string& s) { return !s.empty() && s.find('\n') == std::string::npos && s.find('\r') == std::string::npos; }
 

@@ -11,6 +11,7 @@
 #include <string>
 
 #include "common/error.hpp"
+#include "tests/common/test_util.hpp"
 #include "common/units.hpp"
 
 namespace griplab {
@@ -20,15 +21,7 @@ namespace fs = std::filesystem;
 
 const std::string kSedan = GRIPLAB_SOURCE_DIR "/data/vehicles/sedan.json";
 
-template <class F>
-std::string input_error(F&& f) {
-  try {
-    f();
-  } catch (const InputError& e) {
-    return e.what();
-  }
-  return "";
-}
+using test::input_error;
 
 // The sedan with only its required keys: every optional one takes its default.
 Json required_only() {

@@ -27,6 +27,7 @@
 #include "estimation/tire_force_estimator.hpp"
 #include "experiments/cli.hpp"
 #include "experiments/log_io.hpp"
+#include "experiments/runner.hpp"
 #include "mu_bayes/friction_estimator.hpp"
 #include "tire/magic_formula.hpp"
 #include "tire/tir_file.hpp"
@@ -35,34 +36,10 @@ namespace griplab {
 
 namespace {
 
-const char* const kW[4] = {"fl", "fr", "rl", "rr"};
 
 std::vector<std::string> estimate_columns() {
-  std::vector<std::string> c{"t", "vx_est", "vy_est", "r_est", "p_est", "phi_est"};
-  auto per = [&](const char* pre, const char* post) {
-    for (const char* w : kW) c.push_back(std::string(pre) + w + post);
-  };
-  per("omega_", "_est");
-  per("fx_", "_est");
-  c.push_back("fy_f_est");
-  c.push_back("fy_r_est");
-  per("fy_", "_est");
-  per("fz_", "_est");
-  per("kappa_", "_est");
-  per("alpha_", "_est");
-  per("fx_", "_std");
-  c.push_back("fy_f_std");
-  c.push_back("fy_r_std");
-  c.push_back("mz_fl_est");
-  c.push_back("mz_fr_est");
-  for (const char* w : kW) {
-    c.push_back(std::string("mu_") + w + "_est");
-    c.push_back(std::string("mu_") + w + "_lo");
-    c.push_back(std::string("mu_") + w + "_hi");
-  }
-  per("kappa_peak_", "_est");
-  per("fx_peak_", "_est");
-  per("mu_confident_", "");
+  std::vector<std::string> c{"t"};
+  for (auto& name : estimate_signal_columns()) c.push_back(name);
   c.push_back("nis");
   c.push_back("nis_dof");
   c.push_back("est_healthy");
@@ -129,21 +106,7 @@ Pass run_pass(const SensorLog& log, const EstimatorParams& p, const MagicFormula
     auto put = [&](double v) { row[i++] = v; };
     auto ev = [&](double v) { put(e.valid ? v : nan); };
     put(f.t);
-    ev(e.vx), ev(e.vy), ev(e.r), ev(e.p), ev(e.phi);
-    for (int w = 0; w < 4; ++w) ev(e.omega[w]);
-    for (int w = 0; w < 4; ++w) ev(e.fx[w]);
-    ev(e.fy_axle[0]), ev(e.fy_axle[1]);
-    for (int w = 0; w < 4; ++w) ev(e.fy[w]);
-    for (int w = 0; w < 4; ++w) ev(e.fz[w]);
-    for (int w = 0; w < 4; ++w) ev(e.kappa[w]);
-    for (int w = 0; w < 4; ++w) ev(e.alpha[w]);
-    for (int w = 0; w < 4; ++w) ev(std::sqrt(std::max(0.0, e.fx_var[w])));
-    ev(std::sqrt(std::max(0.0, e.fy_axle_var[0]))), ev(std::sqrt(std::max(0.0, e.fy_axle_var[1])));
-    ev(e.mz_front[0]), ev(e.mz_front[1]);
-    for (int w = 0; w < 4; ++w) ev(b.wheel[w].mu_mean), ev(b.wheel[w].mu_lo), ev(b.wheel[w].mu_hi);
-    for (int w = 0; w < 4; ++w) ev(b.wheel[w].kappa_peak);
-    for (int w = 0; w < 4; ++w) ev(b.wheel[w].fx_peak);
-    for (int w = 0; w < 4; ++w) ev(b.wheel[w].confident ? 1.0 : 0.0);
+    i = static_cast<std::size_t>(put_estimate_signals(e, b, row.data() + i) - row.data());
     ev(e.nis), ev(e.nis_dof), ev(e.healthy ? 1.0 : 0.0);
     out.csv.row(row);
     if (out.diverged_at < 0.0 && e.valid) {

@@ -163,11 +163,8 @@ std::shared_ptr<const HypothesisBank> RunCache::bank(const std::string& tire_fil
   return slot;
 }
 
-std::vector<std::string> signal_columns() {
-  std::vector<std::string> c{"t", "x", "y", "psi", "vx_true", "vy_true", "r_true", "p_true", "phi_true", "ax_true", "ay_true"};
-  const char* truth_w[] = {"omega_", "fx_", "fy_", "fz_", "mz_", "kappa_", "alpha_", "mu_"};
-  for (const char* pre : truth_w)
-    for (int w = 0; w < kNumWheels; ++w) c.push_back(wname(pre, w, "_true"));
+std::vector<std::string> estimate_signal_columns() {
+  std::vector<std::string> c;
   for (const char* s : {"vx_est", "vy_est", "r_est", "p_est", "phi_est"}) c.push_back(s);
   for (int w = 0; w < kNumWheels; ++w) c.push_back(wname("omega_", w, "_est"));
   for (int w = 0; w < kNumWheels; ++w) c.push_back(wname("fx_", w, "_est"));
@@ -188,6 +185,36 @@ std::vector<std::string> signal_columns() {
   for (int w = 0; w < kNumWheels; ++w) c.push_back(wname("kappa_peak_", w, "_est"));
   for (int w = 0; w < kNumWheels; ++w) c.push_back(wname("fx_peak_", w, "_est"));
   for (int w = 0; w < kNumWheels; ++w) c.push_back(wname("mu_confident_", w, ""));
+  return c;
+}
+
+double* put_estimate_signals(const TireForceEstimate& e, const FrictionBelief& b, double* out) {
+  const bool ev = e.valid;
+  auto est = [&](double v) { *out++ = ev ? v : kNaN; };
+  est(e.vx), est(e.vy), est(e.r), est(e.p), est(e.phi);
+  for (int w = 0; w < 4; ++w) est(e.omega[w]);
+  for (int w = 0; w < 4; ++w) est(e.fx[w]);
+  est(e.fy_axle[0]), est(e.fy_axle[1]);
+  for (int w = 0; w < 4; ++w) est(e.fy[w]);
+  for (int w = 0; w < 4; ++w) est(e.fz[w]);
+  for (int w = 0; w < 4; ++w) est(e.kappa[w]);
+  for (int w = 0; w < 4; ++w) est(e.alpha[w]);
+  for (int w = 0; w < 4; ++w) est(std::sqrt(std::max(0.0, e.fx_var[w])));
+  est(std::sqrt(std::max(0.0, e.fy_axle_var[0]))), est(std::sqrt(std::max(0.0, e.fy_axle_var[1])));
+  est(e.mz_front[0]), est(e.mz_front[1]);
+  for (int w = 0; w < 4; ++w) est(b.wheel[w].mu_mean), est(b.wheel[w].mu_lo), est(b.wheel[w].mu_hi);
+  for (int w = 0; w < 4; ++w) est(b.wheel[w].kappa_peak);
+  for (int w = 0; w < 4; ++w) est(b.wheel[w].fx_peak);
+  for (int w = 0; w < 4; ++w) est(b.wheel[w].confident ? 1.0 : 0.0);
+  return out;
+}
+
+std::vector<std::string> signal_columns() {
+  std::vector<std::string> c{"t", "x", "y", "psi", "vx_true", "vy_true", "r_true", "p_true", "phi_true", "ax_true", "ay_true"};
+  const char* truth_w[] = {"omega_", "fx_", "fy_", "fz_", "mz_", "kappa_", "alpha_", "mu_"};
+  for (const char* pre : truth_w)
+    for (int w = 0; w < kNumWheels; ++w) c.push_back(wname(pre, w, "_true"));
+  for (auto& name : estimate_signal_columns()) c.push_back(name);
   for (const char* pre : {"pressure_", "pressure_cmd_", "steer_", "drive_torque_"})
     for (int w = 0; w < kNumWheels; ++w) c.push_back(wname(pre, w, ""));
   for (int w = 0; w < kNumWheels; ++w) c.push_back(wname("abs_active_", w, ""));
@@ -348,21 +375,7 @@ RunResult run_scenario(const Scenario& scenario, const RunOptions& opt) {
       for (int w = 0; w < 4; ++w) put(tn.kappa[w]);
       for (int w = 0; w < 4; ++w) put(tn.alpha[w]);
       for (int w = 0; w < 4; ++w) put(tn.mu[w]);
-      est(e.vx), est(e.vy), est(e.r), est(e.p), est(e.phi);
-      for (int w = 0; w < 4; ++w) est(e.omega[w]);
-      for (int w = 0; w < 4; ++w) est(e.fx[w]);
-      est(e.fy_axle[0]), est(e.fy_axle[1]);
-      for (int w = 0; w < 4; ++w) est(e.fy[w]);
-      for (int w = 0; w < 4; ++w) est(e.fz[w]);
-      for (int w = 0; w < 4; ++w) est(e.kappa[w]);
-      for (int w = 0; w < 4; ++w) est(e.alpha[w]);
-      for (int w = 0; w < 4; ++w) est(std::sqrt(std::max(0.0, e.fx_var[w])));
-      est(std::sqrt(std::max(0.0, e.fy_axle_var[0]))), est(std::sqrt(std::max(0.0, e.fy_axle_var[1])));
-      est(e.mz_front[0]), est(e.mz_front[1]);
-      for (int w = 0; w < 4; ++w) est(b.wheel[w].mu_mean), est(b.wheel[w].mu_lo), est(b.wheel[w].mu_hi);
-      for (int w = 0; w < 4; ++w) est(b.wheel[w].kappa_peak);
-      for (int w = 0; w < 4; ++w) est(b.wheel[w].fx_peak);
-      for (int w = 0; w < 4; ++w) est(b.wheel[w].confident ? 1.0 : 0.0);
+      i = static_cast<std::size_t>(put_estimate_signals(e, b, row.data() + i) - row.data());
       for (int w = 0; w < 4; ++w) put(tn.pressure[w]);
       for (int w = 0; w < 4; ++w) put(act.pressure_cmd[w]);
       for (int w = 0; w < 4; ++w) put(tn.steer[w]);

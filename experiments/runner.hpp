@@ -51,6 +51,12 @@ void write_run_outputs(const Scenario& s, const RunResult& r, const std::string&
 
 // Names of the signals.csv columns, in order.
 std::vector<std::string> signal_columns();
+// The estimate and friction-belief block of signals.csv (vx_est ...
+// mu_confident_W), shared with `griplab estimate` so both write the same columns.
+std::vector<std::string> estimate_signal_columns();
+// Writes that block's values for one sample from `out` on (NaN while the
+// estimate is not valid); returns the end. No allocation.
+double* put_estimate_signals(const TireForceEstimate& e, const FrictionBelief& b, double* out);
 // Names of the sensors.csv columns (SPEC "The sensor log").
 std::vector<std::string> sensor_columns();
 

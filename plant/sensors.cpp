@@ -121,6 +121,7 @@ SensorConfig parse_sensor_config(JsonObject& s) {
     parse_channel(o, "vy", c.ground_speed.vy, "mps");
     o.finish();
   }
+  if (s.has("faults")) c.faults = parse_sensor_faults(s, "faults");
   s.finish();
   return c;
 }
@@ -134,7 +135,7 @@ bool SensorSuite::Group::due(double t) {
 }
 
 SensorSuite::SensorSuite(const SensorConfig& config, const VehicleParams& vehicle, std::uint64_t seed)
-    : config_(config), vehicle_(vehicle) {
+    : config_(config), vehicle_(vehicle), faults_(config.faults, seed) {
   imu_.period = 1.0 / config_.imu.rate_hz;
   wheel_.period = 1.0 / config_.wheel_speed.rate_hz;
   steer_.period = 1.0 / config_.steer.rate_hz;
@@ -283,6 +284,7 @@ bool SensorSuite::sample(const TruthFrame& T, SensorFrame* out) {
     out->valid |= kHasTierod;
   }
 
+  faults_.apply(out);
   first_ = false;
   last_t_ = t;
   return out->valid != 0;

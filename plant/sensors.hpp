@@ -22,6 +22,7 @@
 // grid, and can be switched off. Noise streams are seeded from the scenario
 // seed and the channel, so switching one channel off leaves the others' noise
 // unchanged. Units SI (m/s^2, rad/s, rad, Pa, N, N m).
+// Sensor faults (plant/sensor_faults.hpp, key `faults`) act on the frame last.
 #pragma once
 
 #include <cstdint>
@@ -29,6 +30,7 @@
 #include "common/frames.hpp"
 #include "common/json_io.hpp"
 #include "common/vehicle_params.hpp"
+#include "plant/sensor_faults.hpp"
 
 namespace griplab {
 
@@ -86,6 +88,7 @@ struct SensorConfig {
     double rate_hz = 200.0;
     NoiseModel noise{true, 20.0, 0.0, 0.0, 0.0, 0.0};       // N
   } tierod;
+  std::vector<SensorFault> faults;  // injected faults, in the order they apply
 };
 
 // Parses the scenario's "sensors" object (keys in docs/plant.md); unknown
@@ -103,6 +106,8 @@ class SensorSuite {
   bool sample(const TruthFrame& truth, SensorFrame* out);
 
   const SensorConfig& config() const { return config_; }
+  // Bit i set: config().faults[i] was active at the last sample() call.
+  std::uint32_t faults_active() const { return faults_.active(); }
 
   struct NoiseState {
     double bias = 0.0;
@@ -138,6 +143,7 @@ class SensorSuite {
     double last_reading = 0.0;
   };
   PerWheel<ToothWheel> tooth_{};
+  SensorFaultInjector faults_;
 };
 
 }  // namespace griplab

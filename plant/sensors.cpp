@@ -231,15 +231,20 @@ bool SensorSuite::sample(const TruthFrame& T, SensorFrame* out) {
     const double timeout = ws.min_speed > 0.0 ? pitch / ws.min_speed : 1.0;
     for (int w = 0; w < kNumWheels; ++w) {
       ToothWheel& tw = tooth_[w];
+      const double noise = gaussian(ns_wheel_[w].rng);  // drawn every sample: streams stay aligned
       if (tw.window_edges > 0 && tw.last_edge_t > tw.window_first_t) {
         tw.last_reading = tw.window_edges * pitch / (tw.last_edge_t - tw.window_first_t);
         tw.window_first_t = tw.last_edge_t;  // the last edge opens the next window
         tw.window_edges = 0;
       } else if (tw.last_edge_t < 0.0 || t - tw.last_edge_t > timeout) {
         tw.last_reading = 0.0;
+      } else {
+        // No complete period in this window: no new reading (an ECU knows no
+        // edge came; the controllers keep the last value, the log leaves the
+        // cell empty).
+        continue;
       }
-      // else: no complete period in this window; the last period still stands.
-      double y = tw.last_reading * (1.0 + ws.noise_rel * gaussian(ns_wheel_[w].rng));
+      double y = tw.last_reading * (1.0 + ws.noise_rel * noise);
       if (tw.last_reading < ws.min_speed) y = 0.0;
       out->omega[w] = y;
       out->valid |= omega_bit(w);

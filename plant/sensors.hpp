@@ -11,7 +11,9 @@
 //   timer resolution; a sample is 2 pi / teeth times the number of edges in
 //   the window over their time span (the last edge of the previous window
 //   opens the next); magnitude only; times (1 + noise); 0 below min speed or
-//   when no edge has come for 2 pi / teeth / min speed.
+//   when no edge has come for 2 pi / teeth / min speed. A window without a
+//   complete period gives no sample (the channel is not valid in that frame:
+//   the reading is not repeated as if it were new).
 // - Steering-wheel angle, wheel brake pressures, drive torque per wheel:
 //   value + offset + noise, quantised.
 // - Optional ground-speed sensor: vx, vy of its mounting point (body x, y

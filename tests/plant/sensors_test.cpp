@@ -72,18 +72,26 @@ TEST(Sensors, ToothWheelReadsOmegaAndZeroBelowMinimumSpeed) {
   TruthFrame t;
   t.omega = {50.0, 10.0, 3.0, 1.0};  // rad/s; min speed 2 rad/s
   SensorFrame f;
-  std::vector<SensorFrame> frames;
+  PerWheel<double> last{-1.0, -1.0, -1.0, -1.0};
+  PerWheel<int> samples{};
   for (int i = 0; i <= 2000; ++i) {
     t.t = i * 1e-3;
-    if (s.sample(t, &f) && f.has(omega_bit(0))) frames.push_back(f);
+    if (!s.sample(t, &f)) continue;
+    for (int w = 0; w < kNumWheels; ++w)
+      if (f.has(omega_bit(w))) last[w] = f.omega[w], ++samples[w];
   }
-  ASSERT_NEAR(static_cast<double>(frames.size()), 401.0, 1.0);  // 200 Hz over 2 s
-  const SensorFrame& last = frames.back();
+  // A new reading at 200 Hz where a tooth period (2 pi / 48 / omega) fits in
+  // a 5 ms window (omega above 26 rad/s), else once per period: over 2 s,
+  // 2 omega 48 / (2 pi) readings (153 at 10 rad/s, 46 at 3 rad/s).
+  EXPECT_NEAR(samples[0], 401.0, 1.0);
+  EXPECT_NEAR(samples[1], 2.0 * 10.0 * 48 / (2 * kPi), 2.0);
+  EXPECT_NEAR(samples[2], 2.0 * 3.0 * 48 / (2 * kPi), 2.0);
+  EXPECT_GT(samples[3], 0);  // below min speed: reads 0 (after the time-out)
   // Period measurement with 1 us timer quantisation: error below 1e-6 / (tooth period).
-  EXPECT_NEAR(last.omega[0], 50.0, 50.0 * 1e-6 / (2 * kPi / 48 / 50.0) * 2);
-  EXPECT_NEAR(last.omega[1], 10.0, 10.0 * 1e-6 / (2 * kPi / 48 / 10.0) * 2);
-  EXPECT_NEAR(last.omega[2], 3.0, 3.0 * 1e-6 / (2 * kPi / 48 / 3.0) * 2);
-  EXPECT_EQ(last.omega[3], 0.0);
+  EXPECT_NEAR(last[0], 50.0, 50.0 * 1e-6 / (2 * kPi / 48 / 50.0) * 2);
+  EXPECT_NEAR(last[1], 10.0, 10.0 * 1e-6 / (2 * kPi / 48 / 10.0) * 2);
+  EXPECT_NEAR(last[2], 3.0, 3.0 * 1e-6 / (2 * kPi / 48 / 3.0) * 2);
+  EXPECT_EQ(last[3], 0.0);
 }
 
 TEST(Sensors, RatesAndSwitches) {

@@ -219,6 +219,7 @@ std::vector<std::string> signal_columns() {
     for (int w = 0; w < kNumWheels; ++w) c.push_back(wname(pre, w, ""));
   for (int w = 0; w < kNumWheels; ++w) c.push_back(wname("abs_active_", w, ""));
   for (const char* s : {"v_ref", "steer_sw", "brake_pedal", "throttle", "nis", "nis_dof", "est_healthy"}) c.push_back(s);
+  c.push_back("fault_active");  // bit i: sensors.faults[i] active (0: none)
   return c;
 }
 
@@ -383,6 +384,7 @@ RunResult run_scenario(const Scenario& scenario, const RunOptions& opt) {
       for (int w = 0; w < 4; ++w) put(cs.abs_active[w] ? 1.0 : 0.0);
       put(cs.v_ref), put(cmd.steer_sw), put(cmd.brake_pressure), put(cmd.throttle);
       est(e.nis), est(e.nis_dof), est(e.healthy ? 1.0 : 0.0);
+      put(static_cast<double>(sensors.faults_active()));
       sig_buf.insert(sig_buf.end(), row.begin(), row.end());
     }
 

@@ -31,8 +31,12 @@ void WheelKinematics::step(const SensorFrame& s, State* st) const {
 }
 
 double ReferenceSpeed::extrapolation_decel(const State& st) const {
-  const double hi = std::max(p_.ref_decel_min, std::min(p_.ref_decel_max, st.decel_cap));
-  return std::clamp(st.decel_learnt + p_.ref_decel_margin, p_.ref_decel_min, hi);
+  // The physical bound: the car decelerates no faster than its brakes (and
+  // the road torque that spins a recovering wheel up) can make it, and no
+  // faster than any car can (ref_decel_max). A learnt slope below it made
+  // the reference fall too slowly at the onset of ABS (the slope learnt
+  // during the pedal ramp), so that the wheels showed slip they did not have.
+  return std::max(p_.ref_decel_min, std::min(p_.ref_decel_max, st.decel_cap));
 }
 
 double ReferenceSpeed::rise_limit(bool braking) const {
@@ -47,7 +51,13 @@ void ReferenceSpeed::step(const PerWheel<double>& v_wheel, bool braking, bool in
   for (int w = 1; w < kNumWheels; ++w) vmax = std::max(vmax, v_wheel[w]);
   if (!std::isfinite(vmax)) vmax = st->v_ref;
   if (!st->initialized) {
-    st->v_ref = std::max(0.0, vmax);
+    // Before the first wheel-speed sample every speed reads 0: starting the
+    // reference there made it climb for seconds at the rise limit while the
+    // car rolled at speed (every slip read far too small; the cause of most
+    // of the baseline's lost distance and of the wheel lock on ice). It
+    // starts at the first non-zero wheel speed instead.
+    if (!(vmax > 0.0)) return;
+    st->v_ref = vmax;
     st->vmax_prev = st->v_ref;
     st->decel_learnt = 0.0;
     st->initialized = true;

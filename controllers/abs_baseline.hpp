@@ -72,18 +72,21 @@ class WheelKinematics {
   double slow_speed_;
 };
 
-// v_ref(k) = clamp(max_w v_w, v_ref(k-1) - a_ext dt, v_ref(k-1) + a_up dt),
-// a_ext = clamp(a_learnt + margin, ref_decel_min, ref_decel_max); a_learnt is
-// the low-passed slope of v_ref while it tracks a wheel; while it
-// extrapolates, a_learnt only rises, towards the fastest wheel's deceleration
-// when that is one a vehicle can have (<= ref_decel_max), so that a locked
-// wheel teaches nothing; a_up = ref_accel_max while braking; a_ext and
-// a_learnt never exceed the deceleration the brake pressures can cause,
-// sum_w gain_w p_w / (R m) + ref_decel_margin (wheel speeds and pressures are
-// what a baseline ECU has). During ABS
-// cycles a_learnt is instead the slope between successive re-acceleration
-// peaks of the fastest wheel, and at each peak v_ref is pulled down to at most
-// (1 + ref_peak_slip) times that wheel's speed.
+// v_ref(k) = clamp(max_w v_w, v_ref(k-1) - a_ext dt, v_ref(k-1) + a_up dt)
+// (Burckhardt: the reference follows the fastest wheel, slew-limited; it
+// extrapolates while every wheel runs below it), with the extrapolation
+// a_ext = clamp(decel_cap, ref_decel_min, ref_decel_max): decel_cap is the
+// deceleration the brake pressures can cause, sum_w gain_w p_w / (R m) +
+// ref_decel_cap_margin (wheel speeds and pressures are what a baseline ECU
+// has), ref_decel_max the most any car can do on a dry road (about 1.3 g).
+// The car cannot decelerate faster than its brakes make it, so the
+// extrapolated reference does not fall below the true speed by more than the
+// cap's slack; a_up = ref_accel_max while braking. The reference starts at the
+// first non-zero wheel speed (not at the zeros read before the first sample).
+// decel_learnt (the low-passed slope while tracking, and the slope between the
+// re-acceleration peaks of the fastest wheel during ABS cycles) is kept for
+// diagnostics and no longer sets the extrapolation; at each recovery peak v_ref
+// is still pulled down to at most (1 + ref_peak_slip) times that wheel's speed.
 class ReferenceSpeed {
  public:
   struct State {

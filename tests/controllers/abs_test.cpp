@@ -34,26 +34,57 @@ TEST(ReferenceSpeed, RisesNoFasterThanAllowedWhileBraking) {
   }
 }
 
-TEST(ReferenceSpeed, DecaysAtTheExtrapolationLimitWhenAllWheelsLock) {
+TEST(ReferenceSpeed, DecaysAtTheBrakeTorqueBoundWhenAllWheelsLock) {
+  // With every wheel locked the reference falls at exactly the deceleration
+  // the brakes can cause (decel_cap), or at ref_decel_max if that is lower,
+  // and never below 0.
+  ControllerParams p;
+  ReferenceSpeed ref(p);
+  for (double cap : {3.0, 8.0, 40.0}) {
+    ReferenceSpeed::State st;
+    const double dt = 0.001;
+    double v = 30.0;
+    for (int k = 0; k < 500; ++k, v -= 8.0 * dt) ref.step(all(v), true, false, cap, dt, &st);
+    const double a_ext = ref.extrapolation_decel(st);
+    EXPECT_DOUBLE_EQ(a_ext, std::min(p.ref_decel_max, cap));
+    double before = st.v_ref;
+    for (int k = 0; k < 200; ++k) {
+      ref.step(all(0.0), true, false, cap, dt, &st);
+      EXPECT_TRUE(st.extrapolating);
+      EXPECT_NEAR(before - st.v_ref, a_ext * dt, 1e-12);
+      before = st.v_ref;
+    }
+    for (int k = 0; k < 20000; ++k) ref.step(all(0.0), true, false, cap, dt, &st);
+    EXPECT_EQ(st.v_ref, 0.0);  // never negative
+  }
+}
+
+TEST(ReferenceSpeed, StartsAtTheFirstWheelSpeedNotAtZero) {
+  // Before the first wheel-speed sample the speeds read 0; the reference
+  // must not start there and climb at the rise limit (it did: at 100 km/h it
+  // read 5 m/s half a second into the run).
   ControllerParams p;
   ReferenceSpeed ref(p);
   ReferenceSpeed::State st;
-  const double dt = 0.001, decel = 8.0;
-  double v = 30.0;
-  for (int k = 0; k < 1000; ++k, v -= decel * dt) ref.step(all(v), true, false, 1e9, dt, &st);
-  // It learnt the deceleration it tracked (first-order filter, 10 time constants).
-  EXPECT_NEAR(st.decel_learnt, decel, 0.05);
-  const double a_ext = ref.extrapolation_decel(st);
-  EXPECT_NEAR(a_ext, std::min(p.ref_decel_max, decel + p.ref_decel_margin), 0.05);
-  double before = st.v_ref;
-  for (int k = 0; k < 200; ++k) {
-    ref.step(all(0.0), true, false, 1e9, dt, &st);
-    EXPECT_TRUE(st.extrapolating);
-    EXPECT_NEAR(before - st.v_ref, a_ext * dt, 1e-12);
-    before = st.v_ref;
-  }
-  for (int k = 0; k < 10000; ++k) ref.step(all(0.0), true, false, 1e9, dt, &st);
-  EXPECT_EQ(st.v_ref, 0.0);  // never negative
+  const double dt = 0.005;
+  for (int k = 0; k < 3; ++k) ref.step(all(0.0), false, false, 1e9, dt, &st);
+  EXPECT_FALSE(st.initialized);
+  ref.step(all(27.8), false, false, 1e9, dt, &st);
+  EXPECT_DOUBLE_EQ(st.v_ref, 27.8);
+}
+
+TEST(ReferenceSpeed, ControlStackReferenceMatchesTheWheelsFromTheFirstSample) {
+  // Through the stack: a first control step without any wheel-speed sample,
+  // then samples at 27.8 m/s: v_ref is 27.8 at once.
+  const VehicleParams v = test::sedan();
+  ControlStack stack(v, ControllerParams{}, AbsMode::kBaseline, TcsMode::kOff, EscMode::kOff);
+  SensorFrame empty;
+  ControlInputs in = inputs(&empty, 0.0, 0.005, 0.0);
+  stack.step(in);
+  SensorFrame s = frame(v, 0.005, all(27.8));
+  in = inputs(&s, 0.005, 0.005, 0.0);
+  stack.step(in);
+  EXPECT_NEAR(stack.status().v_ref, 27.8, 1e-9);
 }
 
 // Straight braking at `decel` with every wheel rolling at the vehicle speed,

@@ -12,8 +12,8 @@ double VehicleParams::static_fz(int axle) const {
   return 0.5 * mass * kGravity * (axle == kFront ? b / L : a / L);
 }
 
-VehicleParams parse_vehicle(const Json& j, const std::string& file) {
-  JsonObject o(j, file, "");
+VehicleParams parse_vehicle(const Json& j, const std::string& file, const std::string& key_path) {
+  JsonObject o(j, file, key_path);
   VehicleParams v;
   v.source = file;
   v.mass = o.positive("mass_kg");

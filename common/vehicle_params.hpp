@@ -78,8 +78,10 @@ struct VehicleParams {
 
 // Parses a vehicle JSON object (already loaded, possibly with overrides
 // applied) that came from `file`. Tire vertical defaults are filled from the
-// .tir by the caller when it has it (see apply_tire_defaults).
-VehicleParams parse_vehicle(const Json& j, const std::string& file);
+// .tir by the caller when it has it (see apply_tire_defaults). `key_path` is
+// where the object sits inside `file` ("vehicle" for a scenario's inline
+// vehicle; "" for a vehicle file), so that messages name "vehicle.mass_kg".
+VehicleParams parse_vehicle(const Json& j, const std::string& file, const std::string& key_path = "");
 VehicleParams load_vehicle_file(const std::string& path);
 
 // Fills the tire-dependent defaults that the vehicle file left unset.

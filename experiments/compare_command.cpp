@@ -63,12 +63,25 @@ int cmd_compare(int argc, char** argv) {
     std::string scenario_name, controller;
   };
   std::vector<Job> jobs_list;
-  for (const auto& sp : suite.scenarios) {
-    for (const auto& c : suite.controllers) {
+  for (std::size_t i = 0; i < suite.scenarios.size(); ++i) {
+    const std::string& sp = suite.scenarios[i];
+    // A bad scenario (or suite "set") is named as the suite's scenarios[i], a
+    // controller configuration that does not fit it as controllers[k].
+    try {
+      (void)load_scenario(sp, suite.overrides);
+    } catch (const InputError& e) {
+      throw InputError(format_location(suite.file, "scenarios[" + std::to_string(i) + "]", e.what()));
+    }
+    for (std::size_t k = 0; k < suite.controllers.size(); ++k) {
+      const auto& c = suite.controllers[k];
       std::vector<Override> ov = suite.overrides;
       ov.insert(ov.end(), c.overrides.begin(), c.overrides.end());
-      Scenario s = load_scenario(sp, ov);
-      jobs_list.push_back(Job{s, s.name, c.label});
+      try {
+        Scenario s = load_scenario(sp, ov);
+        jobs_list.push_back(Job{s, s.name, c.label});
+      } catch (const InputError& e) {
+        throw InputError(format_location(suite.file, "controllers[" + std::to_string(k) + "]", e.what()));
+      }
     }
   }
 

@@ -227,7 +227,8 @@ bool parse_number(std::string_view s, double* v) {
   }
   if (s.front() == '+') s.remove_prefix(1);
   auto [p, ec] = std::from_chars(s.data(), s.data() + s.size(), *v);
-  return ec == std::errc() && p == s.data() + s.size();
+  // NaN is an absent sample; an infinity is not a measurement.
+  return ec == std::errc() && p == s.data() + s.size() && !std::isinf(*v);
 }
 
 // A generic table: names and the text rows, numbers parsed on demand.
@@ -439,6 +440,11 @@ SensorLog read_spec_log(const std::string& path) {
     const std::string& n = csv.header[c];
     if (spec_channels().count(n) == 0)
       throw InputError(path + ":1: unknown column '" + n + "' (not a SPEC sensor-log channel)");
+    // NaN (or an empty cell) is an absent sample; an infinity is not a measurement.
+    for (std::size_t i = 0; i < csv.columns[c].size(); ++i)
+      if (std::isinf(csv.columns[c][i]))
+        throw InputError(path + ":" + std::to_string(tab.line[i]) + ": expected a finite number in column '" + n + "', got " +
+                         (csv.columns[c][i] > 0 ? "inf" : "-inf"));
     tab.ch[n] = csv.columns[c];
     tab.used.push_back(n);
   }

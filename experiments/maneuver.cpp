@@ -164,6 +164,8 @@ Maneuver parse_maneuver(JsonObject& m) {
       break;
     }
   }
+  // Catches unit slips (Pa or kPa given as bar): brake systems stay below about 250 bar.
+  if (out.pressure > bar_to_pa(1000.0)) m.fail("pressure_bar", "expected a brake pressure of at most 1000 bar");
   m.finish();
   return out;
 }

@@ -11,9 +11,13 @@ namespace griplab {
 namespace {
 
 VehicleParams vehicle_from(const Json& v, const std::string& file, const std::string& key) {
-  if (v.is_string()) return load_vehicle_file(resolve_path(file, v.get<std::string>()));
+  if (v.is_string()) {
+    const std::string path = resolve_path(file, v.get<std::string>());
+    require_file(file, key, path);
+    return load_vehicle_file(path);
+  }
   if (!v.is_object()) throw_input_error(file, key, "expected a vehicle file path or an object, got " + json_type_name(v));
-  return parse_vehicle(v, file);
+  return parse_vehicle(v, file, key);
 }
 
 }  // namespace
@@ -44,6 +48,7 @@ Scenario parse_scenario(const Json& j, const std::string& file) {
   if (o.has("initial")) {
     JsonObject ini = o.object("initial");
     s.plant.initial_speed = kph_to_mps(ini.nonnegative_or("speed_kph", 0.0));
+    if (s.plant.initial_speed > kph_to_mps(500.0)) ini.fail("speed_kph", "expected at most 500 km/h (a road vehicle)");
     s.plant.initial_yaw = deg_to_rad(ini.number_or("yaw_deg", 0.0));
     ini.finish();
   } else {
@@ -116,6 +121,15 @@ Scenario parse_scenario(const Json& j, const std::string& file) {
     }
     JsonObject fr(copy, file, "friction");
     parse_friction_keys(fr, &s.friction);
+    // Read it now, so that a bad file is an input error before any run starts
+    // (compare and campaign create their output only after loading).
+    if (s.nominal_tire_file != s.est_vehicle.tire_file) {
+      try {
+        (void)load_tir_file(s.nominal_tire_file);
+      } catch (const InputError& e) {
+        throw InputError(format_location(file, "friction.tire", e.what()));
+      }
+    }
   } else {
     o.accept("friction");
   }

@@ -3,6 +3,7 @@
 #include <filesystem>
 
 #include "common/error.hpp"
+#include "common/vehicle_params.hpp"
 
 namespace griplab {
 
@@ -12,10 +13,21 @@ Override parse_override(const std::string& arg) {
   return Override{arg.substr(0, eq), arg.substr(eq + 1)};
 }
 
+void require_file(const std::string& file, const std::string& key, const std::string& path) {
+  std::error_code ec;
+  if (!std::filesystem::exists(path, ec)) throw_input_error(file, key, path + ": cannot open file");
+}
+
 Json load_vehicle_object(const std::string& vehicle_path) {
   Json v = load_json_file(vehicle_path);
   if (!v.is_object()) throw InputError(vehicle_path + ": expected a JSON object");
-  if (v.contains("tire") && v["tire"].is_string()) v["tire"] = resolve_path(vehicle_path, v["tire"].get<std::string>());
+  if (v.contains("tire") && v["tire"].is_string()) {
+    v["tire"] = resolve_path(vehicle_path, v["tire"].get<std::string>());
+    require_file(vehicle_path, "tire", v["tire"].get<std::string>());
+  }
+  // Validate it here, while its own file name is known: once it is part of the
+  // scenario, a message could only name the scenario file.
+  (void)parse_vehicle(v, vehicle_path);
   return v;
 }
 
@@ -69,7 +81,11 @@ void apply_override(Json& scenario, const Override& o, const std::string& file) 
 Json load_scenario_json(const std::string& path, const std::vector<Override>& overrides) {
   Json s = load_json_file(path);
   if (!s.is_object()) throw InputError(path + ": expected a JSON object at the top level");
-  if (s.contains("vehicle") && s["vehicle"].is_string()) s["vehicle"] = load_vehicle_object(resolve_path(path, s["vehicle"].get<std::string>()));
+  if (s.contains("vehicle") && s["vehicle"].is_string()) {
+    const std::string vp = resolve_path(path, s["vehicle"].get<std::string>());
+    require_file(path, "vehicle", vp);
+    s["vehicle"] = load_vehicle_object(vp);
+  }
   else if (s.contains("vehicle") && s["vehicle"].is_object() && s["vehicle"].contains("tire") && s["vehicle"]["tire"].is_string())
     s["vehicle"]["tire"] = resolve_path(path, s["vehicle"]["tire"].get<std::string>());
   for (const auto& o : overrides) apply_override(s, o, path);

@@ -34,7 +34,12 @@ void apply_override(Json& scenario, const Override& o, const std::string& file);
 // tire path), applies the overrides in order.
 Json load_scenario_json(const std::string& path, const std::vector<Override>& overrides);
 
-// Turns a vehicle path into the loaded object with absolute paths.
+// Turns a vehicle path into the loaded object with absolute paths (and
+// validates it, so that a bad key is named in the vehicle file).
 Json load_vehicle_object(const std::string& vehicle_path);
+
+// InputError "file: key: PATH: cannot open file" when `path` does not exist: a
+// file named by another is reported where it is named.
+void require_file(const std::string& file, const std::string& key, const std::string& path);
 
 }  // namespace griplab

@@ -60,6 +60,7 @@ Suite load_suite(const std::string& path) {
   for (std::size_t i = 0; i < sc.size(); ++i) {
     if (!sc[i].is_string()) o.fail("scenarios[" + std::to_string(i) + "]", "expected a scenario file path, got " + json_type_name(sc[i]));
     s.scenarios.push_back(resolve_path(path, sc[i].get<std::string>()));
+    require_file(path, "scenarios[" + std::to_string(i) + "]", s.scenarios.back());
   }
   s.controllers = parse_controller_configs(o.raw("controllers"), path, "controllers");
   if (o.has("set")) {

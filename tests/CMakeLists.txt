@@ -28,3 +28,5 @@ griplab_add_test(mu_bayes griplab_mu_bayes griplab_estimation)
 griplab_add_test(controllers griplab_controllers)
 griplab_add_test(experiments griplab_experiments)
 add_subdirectory(slurm)
+# tests/experiments/bad_input_test.cpp runs the built griplab binary.
+add_dependencies(griplab_experiments_tests griplab)

@@ -3,6 +3,7 @@
 
 #include <algorithm>
 #include <cctype>
+#include <cmath>
 #include <cstdio>
 #include <cstdlib>
 #include <fstream>
@@ -168,6 +169,14 @@ TirFile parse_tir_text(const std::string& text, const std::string& origin) {
 
   for (std::size_t n = 0; n < lines.size(); ++n) {
     const std::size_t lineno = n + 1;
+    for (std::size_t i = 0; i < lines[n].size(); ++i) {
+      const unsigned char c = static_cast<unsigned char>(lines[n][i]);
+      if ((c < 0x20 && c != '\t') || c == 0x7f) {
+        char byte[8];
+        std::snprintf(byte, sizeof byte, "0x%02x", c);
+        fail(origin, lineno, "column " + std::to_string(i + 1) + ": control byte " + byte + ", expected a text .tir file");
+      }
+    }
     const Line l = strip_comment(lines[n]);
     if (l.unterminated_quote) fail(origin, lineno, "unterminated quoted string");
     const std::string& s = l.content;
@@ -212,7 +221,8 @@ TirFile parse_tir_text(const std::string& text, const std::string& origin) {
 
     if (key == "FITTYP") {
       if (!is_num) fail(origin, lineno, "FITTYP: expected a number, got '" + value + "'");
-      const int f = static_cast<int>(num);
+      // Range first: casting a value outside int (1e300, nan) is undefined.
+      const int f = num >= 0.0 && num <= 100.0 ? static_cast<int>(num) : -1;
       if (static_cast<double>(f) != num || (f != 6 && f != 21 && f != 61 && f != 62))
         fail(origin, lineno, "FITTYP: unsupported Magic Formula version " + value + " (expected 6, 21, 61 or 62)");
       t.fittyp = f;
@@ -231,12 +241,16 @@ TirFile parse_tir_text(const std::string& text, const std::string& origin) {
         continue;
       }
       if (!is_num) fail(origin, lineno, key + ": expected a number, got '" + value + "'");
+      // strtod reads nan, inf and overflows (1e999) as numbers.
+      if (!std::isfinite(num)) fail(origin, lineno, key + ": expected a finite number, got '" + value + "'");
       t.*(it->second) = num;
       t.present_keys.push_back(key);
     }
   }
   std::sort(t.present_keys.begin(), t.present_keys.end());
-  const std::size_t last = lines.size();
+  if (key_line.empty())
+    throw InputError(origin + ": no tire keys (empty or truncated file), expected a tire property file (.tir: [SECTION] and KEY = VALUE lines)");
+  const std::size_t last = std::max<std::size_t>(lines.size(), 1);
 
   if (!fittyp_given) {
     const std::string f = upper(t.property_file_format);

@@ -3,10 +3,14 @@
 // invalid samples, a delay shifts by exactly N samples, a bias step adds
 // exactly b, saturation clips), the window edges, the spike and loss rates
 // against binomial bounds, bitwise determinism per seed, the untouched
-// channels and noise streams, and the parser's errors naming the key.
+// channels and noise streams, the parser's errors naming the key, and no
+// allocation per sample.
 #include <gtest/gtest.h>
 
+#include <atomic>
 #include <cmath>
+#include <cstdlib>
+#include <new>
 #include <cstring>
 #include <string>
 #include <vector>
@@ -14,6 +18,23 @@
 #include "common/error.hpp"
 #include "plant/sensor_faults.hpp"
 #include "plant/sensors.hpp"
+
+// Counts global operator new calls (for the no-allocation test; the other
+// tests of this program are unaffected).
+namespace {
+std::atomic<long> g_allocations{0};
+}
+void* operator new(std::size_t n) {
+  ++g_allocations;
+  if (void* p = std::malloc(n ? n : 1)) return p;
+  throw std::bad_alloc();
+}
+// GCC pairs the inlined library new with this free and warns; they match.
+#pragma GCC diagnostic push
+#pragma GCC diagnostic ignored "-Wmismatched-new-delete"
+void operator delete(void* p) noexcept { std::free(p); }
+void operator delete(void* p, std::size_t) noexcept { std::free(p); }
+#pragma GCC diagnostic pop
 
 namespace griplab {
 namespace {
@@ -382,6 +403,26 @@ TEST(SensorFaults, SameSeedSameOutputAndOtherChannelsUntouched) {
     if (t < 0.3025 || t >= 0.6025) { EXPECT_EQ(a[i].ay, clean[i].ay) << t; }
     else if (clean[i].has(kHasAy)) { EXPECT_NEAR(a[i].ay - clean[i].ay, 0.5, 1e-12) << t; }
   }
+}
+
+TEST(SensorFaults, SamplingWithEveryFaultDoesNotAllocate) {
+  SensorConfig c;
+  c.faults = parse(R"({"faults": [
+    {"type": "wheel_speed_dropout", "wheel": "fl", "start_s": 0.1, "end_s": 0.5},
+    {"type": "wheel_speed_stuck", "wheel": "fr", "start_s": 0.2},
+    {"type": "wheel_speed_spikes", "wheel": "rl", "amplitude_rad_per_s": 5, "probability": 0.5},
+    {"type": "imu_bias_step", "axis": "ay", "bias_mps2": 0.5},
+    {"type": "gyro_saturation", "axis": "r", "limit_rad_per_s": 0.05},
+    {"type": "lost_samples", "channel": "imu", "probability": 0.2},
+    {"type": "delayed_samples", "channel": "wheel_speed", "delay_samples": 7}]})");
+  SensorSuite s(c, load_vehicle_file(kSedan), 1);
+  SensorFrame f;
+  int sampled = 0;
+  const long before = g_allocations.load();
+  for (int i = 0; i <= 2000; ++i) sampled += s.sample(braking_truth(i * 1e-3), &f);
+  EXPECT_EQ(g_allocations.load() - before, 0);
+  EXPECT_EQ(sampled, 401);
+  EXPECT_EQ(s.faults_active(), 0x7Eu);  // all but the dropout (ended at 0.5 s)
 }
 
 }  // namespace

@@ -11,6 +11,7 @@ endif()
 
 option(GRIPLAB_BUILD_TESTS "Build the GoogleTest suite" ON)
 option(GRIPLAB_BUILD_BENCH "Build the Google Benchmark programs" ON)
+option(GRIPLAB_BUILD_FUZZ "Build the libFuzzer targets in fuzz/ (clang)" OFF)
 
 include(GNUInstallDirs)
 
@@ -72,6 +73,9 @@ endif()
 if(GRIPLAB_BUILD_BENCH)
   find_package(benchmark REQUIRED)
   add_subdirectory(bench)
+endif()
+if(GRIPLAB_BUILD_FUZZ)
+  add_subdirectory(fuzz)
 endif()
 
 # Package config so that another project can find_package(griplab) and link,

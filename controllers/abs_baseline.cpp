@@ -138,6 +138,7 @@ void BaselineAbs::track(double p_applied, bool limiting, WheelState* ws) const {
   ws->p_cmd = p_applied;
   ws->p_last_dump = p_applied;
   ws->p_dump_start = p_applied;
+  ws->lock_known = true;  // the other law held the wheel at its peak
   ws->t_at_demand = 0.0;
 }
 
@@ -168,6 +169,7 @@ void BaselineAbs::step_wheel(const Input& in, int w, WheelState* ws) const {
   };
   auto start_dump = [&]() {
     ws->p_dump_start = ws->p_cmd;
+    ws->p_pulse_start = ws->p_cmd;
     go(kAbsDump);
   };
   ws->t_phase += dt;
@@ -175,8 +177,12 @@ void BaselineAbs::step_wheel(const Input& in, int w, WheelState* ws) const {
     case kAbsInactive:
       if ((acc < minus_a && some_slip) || slip) {
         ws->p_cmd = std::clamp(in.p_actual[w], 0.0, demand);
-        ws->p_last_dump = demand;  // no dump yet: a hold without slip re-builds fast
-        ws->p_dump_start = demand;
+        // No dump yet, so no lock pressure is known: a hold that ends
+        // without slip re-builds at the fast rate (at the onset the pedal
+        // ramp is still below the lock pressure).
+        ws->p_last_dump = 0.0;
+        ws->p_dump_start = 0.0;
+        ws->lock_known = false;
         ws->t_at_demand = 0.0;
         if (slip) {
           start_dump();
@@ -195,10 +201,14 @@ void BaselineAbs::step_wheel(const Input& in, int w, WheelState* ws) const {
     case kAbsDump:
       // Hold once the wheel stops decelerating hard (-a), after at least one
       // dump pulse.
-      if (acc > minus_a && ws->t_phase >= p_.abs_dump_pulse) {
+      if ((acc > minus_a && ws->t_phase >= p_.abs_dump_pulse) ||
+          ws->p_cmd <= (1.0 - p_.abs_dump_fraction) * ws->p_pulse_start) {
         // The wheel stopped locking somewhere between the dump's start and
         // end: the estimate of its lock pressure for the re-build.
-        ws->p_last_dump = 0.5 * (ws->p_dump_start + ws->p_cmd);
+        if (ws->p_cmd < ws->p_dump_start) {  // not after a dump pulse that followed a hold
+          ws->p_last_dump = 0.5 * (ws->p_dump_start + ws->p_cmd);
+          ws->lock_known = true;
+        }
         go(kAbsHoldAfterDump);
       }
       break;
@@ -207,8 +217,9 @@ void BaselineAbs::step_wheel(const Input& in, int w, WheelState* ws) const {
         go(kAbsFastBuild);
       } else if (acc > plus_a) {
         go(kAbsHoldAccel);
-      } else if (slip && ws->t_phase >= p_.abs_hold_time) {
-        go(kAbsDump);  // low friction: the wheel does not recover, dump further
+      } else if ((slip || acc < minus_a) && ws->t_phase >= p_.abs_hold_time) {
+        ws->p_pulse_start = ws->p_cmd;
+        go(kAbsDump);  // the wheel does not recover yet: dump further
       } else if (!slip && ws->t_phase >= p_.abs_hold_time) {
         go(kAbsSlowBuild);
       }
@@ -248,7 +259,7 @@ void BaselineAbs::step_wheel(const Input& in, int w, WheelState* ws) const {
       // road builds proportionally slower).
       const double fast_until = p_.abs_rebuild_fraction * ws->p_last_dump;
       const double slow = std::max(p_.abs_slow_build_rate * ws->p_last_dump, p_.abs_slow_build_min_rate);
-      const double rate = ws->p_cmd < fast_until ? p_.abs_fast_build_rate : slow;
+      const double rate = !ws->lock_known || ws->p_cmd < fast_until ? p_.abs_fast_build_rate : slow;
       ws->p_cmd += rate * dt;
       if (ws->p_cmd >= demand) {
         ws->t_at_demand += dt;
@@ -269,9 +280,21 @@ void BaselineAbs::step_wheel(const Input& in, int w, WheelState* ws) const {
 void AxleLogic::apply(const PerWheel<bool>& limited, const PerWheel<double>& limit, double dt,
                       PerWheel<double>* pressure, State* st) const {
   PerWheel<double>& p = *pressure;
-  // Front: yaw-moment build-up delay.
-  const bool any_front = limited[kFL] || limited[kFR];
-  if (!any_front || p_.yaw_moment_delay_rate <= 0.0) {
+  // Front: yaw-moment build-up delay. Split friction shows as one front
+  // wheel held by ABS far below the other's pressure (its limit below
+  // yaw_moment_split_ratio times the other's): then the other may exceed it
+  // only by an allowance that grows at a limited rate. On a uniform road the
+  // two fronts cycle near the same level and each follows its own law.
+  double low = 0.0, high = 0.0;
+  bool split = false;
+  if (limited[kFL] || limited[kFR]) {
+    const int lo = !limited[kFR] || (limited[kFL] && limit[kFL] <= limit[kFR]) ? kFL : kFR;
+    const int hi = lo == kFL ? kFR : kFL;
+    low = limit[lo];
+    high = p[hi];
+    split = low < p_.yaw_moment_split_ratio * high;
+  }
+  if (!split || p_.yaw_moment_delay_rate <= 0.0) {
     st->front_split = false;
     st->allowance = p_.yaw_moment_delay_initial;
   } else {
@@ -280,12 +303,6 @@ void AxleLogic::apply(const PerWheel<bool>& limited, const PerWheel<double>& lim
       st->allowance = p_.yaw_moment_delay_initial;
     } else {
       st->allowance += p_.yaw_moment_delay_rate * dt;
-    }
-    double low = 0.0;
-    if (limited[kFL] && limited[kFR]) {
-      low = std::min(limit[kFL], limit[kFR]);
-    } else {
-      low = limited[kFL] ? limit[kFL] : limit[kFR];
     }
     const double cap = low + st->allowance;
     p[kFL] = std::min(p[kFL], cap);

@@ -125,6 +125,8 @@ class BaselineAbs {
     double p_last_dump = 0.0;  // lock-pressure estimate: mean of the last dump's start and end, Pa
     double p_dump_start = 0.0; // level at the start of the current/last dump, Pa
     double t_at_demand = 0.0;  // time spent at the demand in slow build, s
+    double p_pulse_start = 0.0;// level at the start of the current dump pulse, Pa
+    bool lock_known = false;   // p_last_dump comes from a dump (else the re-build is fast)
   };
   struct State {
     PerWheel<WheelState> wheel{};

@@ -123,6 +123,7 @@ void parse_controller_keys(JsonObject& j, ControllerParams* p) {
   read(j, "abs_hold_time_s", &p->abs_hold_time, 1.0, R::kNonnegative);
   read(j, "abs_rebuild_fraction", &p->abs_rebuild_fraction, 1.0, R::kNonnegative);
   read(j, "abs_exit_time_s", &p->abs_exit_time, 1.0, R::kNonnegative);
+  read(j, "abs_dump_fraction", &p->abs_dump_fraction, 1.0, R::kFraction);
   read(j, "ref_decel_max_mps2", &p->ref_decel_max, 1.0, R::kPositive);
   read(j, "ref_decel_min_mps2", &p->ref_decel_min, 1.0, R::kPositive);
   read(j, "ref_decel_margin_mps2", &p->ref_decel_margin, 1.0, R::kAny);
@@ -136,6 +137,7 @@ void parse_controller_keys(JsonObject& j, ControllerParams* p) {
   p->rear_select_low = j.boolean_or("rear_select_low", p->rear_select_low);
   read(j, "yaw_moment_delay_rate_bar_per_s", &p->yaw_moment_delay_rate, bar, R::kNonnegative);
   read(j, "yaw_moment_delay_initial_bar", &p->yaw_moment_delay_initial, bar, R::kNonnegative);
+  read(j, "yaw_moment_split_ratio", &p->yaw_moment_split_ratio, 1.0, R::kFraction);
   // Peak-aware ABS.
   read(j, "abs_target_slip_fraction", &p->abs_target_slip_fraction, 1.0, R::kPositive);
   read(j, "abs_speed_gain_per_s", &p->abs_speed_gain, 1.0, R::kNonnegative);

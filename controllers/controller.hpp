@@ -88,21 +88,23 @@ struct ControllerParams {
   double abs_hold_time = 0.008;           // shortest hold between two dump pulses, s [abs_hold_time_s]
   double abs_rebuild_fraction = 0.9;      // re-build quickly up to this fraction of the lock-pressure estimate, then slowly [abs_rebuild_fraction]
   double abs_exit_time = 0.3;             // ABS exits after this long at the driver's demand without a new cycle, s [abs_exit_time_s]
+  double abs_dump_fraction = 0.3;         // one dump pulse releases at most this fraction of the level it starts from; the hold after it decides on the next pulse [abs_dump_fraction]
   // Reference speed: max of the wheel speeds, slew-limited.
   double ref_decel_max = 13.0;            // largest extrapolation deceleration, m/s^2 [ref_decel_max_mps2]
   double ref_decel_min = 0.5;             // smallest extrapolation deceleration, m/s^2 [ref_decel_min_mps2]
   double ref_decel_margin = -0.3;         // margin over the learnt vehicle deceleration, m/s^2 [ref_decel_margin_mps2]
   double ref_decel_cap_margin = 0.5;      // drag and rolling resistance the brake-torque cap leaves out, m/s^2 [ref_decel_cap_margin_mps2]
   double ref_decel_filter = 0.05;         // time constant of the learnt deceleration, s [ref_decel_filter_s]
-  double ref_accel_max = 5.0;             // largest rise of the reference while braking, m/s^2 [ref_accel_max_mps2]
+  double ref_accel_max = 1.0;             // largest rise of the reference while braking, m/s^2 (a wheel overshooting the car after a dump must not lift it) [ref_accel_max_mps2]
   double ref_peak_rise = 5.0;             // re-acceleration of the fastest wheel that marks an ABS recovery, m/s^2 [ref_peak_rise_mps2]
   double ref_peak_rise_time = 0.02;       // ... sustained this long, s [ref_peak_rise_time_s]
   double ref_peak_interval = 0.03;        // shortest time between two recovery peaks used for the slope, s [ref_peak_interval_s]
   double ref_peak_slip = 0.03;            // slip a recovered wheel keeps at its peak [ref_peak_slip]
   // Axle logic (all ABS modes).
   bool rear_select_low = true;            // rear axle gets the lower of its two pressures [rear_select_low]
-  double yaw_moment_delay_rate = 150e5;   // front left-right pressure difference may grow at most this fast on split friction, Pa/s [yaw_moment_delay_rate_bar_per_s]
-  double yaw_moment_delay_initial = 20e5; // difference allowed at once, Pa [yaw_moment_delay_initial_bar]
+  double yaw_moment_delay_rate = 40e5;    // front left-right pressure difference may grow at most this fast on split friction, Pa/s [yaw_moment_delay_rate_bar_per_s]
+  double yaw_moment_delay_initial = 10e5; // difference allowed at once, Pa [yaw_moment_delay_initial_bar]
+  double yaw_moment_split_ratio = 0.5;    // split friction: one front's ABS limit below this fraction of the other's pressure [yaw_moment_split_ratio]
 
   // --- peak-aware / oracle ABS (slip regulation at the belief's peak) ---
   double abs_target_slip_fraction = 0.95; // target |kappa| = fraction * kappa_peak [abs_target_slip_fraction]

@@ -151,13 +151,20 @@ TEST(BaselineAbs, YawMomentBuildUpDelayLimitsTheHighFrontWheel) {
   run.demand = bar_to_pa(150.0);
   ControlStack stack(run.v, run.p, AbsMode::kBaseline, TcsMode::kOff, EscMode::kOff);
   run.settle(stack, 0.2);
+  int k_split = -1;  // first step at which the left front's limit is below split_ratio of the right's demand
   for (int k = 0; k < 200; ++k) {
     PerWheel<double> vw = all(run.speed);
     vw[kFL] = 0.5 * run.speed;  // split friction: the left front wheel locks
     const Actuation a = run.step(stack, vw);
-    const double allowed = run.p.yaw_moment_delay_initial + k * run.p.yaw_moment_delay_rate * run.dt;
-    EXPECT_LE(a.pressure_cmd[kFR], a.pressure_cmd[kFL] + allowed + 1e-6) << k;
+    if (k_split < 0 && a.pressure_cmd[kFL] < run.p.yaw_moment_split_ratio * run.demand) k_split = k;
+    if (k_split < 0) {
+      EXPECT_EQ(a.pressure_cmd[kFR], run.demand) << k;  // not a split yet: each wheel its own law
+    } else {
+      const double allowed = run.p.yaw_moment_delay_initial + (k - k_split) * run.p.yaw_moment_delay_rate * run.dt;
+      EXPECT_LE(a.pressure_cmd[kFR], a.pressure_cmd[kFL] + allowed + 1e-6) << k;
+    }
   }
+  EXPECT_GE(k_split, 0);
   // The pressure of the left front wheel is dumped to 0; the right one was held
   // to the allowance and then grows with it.
   EXPECT_EQ(run.last.pressure_cmd[kFL], 0.0);

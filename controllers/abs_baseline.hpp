@@ -12,25 +12,38 @@
 // The cycle (phase numbers of the handbook's figure in brackets):
 //   inactive  --a_w < -a-->            hold   [2]   (or dump at once if s_w > lambda_1 v_ref + dv0)
 //   hold      --s_w > slip threshold--> dump   [3]
-//   dump      --a_w > -a-->            hold   [4]   (a dump lasts at least abs_dump_pulse; the hold
-//                                                  dumps again while the wheel slips and stays below
-//                                                  +a: low friction, a locked wheel)
+//   dump      --a_w > -a, or abs_dump_fraction of the pulse's starting level released-->
+//                                      hold   [4]   (a dump lasts at least abs_dump_pulse; after
+//                                                  abs_hold_time the hold dumps again while the wheel
+//                                                  slips or still decelerates beyond -a: low friction)
 //   hold      --a_w > +A-->            build  [5]   (high friction: the wheel re-accelerates strongly)
 //             --a_w > +a-->            hold   [6]
 //   hold [6]  --a_w < +a-->            slow (stepped) build [7], fast up to rebuild_fraction of the
 //                                      lock-pressure estimate (the mean of the last dump's start
 //                                      and end levels), then at abs_slow_build_rate times that
-//                                      pressure per second
+//                                      pressure per second; fast throughout while no dump has
+//                                      measured a lock pressure (the onset hold at -a is the
+//                                      wheel's reply to the pedal ramp, not a lock)
 //   slow build --a_w < -a or slip-->   hold/dump: the next cycle [8]
 // Pressure commands are rates integrated into a command level (Pa) that the
 // plant's modulator follows (first-order lag with build/dump rate limits);
 // the command never exceeds the wheel's demand.
 //
+// Where the numbers come from: the handbook (and Burckhardt) give the
+// structure and the order of the thresholds, not values for a vehicle. -a
+// must exceed the largest vehicle deceleration (mu_peak g, 12 m/s^2 for the
+// default tire on dry), +a << +A, lambda_1 below the tire's slip of peak on
+// dry (0.16 for the default tire; 0.13 wet, 0.08 snow, 0.05 ice) where the
+// curve is flat; ECE R13-H, Annex 6, asks an adhesion utilisation of at least
+// 0.75. The defaults and their measured sensitivity: README "Baseline ABS".
+//
 // Axle logic (applied by the ControlStack to every ABS mode): select-low on
 // the rear axle (both rear wheels get the lower ABS limit: lateral stability)
-// and the yaw-moment build-up delay on the front axle (GMA: on split friction
-// the high-friction front wheel's pressure may exceed the low wheel's by an
-// allowance that grows at a limited rate, so the driver can counter-steer).
+// and the yaw-moment build-up delay on the front axle (GMA: on split friction,
+// detected as one front's ABS limit below yaw_moment_split_ratio times the
+// other front's pressure, the high-friction front wheel's pressure may exceed
+// the low wheel's by an allowance that grows at a limited rate, so the driver
+// can counter-steer).
 #pragma once
 
 #include "common/frames.hpp"

@@ -15,9 +15,18 @@
 //   S = H P H' + R solved by LDLT (no explicit inverse), K = P H' S^-1,
 //   x += K nu, P = (I - K H) P (I - K H)' + K R K' (Joseph form), symmetrised.
 // Gating: each channel group's NIS nu_g' S_gg^-1 nu_g is compared with the
-// chi-square quantile of gate_probability for its dof; a rejected group is
-// left out. After max_reject_time of consecutive rejections the group is
-// re-accepted and P is inflated by reject_inflation (recovery after a fault).
+// chi-square quantile of gate_probability for its dof; a group over the gate
+// is down-weighted (S_gg scaled so that its NIS equals the gate: a bounded
+// influence, Huber-like; a gross outlier moves the state little) and flagged
+// rejected (a group configured not to be down-weighted is only flagged).
+// A group still over the gate max_reject_time after its first
+// rejection says the filter, not the sensor, is wrong (a fast transient the
+// random walks did not foresee, or the end of a fault): the variances of the
+// states that predict it (the states it measures and their drivers in F) are
+// inflated by reject_inflation * NIS_g / gate, so that the group is fused at
+// a plausible weight (fading memory, limited to those states; states that
+// only integrate them, like vx from the forces, keep theirs, so the channel
+// cannot throw them through the cross-covariances).
 // A channel that is not valid is skipped; P grows meanwhile, so a channel
 // coming back after a dropout is fused with the right weight.
 //
@@ -64,18 +73,27 @@ class Ekbf {
     bool gating = true;
     double gate_probability = 0.9999;
     double max_reject_time = 0.05;  // s
-    double reject_inflation = 10.0;
+    double reject_inflation = 1.0;
+    // Per channel group: down-weight (and inflate) when over the gate (true),
+    // or only flag it and fuse it at its nominal weight (false).
+    std::array<bool, G> downweight = all_true();
   };
 
   // What the last update did.
   struct UpdateInfo {
     std::uint32_t used = 0;      // channels fused (bit c)
-    std::uint32_t rejected = 0;  // channels valid but rejected by the gate
+    std::uint32_t rejected = 0;  // channels over the gate (fused down-weighted)
     double nis = 0.0;            // nu' S^-1 nu over the fused channels
     int dof = 0;                 // number of fused channels
     MeasVec innovation = MeasVec::Zero();  // z - h(x^-), 0 where not valid
     MeasVec innovation_var = MeasVec::Zero();  // diag(S)
   };
+
+  static constexpr std::array<bool, G> all_true() {
+    std::array<bool, G> a{};
+    for (auto& b : a) b = true;
+    return a;
+  }
 
   Ekbf(const Model& model, const Config& config) : model_(model), c_(config) {
     for (int k = 1; k <= M && k <= 10; ++k) gate_[k] = chi_square_quantile(k, c_.gate_probability);
@@ -101,6 +119,12 @@ class Ekbf {
 
   // Fuses measurement z; bit c of `valid` says channel c carries a sample.
   const UpdateInfo& update(const MeasVec& z, std::uint32_t valid, const Input& u) {
+    return update(z, valid, u, c_.r);
+  }
+  // The same with this sample's measurement variances r (diagonal of R), for
+  // channels whose accuracy depends on the operating point.
+  const UpdateInfo& update(const MeasVec& z, std::uint32_t valid, const Input& u, const MeasVec& r) {
+    r_ = r;
     MeasVec zp;
     jacobians(x_, u, &F_, &H_, nullptr, &zp);
     UpdateInfo& info = info_;
@@ -114,34 +138,35 @@ class Ekbf {
     compact(use, info.innovation);
     for (int i = 0; i < m_; ++i) info.innovation_var(idx_[i]) = S_(i, i);
     if (c_.gating) {
+      // A group over the gate for max_reject_time: the filter, not the
+      // sensor, is wrong: inflate what predicts it, then gate again.
       bool inflated = false;
-      std::uint32_t keep = use;
-      for (int i = 0; i < m_;) {
-        const int g = Model::group_of(idx_[i]);
-        int n = 0;
-        while (i + n < m_ && Model::group_of(idx_[i + n]) == g) ++n;
-        const auto Sg = S_.block(i, i, n, n);
-        const auto ng = nu_.segment(i, n);
-        const double nis_g = ng.dot(Sg.ldlt().solve(ng));
+      for_each_group([&](int g, int i, int n, double nis_g) {
         if (nis_g > gate_[n]) {
           if (reject_since_[g] < 0.0) reject_since_[g] = t_;
-          if (t_ - reject_since_[g] < c_.max_reject_time) {
-            for (int k = 0; k < n; ++k) keep &= ~(1u << idx_[i + k]);
-            ++rejections_[g];
-          } else {
-            // Rejected for too long: the filter, not the sensor, is wrong.
-            reject_since_[g] = -1.0;
+          if (c_.downweight[g] && t_ - reject_since_[g] >= c_.max_reject_time) {
+            std::uint32_t channels = 0;
+            for (int k = 0; k < n; ++k) channels |= 1u << idx_[k + i];
+            inflate_for(channels, c_.reject_inflation * nis_g / gate_[n]);
             inflated = true;
           }
         } else {
           reject_since_[g] = -1.0;
         }
-        i += n;
-      }
-      info.rejected = use & ~keep;
-      use = keep;
-      if (inflated) P_ *= c_.reject_inflation;
-      if (info.rejected || inflated) compact(use, info.innovation);
+      });
+      if (inflated) compact(use, info.innovation);
+      // Down-weight a group over the gate: its S_gg is scaled by
+      // lambda = NIS_g / gate (R_g += (lambda - 1) S_gg), so that its NIS
+      // equals the gate. The update's influence is bounded (K nu shrinks as
+      // 1 / |nu| for a gross error) but the filter keeps tracking when its
+      // own prediction is what drifted.
+      for_each_group([&](int g, int i, int n, double nis_g) {
+        if (nis_g > gate_[n]) {
+          if (c_.downweight[g]) S_.block(i, i, n, n) *= nis_g / gate_[n];
+          for (int k = 0; k < n; ++k) info.rejected |= 1u << idx_[i + k];
+          ++rejections_[g];
+        }
+      });
     }
     if (m_ == 0) return info;
 
@@ -211,6 +236,13 @@ class Ekbf {
   const Config& config() const { return c_; }
   const Model& model() const { return model_; }
   const std::array<long, G>& rejections() const { return rejections_; }
+  // Some group has been over the gate for at least `span` (a persistent
+  // disagreement: a fault, or a filter that lost track; not a single spike).
+  bool rejecting_for(double span) const {
+    for (double s : reject_since_)
+      if (s >= 0.0 && t_ - s >= span) return true;
+    return false;
+  }
   bool rejecting() const {
     for (double s : reject_since_)
       if (s >= 0.0) return true;
@@ -343,13 +375,57 @@ class Ekbf {
         const double hik = Hc_(i, k);
         if (hik != 0.0) S_.row(i) += hik * PHt.row(k).head(m_);  // S = H (P H'), H sparse
       }
-    for (int i = 0; i < m_; ++i) S_(i, i) += c_.r(idx_[i]);
+    for (int i = 0; i < m_; ++i) S_(i, i) += r_(idx_[i]);
   }
 
   void symmetrise() { P_ = 0.5 * (P_ + P_.transpose()).eval(); }
 
+  // Calls fn(group, first compact index, channels, NIS of the group) for each
+  // channel group among the fused channels.
+  template <class Fn>
+  void for_each_group(Fn&& fn) {
+    for (int i = 0; i < m_;) {
+      const int g = Model::group_of(idx_[i]);
+      int n = 0;
+      while (i + n < m_ && Model::group_of(idx_[i + n]) == g) ++n;
+      const auto Sg = S_.block(i, i, n, n);
+      const auto ng = nu_.segment(i, n);
+      fn(g, i, n, ng.dot(Sg.ldlt().solve(ng)));
+      i += n;
+    }
+  }
+
+  // Inflates P by `factor` in the rows and columns of the states that predict
+  // the channels in `channels`: the states they measure (those carrying at
+  // least 1 % of the channel's predicted innovation variance) and their
+  // drivers in F, two levels deep (omega_w <- Fx_w <- dFx_w), by P <- D P D
+  // with D = sqrt(factor) on those states and 1 elsewhere (positive
+  // semi-definite, correlations kept). States that only integrate them (vx
+  // from the forces) keep their variances.
+  static constexpr int kInflateLevels = 1;
+  void inflate_for(std::uint32_t channels, double factor) {
+    std::array<bool, N> in{};
+    for (int i = 0; i < m_; ++i) {
+      const int c = idx_[i];
+      if (channels & (1u << c))
+        for (int k = 0; k < N; ++k) in[k] = in[k] || H_(c, k) * H_(c, k) * P_(k, k) >= 0.01 * S_(i, i);
+    }
+    for (int level = 0; level < kInflateLevels; ++level) {
+      std::array<bool, N> next = in;
+      for (int j = 0; j < N; ++j)
+        if (in[j])
+          for (int k = 0; k < N; ++k) next[k] = next[k] || F_(j, k) != 0.0;
+      in = next;
+    }
+    StateVec d;
+    const double s = std::sqrt(factor);
+    for (int k = 0; k < N; ++k) d(k) = in[k] ? s : 1.0;
+    P_ = (d.asDiagonal() * P_ * d.asDiagonal()).eval();
+  }
+
   Model model_;  // held by value: the filter is copyable
   Config c_;
+  MeasVec r_ = MeasVec::Ones();  // this update's measurement variances
   double t_ = 0.0;
   StateVec x_ = StateVec::Zero();
   StateMat P_ = StateMat::Identity();

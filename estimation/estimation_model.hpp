@@ -21,18 +21,23 @@
 //   (Ixx + m_s h'^2) dp/dt - m_s h' (dvy/dt + r vx) = m_s g h' sin phi - K_phi phi - C_phi p
 //   dphi/dt = p
 // (the two roll-coupled equations are solved for dp/dt and dvy/dt exactly).
-// Wheels: Iw domega_w/dt = -R Fx_w - T_b,w tanh(omega_w / omega_s) + T_d,w.
+// Wheels: Iw domega_w/dt = -R Fx_w + T_d,w - B_w, the brake torque as dry
+//   friction: B_w = clamp(-R Fx_w + T_d,w + Iw omega_w / tau_lock, -T_b,w, T_b,w)
+//   (T_b,w against a spinning wheel; a locked wheel held while T_b,w suffices).
 // Forces (second-order random walks): dF/dt = dF, d(dF)/dt = w (white noise).
 //
 // Measurements z (10): specific force at the IMU (position rho from the CG)
 //   ax = a_x - dr/dt rho_y - r^2 rho_x + r p rho_z - g sin(theta_q)
 //   ay = (a_y + dr/dt rho_x - dp/dt rho_z - (r^2 + p^2) rho_y) cos phi + g sin phi
 //   with a_x = dvx/dt - r vy, a_y = dvy/dt + r vx, and theta_q = pitch_gain a_x
-//   the quasi-static pitch (springs only), r, p, omega_w, and the ground speed
-//   at its sensor: vx - r gss_y, vy + r gss_x.
+//   the quasi-static pitch (springs only), r, p, the wheel-speed readings
+//   omega_w - lag_w domega_w/dt (a period measurement is the mean over a
+//   window that ends before the sample; lag_w from the input), and the ground
+//   speed at its sensor: vx - r gss_y, vy + r gss_x.
 #pragma once
 
 #include <Eigen/Core>
+#include <unsupported/Eigen/AutoDiff>
 
 #include <cmath>
 
@@ -43,10 +48,15 @@
 
 namespace griplab {
 
+inline double value_of(double v) { return v; }
+template <class D>
+double value_of(const Eigen::AutoDiffScalar<D>& v) { return v.value(); }
+
 struct EstInput {
   PerWheel<double> steer0{};        // road-wheel steer from the steering wheel (ratio, Ackermann), rad
   PerWheel<double> brake_torque{};  // brake torque capacity at the constant pad friction, N m (>= 0)
   PerWheel<double> drive_torque{};  // N m
+  PerWheel<double> omega_lag{};     // s: the wheel-speed reading is omega - omega_lag domega/dt
 };
 
 class EstimationModel {
@@ -79,7 +89,7 @@ class EstimationModel {
   static constexpr int kActive = 15;
   static constexpr int active_state(int j) { return j < kDFx ? j : kFy + (j - kDFx); }
   static constexpr int group_of(int channel) {
-    return channel <= kZAy ? kGroupAccel : channel <= kZP ? kGroupGyro : channel < kZVx ? kGroupWheels : kGroupGroundSpeed;
+    return channel <= kZAy ? kGroupAccel : channel <= kZP ? kGroupGyro : channel < kZVx ? wheel_group(channel - kZOmegaFL) : kGroupGroundSpeed;
   }
 
   // Road-wheel steer of each wheel from the held input and the state.
@@ -100,7 +110,12 @@ class EstimationModel {
     using std::abs;
     PerWheel<S> delta;
     steer(x, u, &delta);
-    S X = -p_.drag * x(kVx) * abs(x(kVx));
+    // Drag as a known input at the current speed (no derivative): through
+    // its vx-sensitivity, 2 c_d vx / m ~ 0.015 /s, the accelerometer would
+    // otherwise "observe" vx, and any ax bias (sensor bias, pitch, rolling
+    // resistance) would push vx by tens of m/s.
+    const double vx0 = value_of(x(kVx));
+    S X = S(-p_.drag * vx0 * std::abs(vx0));
     S Y(0.0), N(0.0);
     for (int w = 0; w < kNumWheels; ++w) {
       const int a = axle_of(w);
@@ -125,9 +140,16 @@ class EstimationModel {
     d(kR) = rdot;
     d(kP) = pdot;
     d(kPhi) = x(kP);
-    for (int w = 0; w < kNumWheels; ++w)
-      d(kOmega + w) = (-p_.wheel_radius * x(kFx + w) - u.brake_torque[w] * tanh(x(kOmega + w) / p_.omega_smooth) +
-                       u.drive_torque[w]) / p_.wheel_inertia;
+    for (int w = 0; w < kNumWheels; ++w) {
+      // Brake as dry friction (as the plant's): the torque B that would stop
+      // the wheel within brake_lock_time, limited to the capacity T_b.
+      const S net = -p_.wheel_radius * x(kFx + w) + u.drive_torque[w];
+      const double tb = u.brake_torque[w];
+      S B = net + (p_.wheel_inertia / p_.brake_lock_time) * x(kOmega + w);
+      if (B > tb) B = S(tb);
+      else if (B < -tb) B = S(-tb);
+      d(kOmega + w) = (net - B) / p_.wheel_inertia;
+    }
     for (int i = kDenseRows; i < kN; ++i) {
       const int src = chain_source(i);
       d(i) = src >= 0 ? x(src) : S(0.0);
@@ -141,7 +163,7 @@ class EstimationModel {
               kGravity * sin(x(kPhi));
     y(kZR) = r;
     y(kZP) = pr;
-    for (int w = 0; w < kNumWheels; ++w) y(kZOmegaFL + w) = x(kOmega + w);
+    for (int w = 0; w < kNumWheels; ++w) y(kZOmegaFL + w) = x(kOmega + w) - u.omega_lag[w] * d(kOmega + w);
     y(kZVx) = x(kVx) - r * p_.gss_y;
     y(kZVy) = x(kVy) + r * p_.gss_x;
   }

@@ -73,6 +73,10 @@ void parse_estimator_keys(JsonObject& est, EstimatorParams* p) {
   p->brake_gain[kRear] *= pad;
 
   p->max_substep = est.positive_or("max_substep_s", p->max_substep);
+  p->wheel_teeth = est.integer_or("wheel_teeth", p->wheel_teeth);
+  if (p->wheel_teeth < 1 || p->wheel_teeth > 1000) est.fail("wheel_teeth", "expected a tooth count from 1 to 1000");
+  p->wheel_speed_min = est.number_or("wheel_speed_min_radps", p->wheel_speed_min);
+  if (!(p->wheel_speed_min >= 0.0 && p->wheel_speed_min < 100.0)) est.fail("wheel_speed_min_radps", "expected a speed from 0 to 100 rad/s");
   p->q_v = est.nonnegative_or("q_v_m2_per_s3", p->q_v);
   p->q_r = est.nonnegative_or("q_r_rad2_per_s3", p->q_r);
   p->q_phi = est.nonnegative_or("q_phi_rad2_per_s", p->q_phi);
@@ -95,6 +99,7 @@ void parse_estimator_keys(JsonObject& est, EstimatorParams* p) {
     est.fail("gate_probability", "expected a probability between 0.5 and 1 (exclusive)");
   p->max_reject_time = est.positive_or("max_reject_time_s", p->max_reject_time);
   p->reject_inflation = est.number_or("reject_inflation", p->reject_inflation);
+  p->downweight_outliers = est.boolean_or("downweight_outliers", p->downweight_outliers);
   if (p->reject_inflation < 1.0) est.fail("reject_inflation", "expected a factor >= 1");
   est.finish();
 }

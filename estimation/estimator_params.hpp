@@ -30,10 +30,11 @@ enum EstChannel : int {
 inline constexpr int kEstMeasurements = 10;
 
 // Channel groups gated together by the chi-square test on their normalised
-// innovation: accelerometers (ax, ay), gyros (r, p), wheel speeds (4),
-// ground speed (vx, vy).
-enum EstGroup : int { kGroupAccel = 0, kGroupGyro = 1, kGroupWheels = 2, kGroupGroundSpeed = 3 };
-inline constexpr int kEstGroups = 4;
+// innovation: accelerometers (ax, ay), gyros (r, p), each wheel speed on its
+// own (one bad wheel must not take the other three out), ground speed (vx, vy).
+enum EstGroup : int { kGroupAccel = 0, kGroupGyro = 1, kGroupWheelFL = 2, kGroupGroundSpeed = 6 };
+inline constexpr int kEstGroups = 7;
+constexpr int wheel_group(int w) { return kGroupWheelFL + w; }
 
 struct EstimatorParams {
   // --- 8-DOF model (Ray 1997, section 2) ---
@@ -61,7 +62,18 @@ struct EstimatorParams {
   double imu_x = 0.0, imu_y = 0.0, imu_z = 0.0;  // IMU position from the CG, m
   double gss_x = 0.0, gss_y = 0.0;               // ground-speed sensor position from the CG, m
   double tierod_cz = 0.02, tierod_cy = 0.08, tierod_cm = 7.0;  // seed eq. (1, 2): F_tierod = cz Fz + cy Fy + cm Mz
-  double omega_smooth = 1.0;     // rad/s: sign(omega) of the brake torque is tanh(omega / omega_smooth)
+  // Brake torque as dry friction: the torque that would stop the wheel within
+  // brake_lock_time, limited to the capacity T_b (a locked wheel stays locked
+  // while T_b holds it; a spinning one sees T_b against its motion).
+  double brake_lock_time = 0.005;  // s
+
+  // --- wheel-speed sensors (tooth wheel read by period measurement) ---
+  // A reading is the mean speed over the window from the last tooth edge
+  // before the previous reading to the last edge before this one, so it lags:
+  // z = omega - lag domega/dt (see TireForceEstimator). 0 reads "below
+  // wheel_speed_min" (true speed between 0 and it).
+  int wheel_teeth = 48;          // teeth per revolution [48]
+  double wheel_speed_min = 2.0;  // rad/s: the sensor reads 0 below [2]
 
   // --- filter ---
   FilterForm form = FilterForm::kKalmanBucy;
@@ -81,14 +93,24 @@ struct EstimatorParams {
   double sigma_vx = 0.05, sigma_vy = 0.05;  // m/s
   // Initial standard deviations.
   double p0_v = 0.5, p0_rate = 0.02, p0_phi = 0.01, p0_omega = 0.5, p0_force = 2000.0, p0_dforce = 2.0e4;
-  // Innovation gating: a channel group is rejected when its NIS exceeds the
-  // chi-square quantile of `gate_probability` for its dof; after
-  // `max_reject_time` of consecutive rejections the group is re-accepted and
-  // P inflated by `reject_inflation` (recovery after a fault or dropout).
+  // Innovation gating: a channel group whose NIS exceeds the chi-square
+  // quantile of `gate_probability` for its dof is down-weighted to the gate
+  // (an outlier moves the state little); still over it `max_reject_time`
+  // after the first rejection, the states that predict it are inflated by
+  // `reject_inflation` x NIS / gate (the filter is what is wrong: a fast
+  // transient, or the end of a fault).
   double gate_probability = 0.9999;
   double max_reject_time = 0.05;  // s
-  double reject_inflation = 10.0;
+  double reject_inflation = 1.0;
   bool gating = true;
+  // Channel groups over the gate are only flagged (the health flag), not
+  // down-weighted, unless this is set: in ABS cycling the wheel-tire
+  // transients outrun the force random walks, and down-weighting the wheel
+  // speeds or the accelerometers there lets the filter lose track (measured
+  // on brake_dry..brake_jump_high_low: vx RMSE 0.05-0.09 m/s flagged-only,
+  // 0.1-0.4 m/s or divergence down-weighted). Set it where outliers, not
+  // transients, dominate (spiky logs).
+  bool downweight_outliers = false;
 };
 
 // Estimator parameters of a vehicle, at its nominal values (no errors).
@@ -103,8 +125,9 @@ EstimatorParams estimator_params_from_vehicle(const VehicleParams& v);
 //   sigma_ax_mps2, sigma_ay_mps2, sigma_r_radps, sigma_p_radps,
 //   sigma_omega_radps, sigma_vx_mps, sigma_vy_mps          (defaults above)
 //   gss_x_m, gss_y_m                                       [0, 0]
+//   wheel_teeth [48], wheel_speed_min_radps [2]
 //   gating (bool) [true], gate_probability [0.9999], max_reject_time_s [0.05],
-//   reject_inflation [10]
+//   reject_inflation [1], downweight_outliers (bool) [false]
 // Unknown key -> InputError naming it. Calls est.finish().
 void parse_estimator_keys(JsonObject& est, EstimatorParams* p);
 

@@ -117,7 +117,7 @@ std::vector<OperatingPoint> standard_operating_points(const EstimatorParams& p) 
       op.x(Model::kOmega + w) = omega;
       op.x(Model::kFx + w) = fx;
       const double domega = -(1.0 + kappa) * dec / R;  // wheels decelerate with the car
-      op.u.brake_torque[w] = (-R * fx - p.wheel_inertia * domega) / std::tanh(omega / p.omega_smooth);
+      op.u.brake_torque[w] = -R * fx - p.wheel_inertia * domega;  // spinning: the full capacity acts
     }
     ops.push_back(op);
   }

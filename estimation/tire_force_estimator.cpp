@@ -41,6 +41,7 @@ Filter::Config filter_config(const EstimatorParams& p) {
   c.gate_probability = p.gate_probability;
   c.max_reject_time = p.max_reject_time;
   c.reject_inflation = p.reject_inflation;
+  c.downweight.fill(p.downweight_outliers);
   return c;
 }
 
@@ -66,6 +67,9 @@ std::uint32_t measurement(const SensorFrame& s, Filter::MeasVec* z) {
 
 constexpr double kSlipSpeedFloor = 0.5;  // m/s: slips are computed with |v| at least this
 constexpr double kStartWait = 0.05;      // s of all-zero wheel speeds taken as a car at rest
+constexpr double kMaxFriction = 1.5;     // |force state| at most this times m g
+constexpr double kMaxForceRate = 2.0e6;  // N/s: |dF/dt| at most (a 30 Hz swing of +-10 kN)
+constexpr double kMaxWindow = 0.2;       // s: a wheel-speed window longer than this is taken as this long
 
 }  // namespace
 
@@ -138,9 +142,70 @@ const TireForceEstimate& TireForceEstimator::update(const SensorFrame& s) {
     filter_.predict(s.t, u_);
   }
   u_ = u_new;
-  if (mask) filter_.update(z, mask, u_);
+  if (mask) {
+    Filter::MeasVec r = filter_.config().r;
+    wheel_reading_model(s, &r);
+    filter_.update(z, mask, u_, r);
+    constrain_forces();
+  }
   fill_estimate(s);
   return est_;
+}
+
+// Projects the force states onto their physical range (state constraint by
+// clipping): |Fx_w| and |Fy_axle| at most kMaxFriction times the vehicle's
+// weight, |dF/dt| at most kMaxForceRate. Inactive in normal operation; it
+// keeps the random walks from running away in a transient the model cannot
+// follow (the wheel-tire oscillation of ABS cycling at low speed).
+void TireForceEstimator::constrain_forces() {
+  Filter::StateVec& x = filter_.mutable_x();
+  const double f_max = kMaxFriction * params_.mass * kGravity;
+  auto clip = [&](int i, double lim) {
+    if (x(i) > lim) x(i) = lim;
+    else if (x(i) < -lim) x(i) = -lim;
+    else return false;
+    return true;
+  };
+  for (int w = 0; w < kNumWheels; ++w) {
+    if (clip(Model::kFx + w, f_max)) x(Model::kDFx + w) = 0.0;
+    clip(Model::kDFx + w, kMaxForceRate);
+  }
+  for (int a = 0; a < kNumAxles; ++a) {
+    if (clip(Model::kFy + a, f_max)) x(Model::kDFy + a) = 0.0;
+    clip(Model::kDFy + a, kMaxForceRate);
+  }
+}
+
+// The tooth-wheel reading of wheel w is the mean speed over the window from
+// the last edge before its previous reading to the last edge before now. For
+// a speed changing at a constant rate that is omega(t - lag) with
+//   lag = since / 2 + (age_prev + age_now) / 2,  E[age] = A / 2,
+//   A = min(tooth period 2 pi / (teeth |omega|), sample interval),
+// (an edge comes within the last tooth period, and a reading is only made
+// when one came within the last sample interval), and the ages add
+// domega/dt^2 A^2 / 24 of variance. A reading of 0 says only "below
+// wheel_speed_min": its variance is wheel_speed_min^2 / 3 (uniform in [0, min]).
+void TireForceEstimator::wheel_reading_model(const SensorFrame& s, Filter::MeasVec* r) {
+  const EstimatorParams& p = params_;
+  const double pitch = 2.0 * kPi / p.wheel_teeth;
+  Filter::StateVec xdot;
+  filter_.model().evaluate(filter_.x(), u_, &xdot, static_cast<Filter::MeasVec*>(nullptr));
+  for (int w = 0; w < kNumWheels; ++w) {
+    u_.omega_lag[w] = 0.0;
+    if (!s.has(omega_bit(w))) continue;
+    const double since = t_omega_[w] >= 0.0 ? std::min(s.t - t_omega_[w], kMaxWindow) : 0.0;
+    t_omega_[w] = s.t;
+    if (since > 0.0) wheel_interval_ = std::min(wheel_interval_, since);
+    if (!(s.omega[w] > 0.0)) {
+      (*r)(kZOmegaFL + w) += p.wheel_speed_min * p.wheel_speed_min / 3.0;
+      continue;
+    }
+    const double om = std::max({std::abs(filter_.x()(Model::kOmega + w)), p.wheel_speed_min, 0.1});
+    const double A = std::min(pitch / om, wheel_interval_);
+    u_.omega_lag[w] = 0.5 * since + 0.5 * A;
+    const double wd = xdot(Model::kOmega + w);
+    (*r)(kZOmegaFL + w) += wd * wd * A * A / 24.0;
+  }
 }
 
 void TireForceEstimator::fill_estimate(const SensorFrame& s) {
@@ -248,7 +313,11 @@ void TireForceEstimator::fill_estimate(const SensorFrame& s) {
   const auto& info = filter_.last_update();
   e.nis = info.nis;
   e.nis_dof = info.dof;
-  e.healthy = info.rejected == 0;
+  // Unhealthy while a channel group disagrees with the filter persistently
+  // (over the gate for max_reject_time): a fault, or lost track; a single
+  // spike, down-weighted, is not.
+  e.healthy = !filter_.rejecting_for(p.max_reject_time);
+  (void)info;
   e.P = P;
 }
 

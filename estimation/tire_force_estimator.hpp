@@ -55,6 +55,9 @@ class TireForceEstimator {
  private:
   EstInput input_from(const SensorFrame& s) const;
   void fill_estimate(const SensorFrame& s);
+  void constrain_forces();
+  // Sets u_.omega_lag and adds the reading-model variances to *r.
+  void wheel_reading_model(const SensorFrame& s, Ekbf<EstimationModel>::MeasVec* r);
 
   EstimatorParams params_;
   Ekbf<EstimationModel> filter_;
@@ -63,6 +66,8 @@ class TireForceEstimator {
   std::uint32_t seen_ = 0;
   bool started_ = false;
   double first_t_ = -1.0;  // time of the first frame
+  PerWheel<double> t_omega_{-1.0, -1.0, -1.0, -1.0};  // time of each wheel's last reading
+  double wheel_interval_ = 1e9;  // shortest interval between readings seen, s
 };
 
 }  // namespace griplab

@@ -236,7 +236,8 @@ int cmd_estimate(int argc, char** argv) {
   summary["nis_mean"] = pass.nis_n ? Json(pass.nis_sum / pass.nis_n) : Json(nullptr);
   summary["nis_dof_mean"] = pass.nis_n ? Json(pass.dof_sum / pass.nis_n) : Json(nullptr);
   summary["gate_rejections"] = {{"accel", pass.rejections[kGroupAccel]}, {"gyro", pass.rejections[kGroupGyro]},
-                                {"wheels", pass.rejections[kGroupWheels]}, {"ground_speed", pass.rejections[kGroupGroundSpeed]}};
+                                {"wheels", pass.rejections[wheel_group(kFL)] + pass.rejections[wheel_group(kFR)] + pass.rejections[wheel_group(kRL)] + pass.rejections[wheel_group(kRR)]},
+                                {"ground_speed", pass.rejections[kGroupGroundSpeed]}};
   if (identify) {
     summary["noise_identification"] = {{"segment_s", {ident.sensor.t_from, ident.sensor.t_to}},
                                        {"keys", ident.noise_file()},

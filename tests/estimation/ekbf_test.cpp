@@ -134,39 +134,55 @@ TEST(Ekbf, ScalarUpdateMatchesTheClosedForm) {
   EXPECT_EQ(f.x()(0), 1.6);
 }
 
-TEST(Ekbf, GateRejectsAnOutlierThenReacceptsAfterMaxRejectTime) {
+TEST(Ekbf, GateDownWeightsAnOutlierThenInflatesAfterMaxRejectTime) {
   Constant m;
   Ekbf<Constant>::Config c;
   c.q(0) = 0.0;
   c.r(0) = 1.0;
   c.gate_probability = 0.999;  // gate 10.83 for 1 dof
   c.max_reject_time = 0.045;
-  c.reject_inflation = 100.0;
+  c.reject_inflation = 1.0;
   Ekbf<Constant> f(m, c);
+  const double gate = chi_square_quantile(1, 0.999);
   f.reset(0.0, Eigen::Matrix<double, 1, 1>(0.0), Eigen::Matrix<double, 1, 1>(1.0));
-  // S = 2; an innovation of 10 gives NIS 50 > 10.83: rejected, state untouched.
+  // S = 2; an innovation of 10 gives NIS 50 > gate: flagged, fused with S
+  // scaled by lambda = 50 / gate, so x = P nu / (lambda S) = 10 gate / 100.
   f.predict(0.01, {});
   const auto& a = f.update(Eigen::Matrix<double, 1, 1>(10.0), 1u, {});
   EXPECT_EQ(a.rejected, 1u);
-  EXPECT_EQ(a.dof, 0);
-  EXPECT_EQ(f.x()(0), 0.0);
-  // An innovation of 4 (NIS 8 < 10.83) passes.
-  f.predict(0.02, {});
-  EXPECT_EQ(f.update(Eigen::Matrix<double, 1, 1>(4.0), 1u, {}).dof, 1);
-  // A persistent step of 50: rejected until 0.05 s of rejections, then
-  // accepted with P inflated (so the state jumps most of the way).
-  // Rejections at 0.03 .. 0.07 s; at 0.08 s they have lasted 0.05 >= 0.045 s.
-  double t = 0.02;
-  int rejected = 0;
+  EXPECT_EQ(a.dof, 1);
+  EXPECT_NEAR(f.x()(0), 10.0 * gate / 100.0, 1e-12);
+  EXPECT_NEAR(a.nis, gate, 1e-9);  // the down-weighted NIS sits on the gate
+  // Bounded influence: a gross outlier moves the state less than a moderate one.
+  Ekbf<Constant> g(m, c);
+  g.reset(0.0, Eigen::Matrix<double, 1, 1>(0.0), Eigen::Matrix<double, 1, 1>(1.0));
+  g.predict(0.01, {});
+  g.update(Eigen::Matrix<double, 1, 1>(1000.0), 1u, {});
+  EXPECT_LT(g.x()(0), f.x()(0));
+  EXPECT_NEAR(g.x()(0), 1000.0 * gate / (2.0 * 1000.0 * 1000.0 / 2.0), 1e-12);
+  // A persistent step of 50: down-weighted (each step below 50 gate / 50^2 /
+  // ... of the way) until max_reject_time after the first rejection, then P
+  // is inflated by NIS / gate and the state jumps most of the way.
+  Ekbf<Constant> h(m, c);
+  h.reset(0.0, Eigen::Matrix<double, 1, 1>(0.0), Eigen::Matrix<double, 1, 1>(1.0));
+  double t = 0.0, x_before = 0.0;
+  int flagged = 0;
   for (int i = 0; i < 20; ++i) {
     t += 0.01;
-    f.predict(t, {});
-    const auto& info = f.update(Eigen::Matrix<double, 1, 1>(50.0), 1u, {});
-    if (info.rejected) ++rejected;
-    else break;
+    h.predict(t, {});
+    const double x0 = h.x()(0);
+    const auto& info = h.update(Eigen::Matrix<double, 1, 1>(50.0), 1u, {});
+    if (!info.rejected) break;
+    ++flagged;
+    if (t < 0.05) EXPECT_LT(h.x()(0) - x0, 0.5) << "t " << t;  // down-weighted: small steps
+    x_before = h.x()(0);
   }
-  EXPECT_EQ(rejected, 5);
-  EXPECT_GT(f.x()(0), 40.0);
+  // Rejections at 0.01 .. 0.05 s; the one at 0.06 s (0.05 >= 0.045 after the
+  // first) inflates P, after which the step is fused normally.
+  EXPECT_GE(flagged, 5);
+  EXPECT_LE(flagged, 8);  // the inflating sample and the next may still sit a little over the gate
+  EXPECT_LT(x_before, 50.0);
+  EXPECT_GT(h.x()(0), 40.0);
 }
 
 TEST(ChiSquare, QuantilesMatchTables) {

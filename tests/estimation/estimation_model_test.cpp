@@ -79,11 +79,15 @@ TEST(EstimationModel, JacobiansMatchCentralFiniteDifferences) {
   p.imu_z = 0.25;
   p.gss_x = -1.0;
   p.gss_y = 0.1;
+  // Drag enters as a known input (no vx derivative, see the next test), so
+  // the finite differences are taken without it.
+  p.drag = 0.0;
   const Model model(p);
   Filter::Config cfg;
   const Filter filter(model, cfg);
   const double step = 1e-6, tol = 1e-5;  // relative FD step, relative tolerance
-  for (const OperatingPoint& op : operating_points()) {
+  for (OperatingPoint op : operating_points()) {
+    op.u.omega_lag = {0.003, 0.004, 0.005, 0.006};  // the reading lag enters h through domega/dt
     Filter::StateMat F;
     Filter::MeasJac H;
     filter.jacobians(op.x, op.u, &F, &H, nullptr, nullptr);
@@ -119,6 +123,30 @@ TEST(EstimationModel, JacobiansMatchCentralFiniteDifferences) {
     // The structural rows: dFx/dt = dFx, d(dFx)/dt = 0.
     EXPECT_EQ(F(Model::kFx, Model::kDFx), 1.0);
     EXPECT_EQ(F.row(Model::kDFx).cwiseAbs().sum(), 0.0);
+  }
+}
+
+TEST(EstimationModel, DragIsAKnownInputNotAnObservationOfVx) {
+  // With drag, f changes by -c_d vx |vx| / m in dvx/dt, but the Jacobian's
+  // vx column is the drag-free one: the accelerometer must not "observe" vx
+  // through the drag coefficient (any ax bias would move vx).
+  EstimatorParams p = sedan_params();
+  ASSERT_GT(p.drag, 0.0);
+  EstimatorParams q = p;
+  q.drag = 0.0;
+  const Model with(p), without(q);
+  Filter::Config cfg;
+  const Filter fw(with, cfg), fo(without, cfg);
+  for (const OperatingPoint& op : operating_points()) {
+    Filter::StateMat Fw, Fo;
+    Filter::MeasJac Hw, Ho;
+    Filter::StateVec xw, xo;
+    fw.jacobians(op.x, op.u, &Fw, &Hw, &xw, nullptr);
+    fo.jacobians(op.x, op.u, &Fo, &Ho, &xo, nullptr);
+    const double vx = op.x(Model::kVx);
+    EXPECT_NEAR(xw(Model::kVx) - xo(Model::kVx), -p.drag * vx * std::abs(vx) / p.mass, 1e-9) << op.name;
+    EXPECT_EQ(Fw.col(Model::kVx), Fo.col(Model::kVx)) << op.name;
+    EXPECT_EQ(Hw.col(Model::kVx), Ho.col(Model::kVx)) << op.name;
   }
 }
 

@@ -335,26 +335,34 @@ TEST(EstimatorOnPlant, NormalLoadsSumToTheWeight) {
   }
 }
 
-TEST(EstimatorOnPlant, GateRejectsAnAccelerometerOutlier) {
+TEST(EstimatorOnPlant, GateFlagsAnAccelerometerOutlierAndDownWeightsItOnRequest) {
   const auto& run = dry_ramp();
   const double t_out = 0.7;  // one accelerometer sample 20 m/s^2 off
-  TireForceEstimator clean(nominal()), dirty(nominal());
+  EstimatorParams robust_p = nominal();
+  robust_p.downweight_outliers = true;
+  TireForceEstimator clean(nominal()), plain(nominal()), robust(robust_p);
   bool seen = false;
   for (const Sample& s : run) {
     SensorFrame f = s.sensors;
     const TireForceEstimate a = clean.update(f);
     const bool spiked = s.sensors.has(kHasAx) && f.t >= t_out && f.t < t_out + 0.0049;
     if (spiked) f.ax += 20.0;
-    const TireForceEstimate& b = dirty.update(f);
+    const TireForceEstimate& b = robust.update(f);
+    plain.update(f);
     if (spiked) {
       seen = true;
-      EXPECT_TRUE(dirty.filter().last_update().rejected & (1u << kZAx));
-      EXPECT_FALSE(b.healthy);
+      // Flagged in both modes; a single spike is not a persistent fault.
+      EXPECT_TRUE(plain.filter().last_update().rejected & (1u << kZAx));
+      EXPECT_TRUE(robust.filter().last_update().rejected & (1u << kZAx));
+      EXPECT_TRUE(b.healthy);
+      // Down-weighted: the forces barely move (a fused 20 m/s^2 spike would
+      // move their sum by m 20 = 30 kN).
       for (int w = 0; w < kNumWheels; ++w) EXPECT_NEAR(b.fx[w], a.fx[w], 50.0);
     }
   }
   EXPECT_TRUE(seen);
-  EXPECT_EQ(dirty.rejections()[kGroupAccel], 1);
+  EXPECT_EQ(robust.rejections()[kGroupAccel], 1);
+  EXPECT_GE(plain.rejections()[kGroupAccel], 1);
 }
 
 TEST(EstimatorOnPlant, RecoversAfterAWheelSpeedDropout) {

@@ -4,10 +4,11 @@
 BUILD ?= build
 JOBS ?= $(shell nproc 2>/dev/null || echo 2)
 DEBS := build-essential cmake pkg-config libode-dev libeigen3-dev nlohmann-json3-dev \
-        libgtest-dev libgmock-dev libbenchmark-dev libcli11-dev gnuplot-nox python3-matplotlib
+        libgtest-dev libgmock-dev libbenchmark-dev libcli11-dev gnuplot-nox python3-matplotlib \
+        clang libclang-rt-dev llvm
 SUDO := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
 
-.PHONY: deps configure build test demo bench clean install
+.PHONY: deps configure build test demo bench clean install sanitize fuzz
 
 deps:
 	@missing=""; for p in $(DEBS); do dpkg -s $$p >/dev/null 2>&1 || missing="$$missing $$p"; done; \
@@ -35,3 +36,30 @@ install: build
 
 clean:
 	rm -rf $(BUILD)
+
+# Sanitizer build (clang): AddressSanitizer + UndefinedBehaviorSanitizer on
+# every object, plus libFuzzer's coverage so that the fuzz targets (fuzz/)
+# build in the same tree. `sanitize` runs the test programs SAN_TESTS under
+# the sanitizers; `fuzz` runs each fuzz target for FUZZ_SECONDS. `make test`
+# runs both (README: measured times).
+SAN_BUILD ?= build-asan
+# The parsing layers (common: JSON/CSV, tire: .tir) and experiments (every
+# loader, the CLI and the bad-input cases through the sanitized binary). Left
+# out: the plot tests (their time is spent in gnuplot) and the noise
+# identification searches (hundreds of filter passes, 4 min under ASan).
+SAN_TESTS ?= griplab_common_tests griplab_tire_tests griplab_experiments_tests
+SAN_EXCLUDE ?= _NOT_BUILT$$|^PlotCommand\.|^EstimateCommand\.IdentifiesSensorNoise
+SAN_FLAGS := -O1 -gline-tables-only -fno-omit-frame-pointer -fsanitize=address,undefined -fno-sanitize-recover=all -fsanitize=fuzzer-no-link
+SAN_ENV := ASAN_OPTIONS=detect_leaks=1:abort_on_error=0:strict_string_checks=1 UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1
+FUZZ_SECONDS ?= 20
+
+sanitize: deps
+	CC=clang CXX=clang++ cmake -S . -B $(SAN_BUILD) -DCMAKE_BUILD_TYPE=Sanitize -DGRIPLAB_BUILD_BENCH=OFF -DGRIPLAB_BUILD_FUZZ=ON \
+	  -DCMAKE_CXX_FLAGS="$(SAN_FLAGS)" >/dev/null
+	cmake --build $(SAN_BUILD) -j $(JOBS) --target griplab tir_fuzz json_fuzz log_fuzz $(SAN_TESTS)
+	$(SAN_ENV) ctest --test-dir $(SAN_BUILD) --output-on-failure -j $(JOBS) -LE slurm -E '$(SAN_EXCLUDE)'
+
+fuzz: sanitize
+	$(SAN_ENV) fuzz/run_fuzzers.sh $(SAN_BUILD) $(FUZZ_SECONDS)
+
+test: sanitize fuzz

@@ -33,8 +33,8 @@ done
 for f in "$src"/data/logs/*.json; do seed log_fuzz "$f" 004; done
 
 # Dictionaries: the JSON keys and the .tir keys the seeds use.
-grep -ohE '"[A-Za-z_][A-Za-z0-9_.]*"' "$work"/json_fuzz/* | sort -u >"$work/json.dict"
-grep -ohE '^[A-Za-z_][A-Za-z0-9_]*' "$work"/tir_fuzz/* | sort -u | sed 's/.*/"&"/' >"$work/tir.dict"
+grep -ahoE '"[A-Za-z_][A-Za-z0-9_.]*"' "$work"/json_fuzz/seed_* | sort -u >"$work/json.dict"
+grep -ahoE '^[A-Za-z_][A-Za-z0-9_]*' "$work"/tir_fuzz/seed_* | sort -u | sed 's/.*/"&"/' >"$work/tir.dict"
 printf '"["\n"]"\n"="\n"$"\n"\x27"\n' >>"$work/tir.dict"
 
 status=0

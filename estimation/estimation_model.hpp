@@ -33,7 +33,8 @@
 //   the quasi-static pitch (springs only), r, p, the wheel-speed readings
 //   omega_w - lag_w domega_w/dt (a period measurement is the mean over a
 //   window that ends before the sample; lag_w from the input), and the ground
-//   speed at its sensor: vx - r gss_y, vy + r gss_x.
+//   speed at its sensor: vx - r gss_y, vy + r gss_x; then the pseudo-measurement
+//   channels, each wheel's slip velocity omega_w R - v_wx (0 when it rolls freely).
 #pragma once
 
 #include <Eigen/Core>
@@ -62,7 +63,7 @@ struct EstInput {
 class EstimationModel {
  public:
   static constexpr int kN = kEstimatorStates;  // 21
-  static constexpr int kM = kEstMeasurements;  // 10
+  static constexpr int kM = kEstMeasurements + kEstPseudo;  // 10 sensor channels + 4 pseudo
   // Rows 0..kDenseRows-1 of the Jacobian F are general; the others are the
   // integrator chains of the random walks (chain_source).
   static constexpr int kDenseRows = 9;
@@ -89,7 +90,8 @@ class EstimationModel {
   static constexpr int kActive = 15;
   static constexpr int active_state(int j) { return j < kDFx ? j : kFy + (j - kDFx); }
   static constexpr int group_of(int channel) {
-    return channel <= kZAy ? kGroupAccel : channel <= kZP ? kGroupGyro : channel < kZVx ? wheel_group(channel - kZOmegaFL) : kGroupGroundSpeed;
+    return channel <= kZAy ? kGroupAccel : channel <= kZP ? kGroupGyro : channel < kZVx ? wheel_group(channel - kZOmegaFL)
+           : channel < kZFreeFL ? kGroupGroundSpeed : kGroupFreeRolling;
   }
 
   // Road-wheel steer of each wheel from the held input and the state.
@@ -166,6 +168,15 @@ class EstimationModel {
     for (int w = 0; w < kNumWheels; ++w) y(kZOmegaFL + w) = x(kOmega + w) - u.omega_lag[w] * d(kOmega + w);
     y(kZVx) = x(kVx) - r * p_.gss_y;
     y(kZVy) = x(kVy) + r * p_.gss_x;
+    // Slip velocity of each wheel along its heading (the free-rolling
+    // pseudo-measurement): omega_w R - v_wx.
+    for (int w = 0; w < kNumWheels; ++w) {
+      const int a = axle_of(w);
+      const double xw = a == kFront ? p_.a : -p_.b;
+      const double yw = side_sign(w) * 0.5 * p_.track[a];
+      const S vwx = (x(kVx) - r * yw) * cos(delta[w]) + (x(kVy) + r * xw) * sin(delta[w]);
+      y(kZFreeFL + w) = x(kOmega + w) * p_.wheel_radius - vwx;
+    }
   }
 
  private:

@@ -100,6 +100,11 @@ void parse_estimator_keys(JsonObject& est, EstimatorParams* p) {
   p->max_reject_time = est.positive_or("max_reject_time_s", p->max_reject_time);
   p->reject_inflation = est.number_or("reject_inflation", p->reject_inflation);
   p->downweight_outliers = est.boolean_or("downweight_outliers", p->downweight_outliers);
+  p->free_rolling = est.boolean_or("free_rolling", p->free_rolling);
+  p->free_rolling_torque = est.number_or("free_rolling_torque_Nm", p->free_rolling_torque);
+  if (!(p->free_rolling_torque >= 0.0 && p->free_rolling_torque < 1e4)) est.fail("free_rolling_torque_Nm", "expected a torque from 0 to 10000 N m");
+  p->free_slip = est.number_or("free_slip", p->free_slip);
+  if (!(p->free_slip > 0.0 && p->free_slip < 1.0)) est.fail("free_slip", "expected a slip between 0 and 1 (exclusive)");
   if (p->reject_inflation < 1.0) est.fail("reject_inflation", "expected a factor >= 1");
   est.finish();
 }

@@ -27,13 +27,17 @@ enum EstChannel : int {
   kZOmegaFL = 4,  // + wheel index
   kZVx = 8, kZVy = 9,
 };
-inline constexpr int kEstMeasurements = 10;
+inline constexpr int kEstMeasurements = 10;  // sensor channels
+// Pseudo-measurements after the sensor channels: the slip velocity of a
+// free-rolling wheel, omega_w R - v_wx = 0 (kZFreeFL + wheel index).
+inline constexpr int kZFreeFL = kEstMeasurements;
+inline constexpr int kEstPseudo = 4;
 
 // Channel groups gated together by the chi-square test on their normalised
 // innovation: accelerometers (ax, ay), gyros (r, p), each wheel speed on its
 // own (one bad wheel must not take the other three out), ground speed (vx, vy).
-enum EstGroup : int { kGroupAccel = 0, kGroupGyro = 1, kGroupWheelFL = 2, kGroupGroundSpeed = 6 };
-inline constexpr int kEstGroups = 7;
+enum EstGroup : int { kGroupAccel = 0, kGroupGyro = 1, kGroupWheelFL = 2, kGroupGroundSpeed = 6, kGroupFreeRolling = 7 };
+inline constexpr int kEstGroups = 8;
 constexpr int wheel_group(int w) { return kGroupWheelFL + w; }
 
 struct EstimatorParams {
@@ -111,6 +115,15 @@ struct EstimatorParams {
   // 0.1-0.4 m/s or divergence down-weighted). Set it where outliers, not
   // transients, dominate (spiky logs).
   bool downweight_outliers = false;
+  // Free-rolling pseudo-measurement: a wheel with (almost) no brake and drive
+  // torque rolls with small slip, so omega_w R - v_wx = 0 with standard
+  // deviation (free_slip + |Fx_w| / (10 Fz_static,w)) max(|vx|, 1) + 0.05 m/s
+  // (a slip stiffness of at least 10 Fz). Without it nothing but the
+  // integrated forces tells vx, which drifts (slip errors of several percent
+  // after a long stop or a cruise).
+  bool free_rolling = true;
+  double free_rolling_torque = 20.0;  // N m: brake capacity and |drive torque| below this count as free
+  double free_slip = 0.005;           // slip of a free-rolling wheel (rolling resistance, noise)
 };
 
 // Estimator parameters of a vehicle, at its nominal values (no errors).
@@ -127,7 +140,8 @@ EstimatorParams estimator_params_from_vehicle(const VehicleParams& v);
 //   gss_x_m, gss_y_m                                       [0, 0]
 //   wheel_teeth [48], wheel_speed_min_radps [2]
 //   gating (bool) [true], gate_probability [0.9999], max_reject_time_s [0.05],
-//   reject_inflation [1], downweight_outliers (bool) [false]
+//   reject_inflation [1], downweight_outliers (bool) [false],
+//   free_rolling (bool) [true], free_rolling_torque_Nm [20], free_slip [0.005]
 // Unknown key -> InputError naming it. Calls est.finish().
 void parse_estimator_keys(JsonObject& est, EstimatorParams* p);
 

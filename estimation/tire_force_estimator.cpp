@@ -69,6 +69,9 @@ constexpr double kSlipSpeedFloor = 0.5;  // m/s: slips are computed with |v| at 
 constexpr double kStartWait = 0.05;      // s of all-zero wheel speeds taken as a car at rest
 constexpr double kMaxFriction = 1.5;     // |force state| at most this times m g
 constexpr double kMaxForceRate = 2.0e6;  // N/s: |dF/dt| at most (a 30 Hz swing of +-10 kN)
+constexpr double kMinSlipStiffness = 10.0;  // C_kappa / Fz at least this (typical 15-25)
+constexpr double kFreeSpeedFloor = 0.05;    // m/s added to the free-rolling pseudo-measurement's sd
+constexpr double kFreeSettle = 0.2;         // s a wheel must have been free before it counts as free rolling
 constexpr double kMaxWindow = 0.2;       // s: a wheel-speed window longer than this is taken as this long
 
 }  // namespace
@@ -145,7 +148,8 @@ const TireForceEstimate& TireForceEstimator::update(const SensorFrame& s) {
   if (mask) {
     Filter::MeasVec r = filter_.config().r;
     wheel_reading_model(s, &r);
-    filter_.update(z, mask, u_, r);
+    const std::uint32_t all = mask | free_rolling(s, &r);
+    filter_.update(z, all, u_, r);
     constrain_forces();
   }
   fill_estimate(s);
@@ -174,6 +178,34 @@ void TireForceEstimator::constrain_forces() {
     if (clip(Model::kFy + a, f_max)) x(Model::kDFy + a) = 0.0;
     clip(Model::kDFy + a, kMaxForceRate);
   }
+}
+
+// Free-rolling pseudo-measurements (z = 0 for omega_w R - v_wx) of the wheels
+// with a fresh, non-zero speed reading and brake capacity and |drive torque|
+// below free_rolling_torque; variances into *r. Returns their channel bits.
+std::uint32_t TireForceEstimator::free_rolling(const SensorFrame& s, Filter::MeasVec* r) {
+  const EstimatorParams& p = params_;
+  if (!p.free_rolling) return 0;
+  const Filter::StateVec& x = filter_.x();
+  const double L = p.a + p.b;
+  std::uint32_t bits = 0;
+  for (int w = 0; w < kNumWheels; ++w) {
+    // Free for at least kFreeSettle: the spin-up after an ABS dump and the
+    // tire's relaxation have settled.
+    if (u_.brake_torque[w] >= p.free_rolling_torque || std::abs(u_.drive_torque[w]) >= p.free_rolling_torque) {
+      free_since_[w] = -1.0;
+      continue;
+    }
+    if (free_since_[w] < 0.0) free_since_[w] = s.t;
+    if (s.t - free_since_[w] < kFreeSettle) continue;
+    if (!s.has(omega_bit(w)) || !(s.omega[w] > p.wheel_speed_min)) continue;
+    const double fz_static = 0.5 * p.mass * kGravity * (axle_of(w) == kFront ? p.b : p.a) / L;
+    const double slip = p.free_slip + std::abs(x(Model::kFx + w)) / (kMinSlipStiffness * fz_static);
+    const double sd = slip * std::max(std::abs(x(Model::kVx)), 1.0) + kFreeSpeedFloor;
+    (*r)(kZFreeFL + w) = sd * sd;
+    bits |= 1u << (kZFreeFL + w);
+  }
+  return bits;
 }
 
 // The tooth-wheel reading of wheel w is the mean speed over the window from

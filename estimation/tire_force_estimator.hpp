@@ -56,6 +56,7 @@ class TireForceEstimator {
   EstInput input_from(const SensorFrame& s) const;
   void fill_estimate(const SensorFrame& s);
   void constrain_forces();
+  std::uint32_t free_rolling(const SensorFrame& s, Ekbf<EstimationModel>::MeasVec* r);
   // Sets u_.omega_lag and adds the reading-model variances to *r.
   void wheel_reading_model(const SensorFrame& s, Ekbf<EstimationModel>::MeasVec* r);
 
@@ -67,7 +68,8 @@ class TireForceEstimator {
   bool started_ = false;
   double first_t_ = -1.0;  // time of the first frame
   PerWheel<double> t_omega_{-1.0, -1.0, -1.0, -1.0};  // time of each wheel's last reading
-  double wheel_interval_ = 1e9;  // shortest interval between readings seen, s
+  double wheel_interval_ = 1e9;
+  PerWheel<double> free_since_{-1.0, -1.0, -1.0, -1.0};  // since when each wheel has had no brake or drive torque  // shortest interval between readings seen, s
 };
 
 }  // namespace griplab

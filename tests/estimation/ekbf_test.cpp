@@ -174,7 +174,9 @@ TEST(Ekbf, GateDownWeightsAnOutlierThenInflatesAfterMaxRejectTime) {
     const auto& info = h.update(Eigen::Matrix<double, 1, 1>(50.0), 1u, {});
     if (!info.rejected) break;
     ++flagged;
-    if (t < 0.05) EXPECT_LT(h.x()(0) - x0, 0.5) << "t " << t;  // down-weighted: small steps
+    if (t < 0.05) {
+      EXPECT_LT(h.x()(0) - x0, 0.5) << "t " << t;  // down-weighted: small steps
+    }
     x_before = h.x()(0);
   }
   // Rejections at 0.01 .. 0.05 s; the one at 0.06 s (0.05 >= 0.045 after the

@@ -46,7 +46,7 @@ TEST(Observability, GramianMatchesEmpiricalGramian) {
     const auto W = observability_gramian(p, op, set, opt);
     const int steps = static_cast<int>(std::lround(opt.window / opt.dt));
     using Vec = Eigen::Matrix<double, 21, 1>;
-    using Z = Eigen::Matrix<double, 10, 1>;
+    using Z = EstimationModel::MeasT<double>;
     Eigen::Matrix<double, 21, 1> scale;
     scale << 0.1, 0.1, 0.002, 0.002, 0.002, 0.1, 0.1, 0.1, 0.1, 50, 50, 50, 50, 5000, 5000, 5000, 5000, 50, 50, 5000, 5000;
     auto outputs = [&](Vec x) {
@@ -74,8 +74,8 @@ TEST(Observability, GramianMatchesEmpiricalGramian) {
       const auto yp = outputs(xp), ym = outputs(xm);
       for (int k = 0; k <= steps; ++k) sens[i].push_back((yp[k] - ym[k]) / (2.0 * e));
     }
-    Z rinv;
-    rinv << 1 / (p.sigma_ax * p.sigma_ax), 1 / (p.sigma_ay * p.sigma_ay), 1 / (p.sigma_r * p.sigma_r), 1 / (p.sigma_p * p.sigma_p),
+    Z rinv = Z::Zero();  // the pseudo-measurement channels are not in the sensor set
+    rinv.head<kEstMeasurements>() << 1 / (p.sigma_ax * p.sigma_ax), 1 / (p.sigma_ay * p.sigma_ay), 1 / (p.sigma_r * p.sigma_r), 1 / (p.sigma_p * p.sigma_p),
         1 / (p.sigma_omega * p.sigma_omega), 1 / (p.sigma_omega * p.sigma_omega), 1 / (p.sigma_omega * p.sigma_omega),
         1 / (p.sigma_omega * p.sigma_omega), 1 / (p.sigma_vx * p.sigma_vx), 0.0;
     double maxw = 0.0, maxerr = 0.0;

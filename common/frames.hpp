@@ -102,7 +102,10 @@ inline constexpr int kEstimatorStates = 21;
 struct TireForceEstimate {
   double t = 0.0;
   bool valid = false;    // false until the filter has started
-  bool healthy = true;   // false while the innovation test rejects channels
+  bool healthy = true;   // false while a channel group disagrees with the filter persistently
+  // Per wheel: its speed channel has not been over the innovation gate for
+  // the last 0.1 s (its force and slip are trustworthy enough to learn from).
+  PerWheel<bool> wheel_consistent{true, true, true, true};
   double vx = 0.0, vy = 0.0, r = 0.0, p = 0.0, phi = 0.0;
   PerWheel<double> omega{};
   PerWheel<double> fx{};     // per-wheel longitudinal force, N

@@ -72,6 +72,7 @@ constexpr double kMaxForceRate = 2.0e6;  // N/s: |dF/dt| at most (a 30 Hz swing 
 constexpr double kMinSlipStiffness = 10.0;  // C_kappa / Fz at least this (typical 15-25)
 constexpr double kFreeSpeedFloor = 0.05;    // m/s added to the free-rolling pseudo-measurement's sd
 constexpr double kFreeSettle = 0.2;         // s a wheel must have been free before it counts as free rolling
+constexpr double kWheelQuiet = 0.1;         // s since a wheel's speed was over the gate before it counts as consistent
 constexpr double kMaxWindow = 0.2;       // s: a wheel-speed window longer than this is taken as this long
 
 }  // namespace
@@ -349,7 +350,10 @@ void TireForceEstimator::fill_estimate(const SensorFrame& s) {
   // (over the gate for max_reject_time): a fault, or lost track; a single
   // spike, down-weighted, is not.
   e.healthy = !filter_.rejecting_for(p.max_reject_time);
-  (void)info;
+  for (int w = 0; w < kNumWheels; ++w) {
+    if (info.rejected & (1u << (kZOmegaFL + w))) wheel_flag_t_[w] = s.t;
+    e.wheel_consistent[w] = !(s.t - wheel_flag_t_[w] < kWheelQuiet);
+  }
   e.P = P;
 }
 

@@ -69,7 +69,8 @@ class TireForceEstimator {
   double first_t_ = -1.0;  // time of the first frame
   PerWheel<double> t_omega_{-1.0, -1.0, -1.0, -1.0};  // time of each wheel's last reading
   double wheel_interval_ = 1e9;
-  PerWheel<double> free_since_{-1.0, -1.0, -1.0, -1.0};  // since when each wheel has had no brake or drive torque  // shortest interval between readings seen, s
+  PerWheel<double> free_since_{-1.0, -1.0, -1.0, -1.0};
+  PerWheel<double> wheel_flag_t_{-1e9, -1e9, -1e9, -1e9};  // last time each wheel's speed was over the gate  // since when each wheel has had no brake or drive torque  // shortest interval between readings seen, s
 };
 
 }  // namespace griplab

@@ -383,7 +383,10 @@ const FrictionBelief& FrictionEstimator::update(const TireForceEstimate& est, do
     double* p = p_[w].data();
     const double fz = finite_or(est.fz[w], 0.0);
     bool used = false;
-    if (evidence && fz >= params_.min_load_n) {
+    // A wheel whose speed the filter has just failed to predict (over the
+    // innovation gate within 0.1 s) gives no evidence: its force and slip
+    // are what the filter got wrong.
+    if (evidence && est.wheel_consistent[w] && fz >= params_.min_load_n) {
       const double kappa = est.kappa[w], alpha = est.alpha[w];
       const double fz_var = std::max(finite_or(est.fz_var[w], 0.0), 0.0);
       if (std::isfinite(kappa) && std::isfinite(alpha)) {

@@ -181,6 +181,29 @@ TEST(FrictionEstimator, FlatLikelihoodLeavesPriorUnchanged) {
   EXPECT_NEAR(sum_posterior(est, 0), 1.0, 1e-12);
 }
 
+TEST(FrictionEstimator, AWheelTheFilterFailedToPredictGivesNoEvidence) {
+  FrictionParams p;
+  p.memory_s = 0.0;
+  p.transition_rate_hz = 0.0;
+  p.use_lateral = false;
+  FrictionEstimator est(std::make_shared<const HypothesisBank>(toy_model(0.8, 0.3), p), p);
+  TireForceEstimate e = base_estimate();
+  e.wheel_consistent[kFL] = false;  // its speed was over the innovation gate
+  for (int i = 0; i < 20; ++i) {  // informative for every wheel: braking side, force of mu = 0.5
+    for (int w = 0; w < kNumWheels; ++w) {
+      e.fx[w] = -0.8 * 0.5 * 4000.0;
+      e.fx_var[w] = 300.0 * 300.0;
+      e.kappa_var[w] = 1e-4;
+    }
+    est.update(e, kDt);
+  }
+  const int n = est.bank().size();
+  for (int h = 0; h < n; ++h) EXPECT_NEAR(est.posterior(kFL)[h], 1.0 / n, 1e-12);  // the uniform prior
+  // The consistent wheels learnt from the same evidence.
+  EXPECT_LT(est.belief().wheel[kFR].mu_hi - est.belief().wheel[kFR].mu_lo, 0.5);
+  EXPECT_NEAR(est.belief().wheel[kFR].mu_mean, 0.5, 0.1);
+}
+
 // ---------------------------------------------------------------------------
 // Synthetic EKBF output from a real tire
 

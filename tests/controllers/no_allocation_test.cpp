@@ -10,17 +10,7 @@
 #include "controller_fixtures.hpp"
 #include "controllers/controller.hpp"
 
-namespace {
-std::atomic<long> g_allocations{0};
-}
-
-void* operator new(std::size_t n) {
-  ++g_allocations;
-  if (void* p = std::malloc(n ? n : 1)) return p;
-  throw std::bad_alloc();
-}
-void operator delete(void* p) noexcept { std::free(p); }
-void operator delete(void* p, std::size_t) noexcept { std::free(p); }
+#include "tests/allocation_counter.hpp"  // this program's global operator new counts calls
 
 namespace griplab {
 namespace {
@@ -39,7 +29,7 @@ TEST(ControlStack, StepDoesNotAllocate) {
   }
   ControlStack stack(v, ControllerParams{}, AbsMode::kPeakAware, TcsMode::kEstimatorAware, EscMode::kEstimatorAware);
   ControlStack base(v, ControllerParams{}, AbsMode::kBaseline, TcsMode::kBaseline, EscMode::kBaseline);
-  const long before = g_allocations.load();
+  const long before = test::allocations();
   double sum = 0.0;
   for (int k = 0; k < 10000; ++k) {
     const double t = 1e-3 * k;
@@ -50,7 +40,7 @@ TEST(ControlStack, StepDoesNotAllocate) {
     in.belief = &bel;
     sum += stack.step(in).pressure_cmd[0] + base.step(in).drive_torque_cmd;
   }
-  EXPECT_EQ(g_allocations.load() - before, 0);
+  EXPECT_EQ(test::allocations() - before, 0);
   EXPECT_TRUE(std::isfinite(sum));
 }
 

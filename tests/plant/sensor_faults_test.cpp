@@ -19,22 +19,7 @@
 #include "plant/sensor_faults.hpp"
 #include "plant/sensors.hpp"
 
-// Counts global operator new calls (for the no-allocation test; the other
-// tests of this program are unaffected).
-namespace {
-std::atomic<long> g_allocations{0};
-}
-void* operator new(std::size_t n) {
-  ++g_allocations;
-  if (void* p = std::malloc(n ? n : 1)) return p;
-  throw std::bad_alloc();
-}
-// GCC pairs the inlined library new with this free and warns; they match.
-#pragma GCC diagnostic push
-#pragma GCC diagnostic ignored "-Wmismatched-new-delete"
-void operator delete(void* p) noexcept { std::free(p); }
-void operator delete(void* p, std::size_t) noexcept { std::free(p); }
-#pragma GCC diagnostic pop
+#include "tests/allocation_counter.hpp"  // this program's global operator new counts calls
 
 namespace griplab {
 namespace {
@@ -418,9 +403,9 @@ TEST(SensorFaults, SamplingWithEveryFaultDoesNotAllocate) {
   SensorSuite s(c, load_vehicle_file(kSedan), 1);
   SensorFrame f;
   int sampled = 0;
-  const long before = g_allocations.load();
+  const long before = test::allocations();
   for (int i = 0; i <= 2000; ++i) sampled += s.sample(braking_truth(i * 1e-3), &f);
-  EXPECT_EQ(g_allocations.load() - before, 0);
+  EXPECT_EQ(test::allocations() - before, 0);
   EXPECT_EQ(sampled, 401);
   EXPECT_EQ(s.faults_active(), 0x7Eu);  // all but the dropout (ended at 0.5 s)
 }

@@ -243,11 +243,6 @@ class Ekbf {
       if (s >= 0.0 && t_ - s >= span) return true;
     return false;
   }
-  bool rejecting() const {
-    for (double s : reject_since_)
-      if (s >= 0.0) return true;
-    return false;
-  }
 
  private:
   static constexpr int D = Model::kDenseRows;
@@ -398,7 +393,8 @@ class Ekbf {
   // Inflates P by `factor` in the rows and columns of the states that predict
   // the channels in `channels`: the states they measure (those carrying at
   // least 1 % of the channel's predicted innovation variance) and their
-  // drivers in F, two levels deep (omega_w <- Fx_w <- dFx_w), by P <- D P D
+  // drivers in F, one level deep (omega_w <- Fx_w; two levels, into dFx_w,
+  // let the rates run away in ABS cycling), by P <- D P D
   // with D = sqrt(factor) on those states and 1 elsewhere (positive
   // semi-definite, correlations kept). States that only integrate them (vx
   // from the forces) keep their variances.

@@ -160,6 +160,7 @@ void parse_controller_keys(JsonObject& j, ControllerParams* p) {
   read(j, "tcs_engine_speed_gain_per_s", &p->tcs_engine_speed_gain, 1.0, R::kNonnegative);
   read(j, "tcs_brake_speed_gain_per_s", &p->tcs_brake_speed_gain, 1.0, R::kNonnegative);
   read(j, "tcs_min_speed_mps", &p->tcs_min_speed, 1.0, R::kPositive);
+  read(j, "tcs_slip_integral_gain_per_s", &p->tcs_slip_integral_gain, 1.0, R::kNonnegative);
   // ESC.
   read(j, "esc_cornering_stiffness_front_N_per_rad", &p->esc_cornering_stiffness_front, 1.0, R::kPositive);
   read(j, "esc_cornering_stiffness_rear_N_per_rad", &p->esc_cornering_stiffness_rear, 1.0, R::kPositive);

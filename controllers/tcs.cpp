@@ -50,6 +50,7 @@ Tcs::Output Tcs::step(const Input& in, State* st) const {
 
 Tcs::Output Tcs::step_baseline(const Input& in, State* st) const {
   Output out;
+  st->slip_integral = PerWheel<double>{};
   const double v_nd = reference_speed(in.v_wheel);
   const double th = p_.tcs_slip_threshold * std::max(v_nd, 0.0) + p_.tcs_slip_offset;
   double mean_spin = 0.0;
@@ -101,8 +102,23 @@ Tcs::Output Tcs::step_aware(const Input& in, State* st) const {
     const double omega_target = (v + s_target * std::max(v, p_.tcs_min_speed)) / radius_;
     const double ff = radius_ * in.fx_peak[w] + inertia_ * (1.0 + s_target) * std::max(0.0, in.a_x) / radius_;
     const double err = in.omega[w] - omega_target;
-    const double net_slow = ff - inertia_ * p_.tcs_engine_speed_gain * err;
-    net_fast[w] = ff - inertia_ * p_.tcs_brake_speed_gain * err;
+    // Slip-error integral (units: N m), rate normalised by the belief's secant
+    // slope R F_peak / s* (see the header).
+    const double rf = radius_ * std::max(0.0, in.fx_peak[w]);
+    // Clamped to +-s*: beyond the peak the wheel-speed terms act; the integral
+    // only trims the steady error.
+    const double slip_err = std::clamp(err * radius_ / std::max(v, p_.tcs_min_speed), -s_target, s_target);
+    double& j = st->slip_integral[w];
+    if (s_target > 0.0 && std::isfinite(slip_err) && std::isfinite(j)) {
+      j -= p_.tcs_slip_integral_gain * (rf / s_target) * slip_err * in.dt;
+      j = std::clamp(j, 0.0, std::max(0.0, share_[w] * std::max(0.0, in.torque_driver) - rf));
+    } else {
+      j = 0.0;
+    }
+    const double net_slow = ff - inertia_ * p_.tcs_engine_speed_gain * err + j;
+    // The brake follows the raised engine torque, so that it does not fight
+    // it on equal wheels.
+    net_fast[w] = ff - inertia_ * p_.tcs_brake_speed_gain * err + j;
     limit = std::max(limit, net_slow / share_[w]);
   }
   out.torque_limit = limit;

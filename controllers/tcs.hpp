@@ -15,9 +15,19 @@
 //           makes the open differential pass torque to the gripping wheel)
 // Estimator-aware / oracle (the belief's peak per driven wheel, EKBF speeds):
 //   target omega*_w = (v_wx + s* max(v_wx, tcs_min_speed)) / R, s* = fraction * kappa_peak
-//   net wheel torque wanted  N_w = R F_peak,w + I (1 + s*) a_x / R - I K (omega_w - omega*_w)
-//   engine: T_limit = max_w N_w(K_engine) / share_w    (the best wheel sets the engine torque)
-//   brake:  T_b,w = share_w T_actual - N_w(K_brake) >= 0   (the other wheel is braked to its peak)
+//   net wheel torque wanted  N_w = R F_peak,w + I (1 + s*) a_x / R - I K (omega_w - omega*_w) + J_w
+//   J_w >= 0: integral of the slip error, normalised by the belief's curve so
+//        that its rate does not depend on the road or the speed:
+//        dJ_w/dt = -K_i (R F_peak,w / s*) clamp(s_w - s*, -s*, s*),
+//        s_w = (omega_w R - v_wx) / max(v_wx, tcs_min_speed), J_w in
+//        [0, max(0, share_w T_driver - R F_peak,w)]. It only raises the torque:
+//        a belief whose peak force is too low (confident at half the road's
+//        friction on ice, issue 7 accel_ice) would otherwise hold the wheels
+//        far below their peak slip; a peak force that is too high shows as
+//        spin, which the wheel-speed terms already take out. Not negative
+//        because the slip is measured with the nominal radius: a 1 % radius
+//        error is half the target slip on ice and, with a correct peak force,
+//        would wind the torque down (seen on the front-drive volvo_v40).
 // T_actual is the drive torque at the wheels (sensor when valid, else a
 // first-order model of the engine lag on the command). Units SI.
 #pragma once
@@ -33,6 +43,7 @@ class Tcs {
   struct State {
     double engine_integral = 0.0;              // m (integral of m/s)
     PerWheel<double> brake_integral{};         // m
+    PerWheel<double> slip_integral{};          // estimator-aware J_w, N m
   };
   struct Input {
     PerWheel<double> v_wheel{};      // R omega, m/s

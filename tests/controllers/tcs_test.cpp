@@ -95,6 +95,55 @@ TEST(Tcs, EstimatorAwareSplitFrictionClosedForm) {
   for (int w = 0; w < kNumWheels; ++w) EXPECT_EQ(f.pressure_cmd[w], b.pressure_cmd[w]);
 }
 
+TEST(Tcs, EstimatorAwareSlipIntegralRaisesTheTorqueAtTheClosedFormRate) {
+  // A belief whose peak force is too low holds the wheels below the target
+  // slip; the slip-error integral raises the torque at
+  // dJ/dt = K_i (R F_peak / s*) (s* - s) per wheel until the target slip or the
+  // driver's torque is reached. Here both rear wheels roll at zero slip.
+  const VehicleParams v = test::sedan();
+  ControllerParams p;
+  const Tcs tcs(v, p);
+  Tcs::State st;
+  Tcs::Input in;
+  in.aware = true;
+  in.dt = 5e-3;
+  in.torque_driver = v.max_drive_torque;
+  const double vx = 2.0, f_peak = 150.0, kp = 0.04;
+  for (int w = 0; w < kNumWheels; ++w) {
+    in.v_wx[w] = vx;
+    in.omega[w] = vx / v.wheel_radius;
+    in.v_wheel[w] = vx;
+    in.fx_peak[w] = f_peak;
+    in.kappa_peak[w] = kp;
+  }
+  const double s_target = p.tcs_target_slip_fraction * kp;
+  const double rf = v.wheel_radius * f_peak;
+  const double first = tcs.step(in, &st).torque_limit;
+  // Proportional part only, plus one integral step of K_i rf dt per wheel.
+  const double p_part = rf + v.wheel_inertia * p.tcs_engine_speed_gain * s_target * vx / v.wheel_radius;
+  EXPECT_NEAR(first, (p_part + p.tcs_slip_integral_gain * rf * in.dt) / 0.5, 1e-9);
+  const int n = 100;
+  double limit = first;
+  for (int k = 1; k < n; ++k) {
+    const double next = tcs.step(in, &st).torque_limit;
+    EXPECT_GT(next, limit);
+    limit = next;
+  }
+  EXPECT_NEAR(limit, (p_part + n * p.tcs_slip_integral_gain * rf * in.dt) / 0.5, 1e-6);
+  // Bounded by the driver's torque however long it runs; no brake on equal wheels.
+  Tcs::Output o;
+  for (int k = 0; k < 20000; ++k) o = tcs.step(in, &st);
+  EXPECT_LE(o.torque_limit, v.max_drive_torque);
+  EXPECT_EQ(o.pressure[kRL], 0.0);
+  EXPECT_EQ(o.pressure[kRR], 0.0);
+  // A wheel above the target slip winds it down to zero, not below.
+  for (int w = 0; w < kNumWheels; ++w) in.omega[w] = 3.0 * vx / v.wheel_radius;
+  for (int k = 0; k < 20000; ++k) o = tcs.step(in, &st);
+  EXPECT_EQ(st.slip_integral[kRL], 0.0);
+  EXPECT_EQ(st.slip_integral[kRR], 0.0);
+  EXPECT_LT(o.torque_limit, first);
+}
+
 TEST(Tcs, InactiveWhileTheDriverBrakes) {
   const VehicleParams v = test::sedan();
   ControlStack stack(v, ControllerParams{}, AbsMode::kOff, TcsMode::kBaseline, EscMode::kOff);

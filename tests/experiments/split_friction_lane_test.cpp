@@ -1,0 +1,101 @@
+// Issue 7's split-friction acceptance in the closed loop (ODE plant, default
+// sedan, experiments/scenarios/brake_split.json: left 0.9 / right 0.2,
+// 100 km/h, full pedal, the path follower holding y = 0), for the three ABS
+// controllers:
+// - every controller stops with no wheel locked longer than 0.1 s above
+//   5 m/s, and the car is pulled towards the high-friction side (left,
+//   y > 0: the brake-force difference yaws it that way; a sign error in the
+//   plant, the axle logic or the path follower shows here);
+// - the path follower counter-steers towards the low-friction side (right,
+//   negative steering-wheel angle) and no more than its 540 deg limit;
+// - the peak-aware ABS stops no longer than the baseline (acceptance);
+// - targets (GRIPLAB_TARGET, reported as skipped with the measurement while
+//   unmet): lateral deviation at most 0.5 m and yaw rate below 10 deg/s.
+// The baseline runs with the estimator off (it does not use it), the
+// peak-aware and oracle laws with it on, as `griplab compare` runs them.
+#include <gtest/gtest.h>
+
+#include "tests/target.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <string>
+#include <vector>
+
+#include "common/csv_io.hpp"
+#include "experiments/runner.hpp"
+#include "experiments/scenario.hpp"
+#include "experiments/scenario_json.hpp"
+
+namespace griplab {
+namespace {
+
+const std::string kSplit = std::string(GRIPLAB_SOURCE_DIR) + "/experiments/scenarios/brake_split.json";
+
+struct SplitRun {
+  double stop = std::nan("");
+  double lock = std::nan("");
+  double lateral = std::nan("");
+  double y_at_max = 0.0;     // signed y where |y| is largest, m
+  double yaw_max_dps = 0.0;  // largest |r| while vx > 1 m/s
+  double steer_min_deg = 0.0, steer_max_deg = 0.0;
+};
+
+double metric(const RunResult& r, const char* key) {
+  const Json& v = r.metrics[key];
+  return v.is_number() ? v.get<double>() : std::nan("");
+}
+
+SplitRun run(const std::string& abs) {
+  std::vector<Override> ov = {parse_override("controller.abs=\"" + abs + "\"")};
+  if (abs == "baseline") ov.push_back(parse_override("estimator.enabled=false"));
+  RunOptions opt;
+  opt.log_signals = true;
+  const RunResult r = run_scenario(load_scenario(kSplit, ov), opt);
+  SplitRun s;
+  s.stop = metric(r, "stopping_distance_m");
+  s.lock = metric(r, "wheel_lock_longest_s");
+  s.lateral = metric(r, "lateral_deviation_m");
+  const CsvTable t = parse_csv(r.signals.text(), "signals.csv");
+  const auto& y = t.col("y");
+  const auto& yaw = t.col("r_true");
+  const auto& vx = t.col("vx_true");
+  const auto& sw = t.col("steer_sw");
+  double y_abs = -1.0;
+  for (std::size_t i = 0; i < t.rows(); ++i) {
+    if (std::abs(y[i]) > y_abs) {
+      y_abs = std::abs(y[i]);
+      s.y_at_max = y[i];
+    }
+    if (vx[i] > 1.0) s.yaw_max_dps = std::max(s.yaw_max_dps, std::abs(yaw[i]) * 180.0 / M_PI);
+    s.steer_min_deg = std::min(s.steer_min_deg, sw[i] * 180.0 / M_PI);
+    s.steer_max_deg = std::max(s.steer_max_deg, sw[i] * 180.0 / M_PI);
+  }
+  return s;
+}
+
+TEST(SplitFrictionLane, EveryAbsHoldsTheLaneWithThePathFollower) {
+  SplitRun base;
+  SplitRun peak;
+  for (const char* abs : {"baseline", "peak_aware", "oracle"}) {
+    const SplitRun s = run(abs);
+    ASSERT_TRUE(std::isfinite(s.stop)) << abs << ": the car did not stop";
+    EXPECT_LE(s.lock, 0.1) << abs;
+    // Pulled towards the high-friction (left) side.
+    EXPECT_GT(s.y_at_max, 0.0) << abs;
+    // The driver counter-steers right, within the follower's limit.
+    EXPECT_LT(s.steer_min_deg, -5.0) << abs;
+    EXPECT_GE(s.steer_min_deg, -540.0) << abs;
+    GRIPLAB_TARGET(s.lateral <= 0.5, abs << ": split-friction lateral deviation " << s.lateral << " m, target <= 0.5");
+    GRIPLAB_TARGET(s.yaw_max_dps < 10.0, abs << ": split-friction largest yaw rate " << s.yaw_max_dps
+                                              << " deg/s, target < 10");
+    if (std::string(abs) == "baseline") base = s;
+    if (std::string(abs) == "peak_aware") peak = s;
+  }
+  // Acceptance: the peak-aware ABS stops no longer than the baseline.
+  EXPECT_LE(peak.stop, base.stop);
+  GRIPLAB_TARGETS_DONE();
+}
+
+}  // namespace
+}  // namespace griplab

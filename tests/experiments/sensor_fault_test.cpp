@@ -1,11 +1,23 @@
 // Closed-loop braking under sensor faults (issue 9, item 5): for each fault
-// type, a straight braking run on the plant with baseline and with peak-aware
-// ABS. Asserted: the run completes, no NaN or Inf reaches an actuator, the
+// type, straight braking runs on the plant with baseline and with peak-aware
+// ABS. Asserted: every run completes, no NaN or Inf reaches an actuator, the
 // fault_active column marks the window. Measured and stated as
 // GRIPLAB_TARGETs (reported as skipped while not met): the estimator's health
 // flag goes false while a detectable fault is active, the flag and the speed
-// estimate are as good as in the fault-free run once it has cleared
+// estimate are as good as in the fault-free runs once it has cleared
 // (recovery), and the stopping distance is within 15 % of the fault-free run.
+//
+// The braking loop is chaotic: fault-free runs of seeds 1-4 differ by about
+// 20 % in stopping distance, and moving a fault window by a few ms changes a
+// faulted run by 10-25 %. One faulted run against one fault-free run says
+// little, so every figure is a statistic over a sample of runs: seeds 1 to
+// kSeeds, fault-free and with each fault, the fault window of seed i shifted
+// by kPhases[(i - 1) % 2] (whole sample periods, so that its edges stay
+// between two samples). About 0.2 s of CPU a run: 4 seeds keep the test
+// at about 15 s. The stopping distance is
+// compared by the means, with the standard deviations and the standard error
+// of the difference printed; the flag and the speed error by their means and
+// worst cases.
 // Also: a run with random faults is bitwise repeatable, and the arbiter's
 // output stays finite and in range under NaN/Inf inputs.
 #include <gtest/gtest.h>
@@ -30,8 +42,13 @@ const std::string kSrc = GRIPLAB_SOURCE_DIR;
 const std::string kBrakeDry = kSrc + "/experiments/scenarios/brake_dry.json";
 
 // The fault window of every case: braking starts at 0.5 s from 80 km/h and
-// the car stops after about 3.2 s, so recovery is seen for 1.5 s.
+// the car stops after about 3 s, so recovery is seen for 1.5 s.
 constexpr double kStart = 1.0025, kEnd = 1.5025;  // between two 5 ms samples
+
+// The sample of runs behind every figure.
+constexpr int kSeeds = 4;                   // seeds 1..4, fault-free and with each fault
+constexpr double kPhases[] = {0.0, 0.010};  // window shifts (s, whole 5 ms samples), alternating over the seeds
+double phase(int seed) { return kPhases[(seed - 1) % 2]; }
 
 struct FaultCase {
   const char* name;
@@ -59,16 +76,28 @@ constexpr double kSettle = 0.3;     // s after the fault clears before the healt
 constexpr double kRecover = 0.5;    // s after the fault clears before the speed estimate is judged
 constexpr double kSlowSpeed = 3.0;  // m/s: below it the stop is near, nothing is judged
 
+RunCache& cache() {
+  static RunCache c;
+  return c;
+}
+
+// One closed-loop run.
+struct SimRun {
+  bool finite = false;             // RunResult::finite: no NaN/Inf reached the plant
+  double stopping_distance = NAN;  // NaN: did not stop
+  double max_pressure = 0;
+  CsvTable sig;
+  std::string signals;
+};
+
+// What a run says about one window [start, end).
 struct Outcome {
-  bool finite = false;            // RunResult::finite: no NaN/Inf reached the plant
   bool actuation_finite = true;   // every logged pressure command finite and in range
-  double stopping_distance = NAN; // NaN: did not stop
   double unhealthy_in_fault = 0;  // fraction of estimate samples flagged unhealthy in [start, end)
   double unhealthy_after = 0;     // ... in [end + kSettle, slow)
   double vx_error_after = 0;      // max |vx_est - vx_true| in [end + kRecover, slow), m/s
   int fault_rows = 0;             // rows with fault_active != 0
   bool fault_column_matches = true;
-  std::string signals;
 };
 
 // A metric that does not apply (the car did not stop) is null.
@@ -76,34 +105,43 @@ double number_or_nan(const Json& j, const char* key) {
   return j.contains(key) && j[key].is_number() ? j[key].get<double>() : NAN;
 }
 
-Outcome run(const std::string& scenario, std::vector<Override> ov, const std::string& fault, double start, double end) {
+SimRun simulate(const std::string& scenario, std::vector<Override> ov, const std::string& fault, double start, double end) {
   if (!fault.empty()) {
     char window[80];
     std::snprintf(window, sizeof window, R"(, "start_s": %.4f, "end_s": %.4f)", start, end);
     ov.push_back({"sensors.faults", "[{" + fault + window + "}]"});
   }
   const Scenario s = load_scenario(scenario, ov);
-  const RunResult r = run_scenario(s);
-  Outcome o;
-  o.finite = r.finite;
-  o.stopping_distance = number_or_nan(r.metrics, "stopping_distance_m");
-  o.signals = r.signals.text();
-  const CsvTable sig = parse_csv(o.signals, "signals.csv");
+  RunOptions opt;
+  opt.cache = &cache();
+  const RunResult r = run_scenario(s, opt);
+  SimRun run;
+  run.finite = r.finite;
+  run.stopping_distance = number_or_nan(r.metrics, "stopping_distance_m");
+  run.max_pressure = s.plant.vehicle.max_pressure;
+  run.signals = r.signals.text();
+  run.sig = parse_csv(run.signals, "signals.csv");
+  return run;
+}
+
+// `faulted`: the run has a fault in [start, end) (else the column must be 0).
+Outcome analyse(const SimRun& run, double start, double end, bool faulted) {
+  const CsvTable& sig = run.sig;
   const auto& t = sig.col("t");
   const auto& healthy = sig.col("est_healthy");
   const auto& vx = sig.col("vx_true");
   const auto& vx_est = sig.col("vx_est");
   const auto& fa = sig.col("fault_active");
-  const double max_p = s.plant.vehicle.max_pressure;
+  Outcome o;
   int n_in = 0, n_after = 0, bad_in = 0, bad_after = 0;
   for (std::size_t i = 0; i < sig.rows(); ++i) {
     for (const char* w : {"fl", "fr", "rl", "rr"}) {
       const double p = sig.col(std::string("pressure_cmd_") + w)[i];
-      if (!std::isfinite(p) || p < 0.0 || p > max_p) o.actuation_finite = false;
+      if (!std::isfinite(p) || p < 0.0 || p > run.max_pressure) o.actuation_finite = false;
     }
     const bool in = t[i] >= start && t[i] < end;
     if (fa[i] != 0.0) ++o.fault_rows;
-    if (!fault.empty() && (fa[i] != 0.0) != in) o.fault_column_matches = false;
+    if ((fa[i] != 0.0) != (faulted && in)) o.fault_column_matches = false;
     if (std::isnan(healthy[i]) || vx[i] < kSlowSpeed) continue;  // not started, or stopping
     const bool bad = healthy[i] == 0.0;
     if (in) ++n_in, bad_in += bad;
@@ -115,62 +153,139 @@ Outcome run(const std::string& scenario, std::vector<Override> ov, const std::st
   return o;
 }
 
-void print(const char* name, const std::string& abs, const Outcome& o, const Outcome& clean) {
-  std::printf("| %-16s | %-10s | %7.2f | %+6.1f %% | %5.0f %% | %5.0f %% | %7.2f |\n", name, abs.c_str(), o.stopping_distance,
-              100.0 * (o.stopping_distance / clean.stopping_distance - 1.0), 100.0 * o.unhealthy_in_fault,
-              100.0 * o.unhealthy_after, o.vx_error_after);
+// Mean, sample standard deviation and range of the finite values of a sample
+// (a run that did not stop has a NaN distance); `finite` counts them.
+struct Stat {
+  int n = 0, finite = 0;
+  double mean = NAN, sd = NAN, min = NAN, max = NAN;
+};
+
+Stat stat(const std::vector<double>& v) {
+  Stat s;
+  s.n = static_cast<int>(v.size());
+  double sum = 0, sum2 = 0;
+  for (double x : v) {
+    if (!std::isfinite(x)) continue;
+    ++s.finite;
+    sum += x;
+    s.min = std::isnan(s.min) ? x : std::min(s.min, x);
+    s.max = std::isnan(s.max) ? x : std::max(s.max, x);
+  }
+  if (s.finite == 0) return s;
+  s.mean = sum / s.finite;
+  for (double x : v)
+    if (std::isfinite(x)) sum2 += (x - s.mean) * (x - s.mean);
+  s.sd = s.finite > 1 ? std::sqrt(sum2 / (s.finite - 1)) : 0.0;
+  return s;
 }
 
-// Runs every case on one scenario and controller, against its fault-free run.
+// The figures of one fault (or of the fault-free runs) over its sample.
+struct Summary {
+  Stat stop, unhealthy_in, unhealthy_after, vx_error_after;
+};
+
+void print_header() {
+  std::printf("| fault | ABS | stop m, mean +- sd (min..max) | vs fault-free (+- se) | unhealthy in fault, mean (max) | "
+              "unhealthy after, mean (max) | max vx error after, m/s |\n|---|---|---|---|---|---|---|\n");
+}
+
+void print(const char* name, const std::string& abs, const Summary& s, const Summary& clean) {
+  char vs[64] = "";
+  if (&s != &clean) {
+    // Relative difference of the means and its standard error (first order).
+    const double d = s.stop.mean / clean.stop.mean - 1.0;
+    const double se = (1.0 + d) * std::sqrt(s.stop.sd * s.stop.sd / (s.stop.finite * s.stop.mean * s.stop.mean) +
+                                            clean.stop.sd * clean.stop.sd / (clean.stop.finite * clean.stop.mean * clean.stop.mean));
+    std::snprintf(vs, sizeof vs, "%+.1f %% (+- %.1f %%)", 100.0 * d, 100.0 * se);
+  }
+  char stop[96];
+  if (s.stop.finite == 0) std::snprintf(stop, sizeof stop, "did not stop (%d runs)", s.stop.n);
+  else
+    std::snprintf(stop, sizeof stop, "%.2f +- %.2f (%.2f..%.2f)%s", s.stop.mean, s.stop.sd, s.stop.min, s.stop.max,
+                  s.stop.finite < s.stop.n ? ", some did not stop" : "");
+  std::printf("| %s | %s | %s | %s | %.0f %% (%.0f %%) | %.0f %% (%.0f %%) | %.2f |\n", name, abs.c_str(), stop, vs,
+              100.0 * s.unhealthy_in.mean, 100.0 * s.unhealthy_in.max, 100.0 * s.unhealthy_after.mean,
+              100.0 * s.unhealthy_after.max, s.vx_error_after.max);
+}
+
+// Runs every case on one scenario and controller, each over its sample of
+// seeds and window positions, against the fault-free runs.
 void check_cases(const std::string& scenario, const std::vector<Override>& ov, const std::string& abs,
                  const std::vector<FaultCase>& list, double start, double end) {
-  const Outcome clean = run(scenario, ov, "", start, end);
-  ASSERT_TRUE(clean.finite);
-  EXPECT_TRUE(clean.actuation_finite);
-  EXPECT_EQ(clean.fault_rows, 0);
+  auto seeded = [&](int seed) {
+    std::vector<Override> o = ov;
+    o.push_back({"seed", std::to_string(seed)});
+    return o;
+  };
+  // Fault-free runs, judged in the window of the faulted runs of their seed.
+  std::vector<double> c_stop, c_in, c_after, c_vx;
+  for (int seed = 1; seed <= kSeeds; ++seed) {
+    const SimRun r = simulate(scenario, seeded(seed), "", start, end);
+    ASSERT_TRUE(r.finite) << "seed " << seed;
+    const Outcome o = analyse(r, start + phase(seed), end + phase(seed), false);
+    EXPECT_TRUE(o.actuation_finite) << "seed " << seed;
+    EXPECT_EQ(o.fault_rows, 0) << "seed " << seed;
+    c_stop.push_back(r.stopping_distance), c_in.push_back(o.unhealthy_in_fault), c_after.push_back(o.unhealthy_after);
+    c_vx.push_back(o.vx_error_after);
+  }
+  const Summary clean{stat(c_stop), stat(c_in), stat(c_after), stat(c_vx)};
   print("fault-free", abs, clean, clean);
-  // The health flag says something about a fault only if the fault-free run
-  // is healthy while it brakes.
-  GRIPLAB_TARGET(clean.unhealthy_in_fault <= 0.05, "fault-free (" << abs << "): estimator unhealthy in "
-                                                                   << 100.0 * clean.unhealthy_in_fault << " % of the samples of the fault window");
-  GRIPLAB_TARGET(std::isfinite(clean.stopping_distance), "fault-free (" << abs << "): did not stop");
-  // Recovery is judged against the fault-free run, which should itself be
-  // healthy and close to the true speed over the rest of the stop.
-  GRIPLAB_TARGET(clean.unhealthy_after <= 0.05, "fault-free (" << abs << "): estimator unhealthy in " << 100.0 * clean.unhealthy_after
-                                                                << " % of the samples from " << end + kSettle << " s on");
-  GRIPLAB_TARGET(clean.vx_error_after <= 1.0, "fault-free (" << abs << "): |vx_est - vx| up to " << clean.vx_error_after
-                                                              << " m/s from " << end + kRecover << " s on");
+  // The health flag says something about a fault only if the fault-free runs
+  // are healthy while they brake.
+  GRIPLAB_TARGET(clean.unhealthy_in.mean <= 0.05, "fault-free (" << abs << "): estimator unhealthy in " << 100.0 * clean.unhealthy_in.mean
+                                                                  << " % of the samples of the fault window (mean)");
+  GRIPLAB_TARGET(clean.stop.finite == clean.stop.n, "fault-free (" << abs << "): " << clean.stop.n - clean.stop.finite << " of "
+                                                                    << clean.stop.n << " runs did not stop");
+  // Recovery is judged against the fault-free runs, which should themselves
+  // be healthy and close to the true speed over the rest of the stop.
+  GRIPLAB_TARGET(clean.unhealthy_after.mean <= 0.05, "fault-free (" << abs << "): estimator unhealthy in "
+                                                                     << 100.0 * clean.unhealthy_after.mean << " % of the samples from "
+                                                                     << end + kSettle << " s on (mean)");
+  GRIPLAB_TARGET(clean.vx_error_after.max <= 1.0, "fault-free (" << abs << "): |vx_est - vx| up to " << clean.vx_error_after.max
+                                                                  << " m/s from " << end + kRecover << " s on");
   for (const FaultCase& c : list) {
     SCOPED_TRACE(c.name);
-    const Outcome o = run(scenario, ov, c.fault, start, end);
-    print(c.name, abs, o, clean);
-    EXPECT_TRUE(o.finite);
-    EXPECT_TRUE(o.actuation_finite);
-    EXPECT_TRUE(o.fault_column_matches);
-    EXPECT_EQ(o.fault_rows, static_cast<int>(std::lround((end - start) * 200.0)));  // 200 Hz rows
-    // Detection: the innovation test flags the fault more often than it
-    // flags the fault-free run in the same window.
-    if (c.detectable) {
-      GRIPLAB_TARGET(o.unhealthy_in_fault > clean.unhealthy_in_fault,
-                     c.name << " (" << abs << "): not flagged: unhealthy in " << 100.0 * o.unhealthy_in_fault
-                            << " % of the fault window (fault-free " << 100.0 * clean.unhealthy_in_fault << " %)");
+    std::vector<double> f_stop, f_in, f_after, f_vx;
+    int not_seen = 0;  // runs in which the flag did not go down more often than in the fault-free run of that seed
+    for (int seed = 1; seed <= kSeeds; ++seed) {
+      const double s0 = start + phase(seed), s1 = end + phase(seed);
+      const SimRun r = simulate(scenario, seeded(seed), c.fault, s0, s1);
+      const Outcome o = analyse(r, s0, s1, true);
+      EXPECT_TRUE(r.finite) << "seed " << seed;
+      EXPECT_TRUE(o.actuation_finite) << "seed " << seed;
+      EXPECT_TRUE(o.fault_column_matches) << "seed " << seed;
+      EXPECT_EQ(o.fault_rows, static_cast<int>(std::lround((s1 - s0) * 200.0))) << "seed " << seed;  // 200 Hz rows
+      f_stop.push_back(r.stopping_distance), f_in.push_back(o.unhealthy_in_fault), f_after.push_back(o.unhealthy_after);
+      f_vx.push_back(o.vx_error_after);
+      if (!(o.unhealthy_in_fault > c_in[seed - 1])) ++not_seen;
     }
-    const double ratio = o.stopping_distance / clean.stopping_distance;
-    GRIPLAB_TARGET(std::abs(ratio - 1.0) <= 0.15, c.name << " (" << abs << "): stopping distance " << o.stopping_distance
-                                                         << " m vs fault-free " << clean.stopping_distance << " m");
+    const Summary s{stat(f_stop), stat(f_in), stat(f_after), stat(f_vx)};
+    print(c.name, abs, s, clean);
+    // Detection: in every run the innovation test flags the fault more often
+    // than it flags the fault-free run of the same seed in the same window.
+    if (c.detectable) {
+      GRIPLAB_TARGET(not_seen == 0, c.name << " (" << abs << "): not flagged in " << not_seen << " of " << f_in.size()
+                                           << " runs: unhealthy in " << 100.0 * s.unhealthy_in.mean << " % of the fault window (mean; fault-free "
+                                           << 100.0 * clean.unhealthy_in.mean << " %)");
+    }
+    GRIPLAB_TARGET(s.stop.finite == s.stop.n, c.name << " (" << abs << "): " << s.stop.n - s.stop.finite << " of " << s.stop.n
+                                                     << " runs did not stop");
+    const double ratio = s.stop.mean / clean.stop.mean;
+    GRIPLAB_TARGET(std::abs(ratio - 1.0) <= 0.15, c.name << " (" << abs << "): mean stopping distance " << s.stop.mean
+                                                         << " m vs fault-free " << clean.stop.mean << " m");
     // Recovery: after the fault has cleared, the flag and the speed estimate
-    // are as good as in the fault-free run.
-    GRIPLAB_TARGET(o.unhealthy_after <= clean.unhealthy_after + 0.05,
-                   c.name << " (" << abs << "): unhealthy in " << 100.0 * o.unhealthy_after << " % of the samples from " << kSettle
-                          << " s after the fault cleared (fault-free " << 100.0 * clean.unhealthy_after << " %)");
-    GRIPLAB_TARGET(o.vx_error_after <= std::max(1.0, 1.5 * clean.vx_error_after),
-                   c.name << " (" << abs << "): |vx_est - vx| up to " << o.vx_error_after << " m/s from " << kRecover
-                          << " s after the fault cleared (fault-free " << clean.vx_error_after << " m/s)");
+    // are as good as in the fault-free runs.
+    GRIPLAB_TARGET(s.unhealthy_after.mean <= clean.unhealthy_after.mean + 0.05,
+                   c.name << " (" << abs << "): unhealthy in " << 100.0 * s.unhealthy_after.mean << " % of the samples from " << kSettle
+                          << " s after the fault cleared (mean; fault-free " << 100.0 * clean.unhealthy_after.mean << " %)");
+    GRIPLAB_TARGET(s.vx_error_after.max <= std::max(1.0, 1.5 * clean.vx_error_after.max),
+                   c.name << " (" << abs << "): |vx_est - vx| up to " << s.vx_error_after.max << " m/s from " << kRecover
+                          << " s after the fault cleared (fault-free " << clean.vx_error_after.max << " m/s)");
   }
 }
 
 void check_abs(const std::string& abs) {
-  std::printf("| fault | abs | stop m | vs fault-free | unhealthy in fault | unhealthy after | max vx error after, m/s |\n");
+  print_header();
   check_cases(kBrakeDry, base_overrides(abs), abs, cases(), kStart, kEnd);
 }
 
@@ -191,6 +306,7 @@ TEST(SensorFaultClosedLoop, GyroSaturationInATurn) {
   const std::string turn = kSrc + "/experiments/scenarios/brake_in_turn.json";
   const std::vector<FaultCase> list{
       {"gyro_saturation", R"("type": "gyro_saturation", "axis": "r", "limit_rad_per_s": 0.1)", true}};
+  print_header();
   for (const char* abs : {"baseline", "peak_aware"}) {
     std::vector<Override> ov{{"duration_s", "8"}, {"controller.abs", std::string("\"") + abs + "\""}};
     check_cases(turn, ov, abs, list, 2.5025, 3.0025);
@@ -203,12 +319,12 @@ TEST(SensorFaultClosedLoop, FaultRunIsBitwiseRepeatable) {
   const std::string f = R"("type": "wheel_speed_spikes", "wheel": "fl", "amplitude_rad_per_s": 20, "probability": 0.2}, )"
                         R"({"type": "lost_samples", "channel": "imu", "probability": 0.3)";
   {
-    const Outcome a = run(kBrakeDry, base_overrides("peak_aware"), f, kStart, kEnd);
-    const Outcome b = run(kBrakeDry, base_overrides("peak_aware"), f, kStart, kEnd);
+    const SimRun a = simulate(kBrakeDry, base_overrides("peak_aware"), f, kStart, kEnd);
+    const SimRun b = simulate(kBrakeDry, base_overrides("peak_aware"), f, kStart, kEnd);
     EXPECT_EQ(a.signals, b.signals);
     std::vector<Override> other = base_overrides("peak_aware");
     other.push_back({"seed", "2"});
-    const Outcome c = run(kBrakeDry, other, f, kStart, kEnd);
+    const SimRun c = simulate(kBrakeDry, other, f, kStart, kEnd);
     EXPECT_NE(a.signals, c.signals);
   }
 }

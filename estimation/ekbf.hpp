@@ -104,6 +104,7 @@ class Ekbf {
     x_ = x0;
     P_ = P0;
     reject_since_.fill(-1.0);
+    reject_last_.fill(-1.0);
     rejections_.fill(0);
   }
 
@@ -138,12 +139,17 @@ class Ekbf {
     compact(use, info.innovation);
     for (int i = 0; i < m_; ++i) info.innovation_var(idx_[i]) = S_(i, i);
     if (c_.gating) {
+      // A group without a sample for longer than max_reject_time no longer
+      // counts as over the gate (its disagreement is not persistent).
+      for (int g = 0; g < G; ++g)
+        if (reject_since_[g] >= 0.0 && t_ - reject_last_[g] > c_.max_reject_time) reject_since_[g] = -1.0;
       // A group over the gate for max_reject_time: the filter, not the
       // sensor, is wrong: inflate what predicts it, then gate again.
       bool inflated = false;
       for_each_group([&](int g, int i, int n, double nis_g) {
         if (nis_g > gate_[n]) {
           if (reject_since_[g] < 0.0) reject_since_[g] = t_;
+          reject_last_[g] = t_;
           if (c_.downweight[g] && t_ - reject_since_[g] >= c_.max_reject_time) {
             std::uint32_t channels = 0;
             for (int k = 0; k < n; ++k) channels |= 1u << idx_[k + i];
@@ -238,9 +244,11 @@ class Ekbf {
   const std::array<long, G>& rejections() const { return rejections_; }
   // Some group has been over the gate for at least `span` (a persistent
   // disagreement: a fault, or a filter that lost track; not a single spike).
+  // A group that has had no sample for longer than max_reject_time does not
+  // count.
   bool rejecting_for(double span) const {
-    for (double s : reject_since_)
-      if (s >= 0.0 && t_ - s >= span) return true;
+    for (int g = 0; g < G; ++g)
+      if (reject_since_[g] >= 0.0 && t_ - reject_since_[g] >= span && t_ - reject_last_[g] <= c_.max_reject_time) return true;
     return false;
   }
 
@@ -439,6 +447,7 @@ class Ekbf {
   Eigen::LDLT<CMat> ldlt_;
   std::array<double, 11> gate_{};
   std::array<double, G> reject_since_{};
+  std::array<double, G> reject_last_{};  // the last update at which the group was over the gate
   std::array<long, G> rejections_{};
   UpdateInfo info_{};
 };

@@ -43,6 +43,31 @@ struct Constant {
   static constexpr int group_of(int) { return 0; }
 };
 
+// Two constant scalars, each measured by its own channel group.
+struct TwoConstants {
+  static constexpr int kN = 2, kM = 2, kDenseRows = 2, kGroups = 2, kActive = 2;
+  static constexpr int active_state(int j) { return j; }
+  struct Input {};
+  template <class S>
+  void evaluate(const Eigen::Matrix<S, 2, 1>& x, const Input&, Eigen::Matrix<S, 2, 1>* xdot, Eigen::Matrix<S, 2, 1>* z) const {
+    (*xdot)(0) = S(0.0) * x(0);
+    (*xdot)(1) = S(0.0) * x(1);
+    if (z) *z = x;
+  }
+  static constexpr int chain_source(int) { return -1; }
+  static constexpr int group_of(int c) { return c; }
+};
+
+Ekbf<TwoConstants>::Config two_constants_config() {
+  Ekbf<TwoConstants>::Config c;
+  c.q.setConstant(1e-4);
+  c.r.setConstant(1.0);
+  c.gate_probability = 0.999;  // gate 10.83 for 1 dof
+  c.max_reject_time = 0.045;
+  c.downweight = {false, false};  // flag only, as the tire-force estimator's default
+  return c;
+}
+
 // Exact discrete covariance after time T in steps of h (Van Loan 1978).
 Eigen::Matrix2d exact_propagation(const Oscillator& o, const Eigen::Matrix2d& P0, const Eigen::Vector2d& q, double h, int steps) {
   Eigen::Matrix2d F;
@@ -185,6 +210,33 @@ TEST(Ekbf, GateDownWeightsAnOutlierThenInflatesAfterMaxRejectTime) {
   EXPECT_LE(flagged, 8);  // the inflating sample and the next may still sit a little over the gate
   EXPECT_LT(x_before, 50.0);
   EXPECT_GT(h.x()(0), 40.0);
+}
+
+// The health test (rejecting_for) says "persistently over the gate": a group
+// over the gate that then gives no samples (a wheel-speed channel gone
+// invalid, a pseudo-measurement no longer applied) stops counting once it has
+// been silent for max_reject_time, and a group that comes back is judged anew.
+TEST(Ekbf, AGroupWithoutSamplesStopsCountingAsRejecting) {
+  Ekbf<TwoConstants> f(TwoConstants{}, two_constants_config());
+  f.reset(0.0, Eigen::Vector2d::Zero(), Eigen::Matrix2d::Identity());
+  double t = 0.0;
+  auto step = [&](double z1, std::uint32_t valid) {
+    t += 0.005;
+    f.predict(t, {});
+    return f.update(Eigen::Vector2d(0.0, z1), valid, {}).rejected;
+  };
+  // Channel 1 far off for 0.1 s: rejected at every sample, persistently.
+  for (int i = 0; i < 20; ++i) EXPECT_EQ(step(i % 2 ? 40.0 : -40.0, 3u), 2u) << i;
+  EXPECT_TRUE(f.rejecting_for(0.05));
+  // Then only channel 0 (consistent): within max_reject_time the group still
+  // counts (a lost sample or two do not clear a fault), then not.
+  step(0.0, 1u);
+  EXPECT_TRUE(f.rejecting_for(0.05));
+  for (int i = 0; i < 10; ++i) step(0.0, 1u);
+  EXPECT_FALSE(f.rejecting_for(0.05));
+  // Channel 1 over the gate again: a new disagreement, not persistent yet.
+  step(40.0, 3u);
+  EXPECT_FALSE(f.rejecting_for(0.05));
 }
 
 TEST(ChiSquare, QuantilesMatchTables) {

@@ -5,7 +5,8 @@
 // GRIPLAB_TARGETs (reported as skipped while not met): the estimator's health
 // flag goes false while a detectable fault is active, the flag and the speed
 // estimate are as good as in the fault-free runs once it has cleared
-// (recovery), and the stopping distance is within 15 % of the fault-free run.
+// (recovery), and the mean stopping distance is within 15 % of the fault-free
+// mean.
 //
 // The braking loop is chaotic: fault-free runs of seeds 1-4 differ by about
 // 20 % in stopping distance, and moving a fault window by a few ms changes a
@@ -13,11 +14,11 @@
 // little, so every figure is a statistic over a sample of runs: seeds 1 to
 // kSeeds, fault-free and with each fault, the fault window of seed i shifted
 // by kPhases[(i - 1) % 2] (whole sample periods, so that its edges stay
-// between two samples). About 0.2 s of CPU a run: 4 seeds keep the test
-// at about 15 s. The stopping distance is
-// compared by the means, with the standard deviations and the standard error
-// of the difference printed; the flag and the speed error by their means and
-// worst cases.
+// between two samples). A run costs about 0.1 s of CPU: with 4 seeds the
+// three closed-loop tests make 83 runs, about 10 s of CPU. The stopping
+// distance is compared by the means, with the standard deviations and the
+// standard error of the difference printed; the flag and the speed error by
+// their means and worst cases.
 // Also: a run with random faults is bitwise repeatable, and the arbiter's
 // output stays finite and in range under NaN/Inf inputs.
 #include <gtest/gtest.h>

@@ -7,17 +7,62 @@
 
 namespace griplab {
 
+bool WheelKinematics::rolls_with(double v_held, double v_fast) const {
+  // Not slipping against the fast wheel by the ABS slip threshold, while that
+  // wheel runs where a tooth wheel gives a sample every period (see the
+  // header).
+  return v_fast >= std::max(min_speed_, kSignalLossMinSpeed) &&
+         !(v_fast - v_held > slip_fraction_ * v_fast + slip_offset_);
+}
+
 void WheelKinematics::step(const SensorFrame& s, State* st) const {
+  const bool loss_logic = timeout_ > 0.0;
   for (int w = 0; w < kNumWheels; ++w) {
     if (!s.has(omega_bit(w)) || !std::isfinite(s.omega[w])) continue;
+    const double y = s.omega[w];
+    // A frame may repeat a channel's last value between samples (the
+    // harness's held frame): only a changed value is a fresh sample.
+    const bool fresh_sample = !st->seen[w] || y != st->raw[w];
+    if (loss_logic && st->seen[w]) {
+      if (!(y > 0.0)) {
+        if (st->open_circuit[w]) continue;
+        // A 0 right after a fresh reading of a wheel that rolled with the
+        // others: an open circuit.
+        double v_other = 0.0;
+        for (int q = 0; q < kNumWheels; ++q) {
+          if (q != w && s.has(omega_bit(q)) && std::isfinite(s.omega[q])) {
+            v_other = std::max(v_other, radius_ * s.omega[q]);
+          }
+        }
+        if (fresh_sample && s.t - st->t_fresh[w] <= timeout_ && rolls_with(radius_ * st->omega[w], v_other)) {
+          st->open_circuit[w] = true;
+          continue;
+        }
+      } else {
+        st->open_circuit[w] = false;
+      }
+    }
+    if (fresh_sample) {
+      st->raw[w] = y;
+      st->t_fresh[w] = s.t;
+    }
     if (!st->seen[w]) {
       st->seen[w] = true;
-      st->omega[w] = s.omega[w];
+      st->omega[w] = y;
       st->t_last[w] = s.t;
       st->accel[w] = 0.0;
       continue;
     }
-    const double h = s.t - st->t_last[w];
+    if (st->follow[w] >= 0) {
+      if (!fresh_sample) continue;
+      // Rejoin: restart the speed here; the acceleration continues from the
+      // substitute's (a derivative over the gap means nothing).
+      st->follow[w] = -1;
+      st->omega[w] = y;
+      st->t_last[w] = s.t;
+      continue;
+    }
+  const double h = s.t - st->t_last[w];
     if (!(h > 0.0)) continue;
     const double raw = radius_ * (s.omega[w] - st->omega[w]) / h;
     // Longer filtering at low speed, where the wheel-tire torsional mode is
@@ -27,6 +72,44 @@ void WheelKinematics::step(const SensorFrame& s, State* st) const {
     st->accel[w] += (h / (tau + h)) * (raw - st->accel[w]);
     st->omega[w] = s.omega[w];
     st->t_last[w] = s.t;
+  }
+  if (!loss_logic) return;
+  // Which wheels have lost their signal.
+  double t_newest = -1e300;
+  for (int w = 0; w < kNumWheels; ++w) {
+    if (st->seen[w]) t_newest = std::max(t_newest, st->t_fresh[w]);
+  }
+  auto fresh = [&](int q) {
+    return st->seen[q] && st->follow[q] < 0 && !st->open_circuit[q] && t_newest - st->t_fresh[q] <= timeout_;
+  };
+  double v_fresh = 0.0;
+  for (int q = 0; q < kNumWheels; ++q) {
+    if (fresh(q)) v_fresh = std::max(v_fresh, radius_ * st->omega[q]);
+  }
+  PerWheel<bool> lost{};
+  bool any = false;
+  for (int w = 0; w < kNumWheels; ++w) {
+    lost[w] = st->follow[w] >= 0 ||
+              (st->seen[w] && !fresh(w) && rolls_with(radius_ * st->omega[w], v_fresh));
+    any = any || lost[w];
+  }
+  if (!any) return;
+  // Substitutes: the axle partner, else the slowest wheel with a signal.
+  for (int w = 0; w < kNumWheels; ++w) {
+    if (!lost[w]) continue;
+    const int partner = w ^ 1;  // fl<->fr, rl<->rr
+    int q = -1;
+    if (st->seen[partner] && !lost[partner]) {
+      q = partner;
+    } else {
+      for (int c = 0; c < kNumWheels; ++c) {
+        if (st->seen[c] && !lost[c] && (q < 0 || st->omega[c] < st->omega[q])) q = c;
+      }
+    }
+    if (q < 0) continue;  // cannot happen: the newest wheel is fresh
+    st->follow[w] = q;
+    st->omega[w] = st->omega[q];
+    st->accel[w] = st->accel[q];
   }
 }
 
@@ -144,6 +227,15 @@ void BaselineAbs::track(double p_applied, bool limiting, WheelState* ws) const {
 
 void BaselineAbs::step(const Input& in, State* st) const {
   for (int w = 0; w < kNumWheels; ++w) step_wheel(in, w, &st->wheel[w]);
+  // A wheel without its signal runs the substitute's cycle (its own inputs
+  // are the substitute's already): its command is that wheel's, within its
+  // own demand.
+  for (int w = 0; w < kNumWheels; ++w) {
+    const int q = in.follow[w];
+    if (q < 0 || q >= kNumWheels || q == w || in.follow[q] >= 0) continue;
+    st->wheel[w] = st->wheel[q];
+    st->wheel[w].p_cmd = std::clamp(st->wheel[w].p_cmd, 0.0, std::max(0.0, in.demand[w]));
+  }
 }
 
 void BaselineAbs::step_wheel(const Input& in, int w, WheelState* ws) const {

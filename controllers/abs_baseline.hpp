@@ -63,26 +63,85 @@ enum AbsPhase : int {
 };
 
 // Wheel circumferential speeds and filtered accelerations from the wheel-speed
-// sensors (a channel without a fresh sample keeps its last value).
+// sensors. A channel without a fresh sample keeps its last value, except when
+// it has lost its signal (below): then its speed and acceleration are a
+// substitute wheel's.
+//
+// Signal loss (wheel_signal_timeout_s, Bosch Automotive Handbook, "ABS":
+// a failed wheel-speed signal is left out and the wheel is controlled with
+// its axle partner's signal). Wheel w has lost its signal when
+//   - its last accepted sample is older than the newest wheel's by more than
+//     the timeout (one stale wheel while others report: not a lost CAN message
+//     of all four, which keeps every last value as before), and
+//   - its held reading does not slip against the fastest fresh wheel (by the
+//     ABS slip threshold, lambda_1 v + dv0) while that wheel runs above
+//     max(abs_min_speed, 5 m/s). A tooth-wheel sensor gives no edge within a sample
+//     period when its wheel runs slowly (48 teeth at 200 Hz: below about
+//     9 m/s), so a locking wheel falls silent too; it gets there only
+//     through slipping readings, and its held low reading keeps the law
+//     releasing it. A wheel that was rolling with the others cannot.
+// "Fresh" is a changed reading (a frame may repeat the last value of a
+// channel between its samples, with its valid bit set; the sensor noise
+// makes two real samples differ).
+// A valid reading of 0 is an open circuit, not a lock, when it comes within
+// the timeout of the wheel's last fresh non-zero reading and that reading
+// rolled with the fastest other wheel (same test): a wheel does not go from
+// rolling to standing within one sample period without slipping readings in
+// between (18 m/s in 5 ms is 3600 m/s^2, a locking wheel reaches some
+// 600 m/s^2), and a tooth-wheel sensor reads 0 only after no edge for
+// 2 pi / teeth / min speed (65 ms by default; this needs it above the
+// timeout). Zeros are then rejected (the wheel falls silent, so it is lost
+// after the timeout) until the first non-zero reading.
+// The substitute is the same-axle wheel, if it has its signal, else the
+// slowest wheel with a signal (select-low). The lost wheel rejoins with its
+// first accepted sample: its speed restarts there, its filtered
+// acceleration continues from the substitute's (no derivative over the gap).
+// Without a lost wheel every output is what it was without this logic.
 class WheelKinematics {
  public:
   struct State {
-    PerWheel<double> omega{};   // last sample, rad/s
-    PerWheel<double> t_last{};  // its time, s
+    PerWheel<double> omega{};   // last sample (the substitute's while lost), rad/s
+    PerWheel<double> t_last{};  // time of the wheel's own last accepted sample, s
     PerWheel<double> accel{};   // filtered R domega/dt, m/s^2
     PerWheel<bool> seen{};
+    PerWheel<int> follow{-1, -1, -1, -1};  // lost: the substitute wheel; -1: own signal
+    PerWheel<double> raw{};         // last accepted reading as read, rad/s
+    PerWheel<double> t_fresh{};     // when it last changed (a fresh sample), s
+    PerWheel<bool> open_circuit{};  // zeros rejected until a non-zero reading
   };
+  // The fastest fresh wheel must run above this for a silent or zero wheel to
+  // count as lost: at 5 m/s a wheel that rolls with it (>= 3.9 m/s, 11.6
+  // rad/s for the default tyre) gives a tooth edge every 11 ms with 48
+  // teeth, 22 ms with 24: well inside the timeout.
+  static constexpr double kSignalLossMinSpeed = 5.0;  // m/s
   // The filter's time constant is filter_time above slow_speed and grows as
-  // slow_speed / v below it (at most 4 times).
+  // slow_speed / v below it (at most 4 times). signal_timeout <= 0: no
+  // signal-loss logic.
   WheelKinematics(double wheel_radius, double filter_time, double slow_speed)
       : radius_(wheel_radius), tau_(filter_time), slow_speed_(slow_speed) {}
+  // filter_time, slow_speed, signal timeout and the slip test from p.
+  WheelKinematics(double wheel_radius, const ControllerParams& p)
+      : radius_(wheel_radius),
+        tau_(p.abs_accel_filter),
+        slow_speed_(p.abs_accel_filter_speed),
+        timeout_(p.wheel_signal_timeout),
+        slip_fraction_(p.abs_slip_threshold),
+        slip_offset_(p.abs_slip_offset),
+        min_speed_(p.abs_min_speed) {}
   void step(const SensorFrame& s, State* st) const;
   double speed(const State& st, int w) const { return radius_ * st.omega[w]; }
+  static bool lost(const State& st, int w) { return st.follow[w] >= 0; }
 
  private:
+  // v_held is implausibly far from v_fast's wheel to be a slowing wheel.
+  bool rolls_with(double v_held, double v_fast) const;
   double radius_;
   double tau_;
   double slow_speed_;
+  double timeout_ = 0.0;
+  double slip_fraction_ = 0.0;
+  double slip_offset_ = 0.0;
+  double min_speed_ = 0.0;
 };
 
 // v_ref(k) = clamp(max_w v_w, v_ref(k-1) - a_ext dt, v_ref(k-1) + a_up dt)
@@ -151,6 +210,9 @@ class BaselineAbs {
     PerWheel<double> demand{};    // pressure demand (driver + ESC), Pa
     PerWheel<double> p_actual{};  // measured (or modelled) wheel pressure, Pa
     double dt = 0.0;
+    // WheelKinematics::State::follow: a wheel that lost its signal takes the
+    // substitute wheel's cycle state (its command follows that wheel's).
+    PerWheel<int> follow{-1, -1, -1, -1};
   };
   explicit BaselineAbs(const ControllerParams& p) : p_(p) {}
 

@@ -118,6 +118,7 @@ void parse_controller_keys(JsonObject& j, ControllerParams* p) {
   read(j, "abs_fast_build_rate_bar_per_s", &p->abs_fast_build_rate, bar, R::kPositive);
   read(j, "abs_dump_rate_bar_per_s", &p->abs_dump_rate, bar, R::kPositive);
   read(j, "abs_min_speed_mps", &p->abs_min_speed, 1.0, R::kNonnegative);
+  read(j, "wheel_signal_timeout_s", &p->wheel_signal_timeout, 1.0, R::kNonnegative);
   read(j, "abs_accel_filter_s", &p->abs_accel_filter, 1.0, R::kNonnegative);
   read(j, "abs_accel_filter_speed_mps", &p->abs_accel_filter_speed, 1.0, R::kNonnegative);
   read(j, "abs_hold_time_s", &p->abs_hold_time, 1.0, R::kNonnegative);
@@ -184,7 +185,7 @@ void parse_controller_keys(JsonObject& j, ControllerParams* p) {
 
 struct ControlStack::Impl {
   Impl(const VehicleParams& v, const ControllerParams& p)
-      : kin(v.wheel_radius, p.abs_accel_filter, p.abs_accel_filter_speed), ref(p), base(p), peak(v, p), axle(p), tcs(v, p), esc(v, p) {}
+      : kin(v.wheel_radius, p), ref(p), base(p), peak(v, p), axle(p), tcs(v, p), esc(v, p) {}
   WheelKinematics kin;
   ReferenceSpeed ref;
   BaselineAbs base;
@@ -352,6 +353,7 @@ Actuation ControlStack::step(const ControlInputs& in) {
     bi.demand = demand;
     bi.p_actual = p_actual;
     bi.dt = dt;
+    bi.follow = m.kin_st.follow;
     m.base.step(bi, &m.base_st);
 
     const bool peak_mode = abs_mode_ == AbsMode::kPeakAware || abs_mode_ == AbsMode::kOracle;

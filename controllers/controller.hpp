@@ -83,6 +83,7 @@ struct ControllerParams {
   double abs_fast_build_rate = 1200e5;    // fast re-build after +A, Pa/s [abs_fast_build_rate_bar_per_s]
   double abs_dump_rate = 2500e5;          // dump rate, Pa/s [abs_dump_rate_bar_per_s]
   double abs_min_speed = 2.0;             // ABS off below this reference speed, m/s [abs_min_speed_mps]
+  double wheel_signal_timeout = 0.03;     // a wheel without an accepted sample this much longer than the newest wheel has lost its signal (0: off), s [wheel_signal_timeout_s]
   double abs_accel_filter = 0.008;        // time constant of the wheel acceleration filter, s [abs_accel_filter_s]
   double abs_accel_filter_speed = 12.0;   // below this wheel speed the filter slows as 1/v (up to 4x), m/s [abs_accel_filter_speed_mps]
   double abs_hold_time = 0.008;           // shortest hold between two dump pulses, s [abs_hold_time_s]

@@ -1,7 +1,14 @@
 // Baseline ABS pieces on synthetic inputs: a dump pulse releases at most
 // abs_dump_fraction of its level; the yaw-moment build-up delay leaves two
-// front wheels that are limited at similar levels (a uniform road) alone.
+// front wheels that are limited at similar levels (a uniform road) alone;
+// a wheel that loses its speed signal (invalid samples or an implausible 0)
+// is left out of the reference, follows its axle partner's command and
+// rejoins when its samples return; without a lost wheel nothing changes.
 #include <gtest/gtest.h>
+
+#include <cmath>
+
+#include "controller_fixtures.hpp"
 
 #include "common/units.hpp"
 #include "controllers/abs_baseline.hpp"
@@ -62,6 +69,234 @@ TEST(AxleLogic, LeavesTwoFrontsLimitedAtSimilarLevelsAlone) {
   axle.apply(limited, limit, 0.005, &pressure, &st);
   EXPECT_TRUE(st.front_split);
   EXPECT_DOUBLE_EQ(pressure[kFL], bar_to_pa(10.0) + p.yaw_moment_delay_initial);
+}
+
+
+// ---------------------------------------------------------------- signal loss
+
+// Straight braking at 8 m/s^2 from 18.3 m/s, wheel samples at 200 Hz, control
+// at 1 kHz (frames between samples carry no wheel speed). From t_fault the
+// left front wheel's samples are invalid (or read 0) until t_back.
+struct DropoutRun {
+  VehicleParams v = test::sedan();
+  ControllerParams p;
+  double dt = 0.001, t = 0.0, decel = 8.0, v0 = 18.3;
+  double t_fault = 0.2, t_back = 1e9;
+  bool zero = false;        // the dropout reads 0 (valid) instead of invalid
+  bool held = false;        // a missing sample repeats the last value, valid bit set (the runner's held frame)
+  double fr_slip = 0.0;     // fraction by which the right front runs below the car
+  Actuation last;
+  SensorFrame s;
+  int k = 0;
+
+  double speed() const { return std::max(0.0, v0 - decel * t); }
+  Actuation step(ControlStack& stack, double demand) {
+    const double vc = speed();
+    PerWheel<double> vw = test::all(vc);
+    vw[kFR] = vc * (1.0 - fr_slip);
+    const PerWheel<double> prev = s.omega;
+    s = test::frame(v, t, vw, -decel);
+    if (k % 5 != 0) {
+      if (held) {
+        s.omega = prev;
+      } else {
+        for (int w = 0; w < kNumWheels; ++w) s.valid &= ~omega_bit(w);
+      }
+    } else if (t >= t_fault && t < t_back) {
+      if (zero) {
+        s.omega[kFL] = 0.0;
+      } else if (held) {
+        s.omega[kFL] = prev[kFL];
+      } else {
+        s.valid &= ~omega_bit(kFL);
+      }
+    }
+    s.valid |= kHasPressure;
+    s.pbrake = last.pressure_cmd;
+    ControlInputs in = test::inputs(&s, t, dt, demand);
+    last = stack.step(in);
+    t += dt;
+    ++k;
+    return last;
+  }
+};
+
+TEST(WheelSignalLoss, TheReferenceDoesNotFollowAFrozenWheel) {
+  for (const int mode : {0, 1, 2}) {
+    const bool zero = mode == 2;
+    SCOPED_TRACE(mode == 0 ? "output: invalid" : mode == 1 ? "output: invalid, held frame" : "output: zero");
+    DropoutRun run;
+    run.zero = zero;
+    run.held = mode == 1;
+    ControlStack stack(run.v, run.p, AbsMode::kBaseline, TcsMode::kOff, EscMode::kOff);
+    // Without the signal-loss logic (timeout 0) the reference follows the
+    // frozen reading: the failure this guards against.
+    ControllerParams off = run.p;
+    off.wheel_signal_timeout = 0.0;
+    ControlStack old(run.v, off, AbsMode::kBaseline, TcsMode::kOff, EscMode::kOff);
+    DropoutRun run_old = run;
+    DropoutRun run_ok = run;
+    run_ok.t_fault = 1e9;
+    ControlStack fault_free(run.v, run.p, AbsMode::kBaseline, TcsMode::kOff, EscMode::kOff);
+    double worst = 0.0, worst_old = 0.0, worst_ok = 0.0;
+    while (run.t < 0.6) {
+      const double t = run.t;
+      run.step(stack, bar_to_pa(100.0));
+      run_old.step(old, bar_to_pa(100.0));
+      run_ok.step(fault_free, bar_to_pa(100.0));
+      if (t >= run.t_fault + run.p.wheel_signal_timeout + 0.05) {
+        worst = std::max(worst, std::abs(stack.status().v_ref - run.speed()));
+        worst_old = std::max(worst_old, std::abs(old.status().v_ref - run_old.speed()));
+        worst_ok = std::max(worst_ok, std::abs(fault_free.status().v_ref - run_ok.speed()));
+      }
+    }
+    // As close as without the fault (the reference's own lag between
+    // samples), within 8 m/s^2 x 5 ms.
+    EXPECT_LE(worst, worst_ok + 0.04);
+    if (!zero) {
+      EXPECT_GT(worst_old, 1.0);  // 8 m/s^2 x 0.4 s of a frozen wheel
+    }
+  }
+}
+
+TEST(WheelSignalLoss, ExcludedOnlyAfterTheTimeoutAndRejoinsWithItsSamples) {
+  ControllerParams p;
+  const VehicleParams v = test::sedan();
+  const WheelKinematics kin(v.wheel_radius, p);
+  WheelKinematics::State st;
+  const double h = 0.005;
+  double t = 0.0, vc = 18.0;
+  auto sample = [&](bool fl_valid, double v_fl) {
+    vc -= 0.04;  // 8 m/s^2: every sample differs from the last
+    SensorFrame s = test::frame(v, t, test::all(vc));
+    s.omega[kFL] = v_fl / v.wheel_radius;
+    if (!fl_valid) s.valid &= ~omega_bit(kFL);
+    kin.step(s, &st);
+    t += h;
+  };
+  for (int i = 0; i < 10; ++i) sample(true, vc);
+  // Missing samples up to the timeout: the last value is held.
+  const int within = static_cast<int>(std::floor(p.wheel_signal_timeout / h + 1e-9));
+  for (int i = 0; i < within; ++i) sample(false, 0.0);
+  EXPECT_FALSE(WheelKinematics::lost(st, kFL));
+  sample(false, 0.0);
+  ASSERT_TRUE(WheelKinematics::lost(st, kFL));
+  EXPECT_EQ(st.follow[kFL], kFR);  // the axle partner
+  EXPECT_DOUBLE_EQ(st.omega[kFL], st.omega[kFR]);
+  // Back: its own reading at once, no derivative over the gap.
+  const double v_back = vc + 1.0;
+  sample(true, v_back);
+  EXPECT_FALSE(WheelKinematics::lost(st, kFL));
+  EXPECT_DOUBLE_EQ(kin.speed(st, kFL), v_back);
+  // Its acceleration is the partner's of the step before (-8 m/s^2), not
+  // the 1 m/s jump over the gap.
+  EXPECT_NEAR(st.accel[kFL], st.accel[kFR], 0.01);
+  // Both fronts lost: the slowest wheel with a signal (select-low).
+  PerWheel<double> rear_slow = test::all(vc);
+  rear_slow[kRR] = vc - 2.0;
+  for (int i = 0; i < 10; ++i) {
+    for (double& x : rear_slow) x -= 0.04;
+    SensorFrame s = test::frame(v, t, rear_slow);
+    if (i > 0) s.valid &= ~(omega_bit(kFL) | omega_bit(kFR));
+    kin.step(s, &st);
+    t += h;
+  }
+  EXPECT_EQ(st.follow[kFL], kRR);
+  EXPECT_EQ(st.follow[kFR], kRR);
+  // Every wheel's samples missing together (a lost message): no wheel is
+  // lost, every value is held.
+  WheelKinematics::State all_st;
+  t = 0.0;
+  for (int i = 0; i < 30; ++i) {
+    vc -= 0.04;
+    SensorFrame s = test::frame(v, t, test::all(vc));
+    if (i > 2) s.valid &= ~(omega_bit(0) | omega_bit(1) | omega_bit(2) | omega_bit(3));
+    kin.step(s, &all_st);
+    t += h;
+  }
+  for (int w = 0; w < kNumWheels; ++w) EXPECT_FALSE(WheelKinematics::lost(all_st, w));
+}
+
+TEST(WheelSignalLoss, AWheelThatSlowsThroughSlipMayReadZeroAndFallSilent) {
+  // A locking wheel passes through slipping readings, then its tooth wheel
+  // gives no edge and later reads 0: neither is a signal loss.
+  ControllerParams p;
+  const VehicleParams v = test::sedan();
+  const WheelKinematics kin(v.wheel_radius, p);
+  WheelKinematics::State st;
+  const double h = 0.005, vc = 18.0;
+  double t = 0.0, v_fl = vc;
+  for (int i = 0; i < 60; ++i) {
+    SensorFrame s = test::frame(v, t, test::all(vc - 0.04 * i));
+    v_fl = i < 5 ? vc : std::max(0.0, v_fl - 3.0);  // 600 m/s^2
+    s.omega[kFL] = v_fl / v.wheel_radius;
+    if (v_fl < 3.0 && v_fl > 0.0) s.valid &= ~omega_bit(kFL);  // silent below 3 m/s
+    kin.step(s, &st);
+    EXPECT_FALSE(WheelKinematics::lost(st, kFL)) << "t = " << t;
+    t += h;
+  }
+  EXPECT_EQ(kin.speed(st, kFL), 0.0);  // the 0 was accepted
+}
+
+TEST(WheelSignalLoss, TheLostWheelsPressureFollowsItsAxlePartner) {
+  // The right front slips 20 % (ABS cycles it); the left front drops out
+  // while rolling. Without the logic its frozen reading shows no slip and it
+  // keeps the full demand; with it, its command is the right front's.
+  for (const int mode : {0, 1, 2}) {
+    const bool zero = mode == 2;
+    SCOPED_TRACE(mode == 0 ? "output: invalid" : mode == 1 ? "output: invalid, held frame" : "output: zero");
+    DropoutRun run;
+    run.zero = zero;
+    run.held = mode == 1;
+    run.fr_slip = 0.2;
+    run.t_fault = 0.05;
+    run.t_back = 0.5;
+    ControlStack stack(run.v, run.p, AbsMode::kBaseline, TcsMode::kOff, EscMode::kOff);
+    const double demand = bar_to_pa(100.0);
+    int compared = 0;
+    double fl_after = 0.0, fl_prev = 0.0, fr_after = 0.0;
+    bool rising = true;
+    while (run.t < 0.7) {
+      const double t = run.t;
+      const Actuation a = run.step(stack, demand);
+      if (t >= run.t_fault + run.p.wheel_signal_timeout + 0.002 && t < run.t_back) {
+        EXPECT_DOUBLE_EQ(a.pressure_cmd[kFL], a.pressure_cmd[kFR]) << "t = " << t;
+        ++compared;
+      }
+      if (t > run.t_back + 0.01) {
+        rising = rising && a.pressure_cmd[kFL] >= fl_prev;
+        fl_after = a.pressure_cmd[kFL];
+        fr_after = a.pressure_cmd[kFR];
+      }
+      fl_prev = a.pressure_cmd[kFL];
+    }
+    EXPECT_GT(compared, 300);
+    EXPECT_TRUE(stack.status().abs_active[kFR]);  // the partner still slips
+    // Rejoined, rolling with the car: its own law builds back towards the
+    // demand while the slipping partner stays released.
+    EXPECT_TRUE(rising);
+    EXPECT_GT(fl_after, fr_after + bar_to_pa(5.0));
+  }
+}
+
+TEST(WheelSignalLoss, WithoutALostWheelTheStackIsBitwiseUnchanged) {
+  // Fault-free braking with a slipping wheel and the tooth wheel's own gaps
+  // (one wheel at a time, shorter than the timeout): identical outputs with
+  // and without the logic.
+  DropoutRun run;
+  run.t_fault = 1e9;
+  run.fr_slip = 0.2;
+  ControllerParams off = run.p;
+  off.wheel_signal_timeout = 0.0;
+  ControlStack with(run.v, run.p, AbsMode::kBaseline, TcsMode::kOff, EscMode::kOff);
+  ControlStack without(run.v, off, AbsMode::kBaseline, TcsMode::kOff, EscMode::kOff);
+  DropoutRun run_off = run;
+  while (run.t < 1.0) {
+    const Actuation a = run.step(with, bar_to_pa(100.0));
+    const Actuation b = run_off.step(without, bar_to_pa(100.0));
+    for (int w = 0; w < kNumWheels; ++w) ASSERT_EQ(a.pressure_cmd[w], b.pressure_cmd[w]) << "t = " << run.t;
+    ASSERT_EQ(with.status().v_ref, without.status().v_ref);
+  }
 }
 
 }  // namespace

@@ -75,7 +75,7 @@ enum AbsPhase : int {
 //     of all four, which keeps every last value as before), and
 //   - its held reading does not slip against the fastest fresh wheel (by the
 //     ABS slip threshold, lambda_1 v + dv0) while that wheel runs above
-//     max(abs_min_speed, 5 m/s). A tooth-wheel sensor gives no edge within a sample
+//     max(abs_min_speed, 10 m/s). A tooth-wheel sensor gives no edge within a sample
 //     period when its wheel runs slowly (48 teeth at 200 Hz: below about
 //     9 m/s), so a locking wheel falls silent too; it gets there only
 //     through slipping readings, and its held low reading keeps the law
@@ -109,11 +109,15 @@ class WheelKinematics {
     PerWheel<double> t_fresh{};     // when it last changed (a fresh sample), s
     PerWheel<bool> open_circuit{};  // zeros rejected until a non-zero reading
   };
-  // The fastest fresh wheel must run above this for a silent or zero wheel to
-  // count as lost: at 5 m/s a wheel that rolls with it (>= 3.9 m/s, 11.6
-  // rad/s for the default tyre) gives a tooth edge every 11 ms with 48
-  // teeth, 22 ms with 24: well inside the timeout.
-  static constexpr double kSignalLossMinSpeed = 5.0;  // m/s
+  // The fastest fresh wheel must run above this for a silent or zero wheel
+  // to count as lost. A wheel that rolls with it (>= 8.3 m/s) and goes
+  // silent for the timeout must have dropped below about 1.5 m/s (48 teeth:
+  // no edge in 30 ms) within about two sample periods: some 700 m/s^2, more
+  // than the largest brake torque over the wheel's inertia gives (sedan:
+  // about 600 m/s^2). At 5 m/s it does happen: in a fault-free baseline run
+  // (80 km/h, dry, seed 1) a front wheel read 4.88 m/s with the others at
+  // 5.04 m/s, dipped towards lock and gave no edge for 40 ms.
+  static constexpr double kSignalLossMinSpeed = 10.0;  // m/s
   // The filter's time constant is filter_time above slow_speed and grows as
   // slow_speed / v below it (at most 4 times). signal_timeout <= 0: no
   // signal-loss logic.

@@ -174,6 +174,12 @@ void parse_controller_keys(JsonObject& j, ControllerParams* p) {
   read(j, "esc_min_speed_mps", &p->esc_min_speed, 1.0, R::kNonnegative);
   read(j, "esc_max_pressure_bar", &p->esc_max_pressure, bar, R::kNonnegative);
   read(j, "esc_torque_reduction", &p->esc_torque_reduction, 1.0, R::kFraction);
+  read(j, "esc_accel_filter_s", &p->esc_accel_filter, 1.0, R::kNonnegative);
+  read(j, "esc_mu_floor_hold_s", &p->esc_mu_floor_hold, 1.0, R::kNonnegative);
+  read(j, "esc_mu_floor_decay_per_s", &p->esc_mu_floor_decay, 1.0, R::kNonnegative);
+  read(j, "esc_mu_floor_margin_mps2", &p->esc_mu_floor_margin, 1.0, R::kNonnegative);
+  read(j, "esc_mu_floor_rel_margin", &p->esc_mu_floor_rel_margin, 1.0, R::kNonnegative);
+  read(j, "esc_sideslip_gate_fraction", &p->esc_sideslip_gate_fraction, 1.0, R::kNonnegative);
   if (p->ref_decel_min > p->ref_decel_max) {
     j.fail("ref_decel_min_mps2", "must not exceed ref_decel_max_mps2");
   }
@@ -310,6 +316,12 @@ Actuation ControlStack::step(const ControlInputs& in) {
     ei.vx = v_ref;
     ei.mu = p.esc_mu_nominal;
     if (esc_mode_ != EscMode::kBaseline) {
+      ei.guards = true;
+      ei.has_accel = in.sensors != nullptr && in.sensors->has(kHasAx) && in.sensors->has(kHasAy);
+      if (ei.has_accel) {
+        ei.ax = in.sensors->ax;
+        ei.ay = in.sensors->ay;
+      }
       const bool oracle = esc_mode_ == EscMode::kOracle;
       const TireForceEstimate* e = oracle && in.oracle_estimate ? in.oracle_estimate : in.estimate;
       const FrictionBelief* b = oracle && in.oracle_belief ? in.oracle_belief : in.belief;

@@ -148,6 +148,13 @@ struct ControllerParams {
   double esc_min_speed = 5.0;             // ESC off below, m/s [esc_min_speed_mps]
   double esc_max_pressure = 150e5;        // largest ESC pressure on one wheel, Pa [esc_max_pressure_bar]
   double esc_torque_reduction = 0.5;      // drive torque scale while ESC brakes [esc_torque_reduction]
+  // ESC guards (estimator-aware and oracle; esc.hpp): friction floor from the IMU, sideslip gate.
+  double esc_accel_filter = 0.05;         // low-pass time constant of (ax, ay), s [esc_accel_filter_s]
+  double esc_mu_floor_hold = 2.0;         // the floor holds its peak for, s [esc_mu_floor_hold_s]
+  double esc_mu_floor_decay = 0.25;       // then decays at, 1/s [esc_mu_floor_decay_per_s]
+  double esc_mu_floor_margin = 0.3;       // |a| less this before / g (noise, bias, drag), m/s^2 [esc_mu_floor_margin_mps2]
+  double esc_mu_floor_rel_margin = 0.1;   // and less this fraction of |a| (roll, bank) [esc_mu_floor_rel_margin]
+  double esc_sideslip_gate_fraction = 0.7; // sideslip term only if |a| >= this mu g or yaw error [esc_sideslip_gate_fraction]
 };
 
 // Reads the scenario's "controller" object: abs, tcs, esc names and the tuning

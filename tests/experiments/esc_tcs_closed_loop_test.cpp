@@ -19,6 +19,7 @@
 
 #include "tests/target.hpp"
 
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <string>
@@ -96,6 +97,37 @@ TEST(EscTcsClosedLoop, DoubleLaneChangeOnLowFrictionEstimatorAwareEscKeepsTheSid
   GRIPLAB_TARGET(base < 15.0 && base <= off + 1.0,
                  "double lane change mu 0.3: baseline ESC largest sideslip " << base << " deg, without ESC " << off << " deg");
   GRIPLAB_TARGETS_DONE();
+}
+
+// Issue 7: after the sine with dwell (270 deg, both directions) the
+// estimator-aware ESC must not brake the car on the straight (before the
+// guards it held 150 bar on one rear wheel from t = 3 s on: a drifting vy
+// estimate and a belief confident at mu 0.05 on dry). Every wheel's pressure
+// command below 2 bar from 1.5 s after completion of steer to the end (8 s).
+TEST(EscTcsClosedLoop, EstimatorAwareEscDoesNotBrakeOnTheStraightAfterTheSineWithDwell) {
+  for (const char* amp : {"maneuver.amplitude_deg=270", "maneuver.amplitude_deg=-270"}) {
+    const RunResult r = run("sine_with_dwell", {"controller.esc=\"estimator_aware\"", "maneuver.amplitude_factor=0", amp,
+                                                "duration_s=8"}, true);
+    ASSERT_TRUE(r.finite) << amp;
+    const CsvTable t = parse_csv(r.signals.text(), "signals.csv");
+    const auto& time = t.col("t");
+    // Completion of steer: start + (3/4 cycle + dwell + 1/4 cycle) at 0.7 Hz.
+    const double t_end = 0.5 + 1.0 / 0.7 + 0.5;
+    double pmax = 0.0;
+    std::size_t n = 0;
+    for (const char* w : {"fl", "fr", "rl", "rr"}) {
+      const auto& p = t.col(std::string("pressure_cmd_") + w);
+      for (std::size_t i = 0; i < t.rows(); ++i) {
+        if (time[i] < t_end + 1.5) continue;
+        pmax = std::max(pmax, p[i]);
+        ++n;
+      }
+    }
+    std::printf("sine with dwell, ESC estimator_aware, %s: largest pressure command from %.2f s on %.2f bar\n", amp,
+                t_end + 1.5, pmax / 1e5);
+    ASSERT_GT(n, 0u);
+    EXPECT_LT(pmax, 2e5) << amp;
+  }
 }
 
 // Mean acceleration from the maneuver start to the end of the run (truth).

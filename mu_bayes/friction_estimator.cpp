@@ -78,6 +78,7 @@ void validate_friction_params(const FrictionParams& p) {
   if (!(p.min_load_n >= 0.0)) bad("min_load_n", "expected a force >= 0");
   if (!(p.confident_width > 0.0)) bad("confident_width", "expected a width > 0");
   if (!(p.min_excitation >= 0.0)) bad("min_excitation", "expected nats >= 0");
+  if (!(p.lower_bound_loss >= 0.0 && p.lower_bound_loss < 1.0)) bad("lower_bound_loss", "expected a fraction in [0, 1)");
 }
 
 void parse_friction_keys(JsonObject& j, FrictionParams* p) {
@@ -96,6 +97,7 @@ void parse_friction_keys(JsonObject& j, FrictionParams* p) {
   p->use_lateral = j.boolean_or("use_lateral", p->use_lateral);
   p->confident_width = j.positive_or("confident_width", p->confident_width);
   p->min_excitation = j.nonnegative_or("min_excitation", p->min_excitation);
+  p->lower_bound_loss = j.nonnegative_or("lower_bound_loss", p->lower_bound_loss);
   j.finish();
   try {
     validate_friction_params(*p);
@@ -486,13 +488,25 @@ void FrictionEstimator::fill_wheel(int w, double fz) {
   o.mu_mean = mean;
   o.mu_lo = quantile(0.05);
   o.mu_hi = quantile(0.95);
-  const auto px = bank.peak_fx(mean, fz);
-  const auto py = bank.peak_fy(mean, fz);
+  // Confident: enough recent evidence, and either a narrow interval (act on
+  // the mean) or an established lower bound (act on mu_lo). The second case
+  // is the one-sided belief of a slip that stays below the peaks of the
+  // higher hypotheses: they predict nearly the same force there, so the data
+  // cannot bound mu from above, but they do rule out the lower ones; the
+  // peaks of mu_lo are then the largest the evidence supports (a controller
+  // regulating at them moves the operating point up, and with it the
+  // evidence, as mu_lo rises).
+  const bool excited = excitation_[w] >= params_.min_excitation;
+  const bool narrow = (o.mu_hi - o.mu_lo) <= params_.confident_width;
+  const bool bounded = params_.lower_bound_loss > 0.0 && o.mu_lo >= (1.0 - params_.lower_bound_loss) * mean;
+  const double mu_act = !narrow && bounded ? o.mu_lo : mean;
+  const auto px = bank.peak_fx(mu_act, fz);
+  const auto py = bank.peak_fy(mu_act, fz);
   o.fx_peak = px.force;
   o.kappa_peak = px.slip;
   o.fy_peak = py.force;
   o.alpha_peak = py.slip;
-  o.confident = (o.mu_hi - o.mu_lo) <= params_.confident_width && excitation_[w] >= params_.min_excitation;
+  o.confident = excited && (narrow || bounded);
 }
 
 }  // namespace griplab

@@ -69,6 +69,14 @@ struct FrictionParams {
   // Output.
   double confident_width = 0.15;     // 90 % interval narrower than this ...
   double min_excitation = 3.0;       // ... and recent evidence (nats) above this -> confident
+  // One-sided belief: when the interval is wider than confident_width but its
+  // lower bound is established (mu_lo >= (1 - lower_bound_loss) mu_mean, with
+  // the same recent evidence), the belief is also confident and its peaks
+  // (fx_peak, kappa_peak, fy_peak, alpha_peak) are those of mu_lo: a
+  // controller acting on them gives up at most this fraction of the peak
+  // force of the posterior mean, and the truth is below mu_lo with only 5 %
+  // posterior probability. 0: off.
+  double lower_bound_loss = 0.15;
 };
 
 // Reads the scenario's "friction" object (keys as in docs/mu_bayes.md, e.g.

@@ -567,3 +567,58 @@ TEST_F(SyntheticTire, InvalidEstimateGivesNoEvidence) {
 
 }  // namespace
 }  // namespace griplab
+
+namespace griplab {
+namespace {
+
+// Braking that stays below the peak slip of the higher hypotheses (as the
+// baseline ABS does on a dry road): they predict nearly the same force, so
+// the upper side of the posterior stays open, but the lower hypotheses are
+// ruled out. The belief is then confident through its lower bound: its peaks
+// are exactly the bank's peaks at mu_lo (not at the mean), and mu_lo is
+// below the truth (a bound a controller can act on without overbraking).
+TEST_F(SyntheticTire, OneSidedBeliefActsOnItsLowerBound) {
+  const FrictionParams prm;
+  for (double mu : {1.2, 1.0}) {
+    FrictionEstimator est = make();
+    SyntheticRun r;
+    r.mu = [mu](double, int) { return mu; };
+    // Cycling between 0.3 and 0.7 of the true peak slip.
+    r.kappa = [](double t, int, double kpk) {
+      return t < 0.5 ? 0.002 : -kpk * (0.5 + 0.2 * std::sin(2 * M_PI * 5.0 * (t - 0.5)));
+    };
+    r.duration = 3.0;
+    const auto out = run(r, &est, *nominal_, *nominal_);
+    long one_sided = 0, below = 0, n = 0;
+    for (const Sample& s : out) {
+      if (s.t < 1.0) continue;
+      for (int w = 0; w < kNumWheels; ++w) {
+        const WheelFriction& f = s.wf[w];
+        ++n;
+        below += f.mu_lo <= mu;
+        if (!f.confident || f.mu_hi - f.mu_lo <= prm.confident_width) continue;
+        ++one_sided;
+        EXPECT_GE(f.mu_lo, (1.0 - prm.lower_bound_loss) * f.mu_mean);
+      }
+    }
+    // One more step without evidence at a known load (dt ~ 0: the posterior
+    // stays): the peaks are the bank's at mu_lo and that load, exactly.
+    TireForceEstimate e;
+    e.valid = false;
+    for (int w = 0; w < kNumWheels; ++w) e.fz[w] = kFz[w];
+    est.update(e, 1e-12);
+    const WheelFriction& f = est.belief().wheel[kFL];
+    printf("mu %.1f: %.0f %% of the samples one-sided and confident, mu_lo below the truth in %.1f %%; last: %.3f / %.3f / %.3f\n",
+           mu, 100.0 * one_sided / n, 100.0 * below / n, f.mu_lo, f.mu_mean, f.mu_hi);
+    EXPECT_GT(one_sided, n / 2) << mu;
+    EXPECT_GE(double(below) / n, 0.95) << mu;
+    ASSERT_TRUE(f.confident);
+    ASSERT_GT(f.mu_hi - f.mu_lo, prm.confident_width);
+    EXPECT_EQ(f.fx_peak, est.bank().peak_fx(f.mu_lo, kFz[kFL]).force);
+    EXPECT_EQ(f.kappa_peak, est.bank().peak_fx(f.mu_lo, kFz[kFL]).slip);
+    EXPECT_LT(f.fx_peak, est.bank().peak_fx(f.mu_mean, kFz[kFL]).force);
+  }
+}
+
+}  // namespace
+}  // namespace griplab

@@ -148,6 +148,9 @@ void parse_controller_keys(JsonObject& j, ControllerParams* p) {
   read(j, "abs_radius_max_throttle", &p->abs_radius_max_throttle, 1.0, R::kFraction);
   read(j, "abs_plausibility_offset_mps", &p->abs_plausibility_offset, 1.0, R::kPositive);
   read(j, "abs_plausibility_fraction", &p->abs_plausibility_fraction, 1.0, R::kNonnegative);
+  read(j, "abs_peak_min_speed_mps", &p->abs_peak_min_speed, 1.0, R::kNonnegative);
+  read(j, "abs_belief_margin", &p->abs_belief_margin, 1.0, R::kFraction);
+  read(j, "abs_accel_hold_decay_mps3", &p->abs_accel_hold_decay, 1.0, R::kNonnegative);
   // TCS.
   read(j, "tcs_slip_threshold", &p->tcs_slip_threshold, 1.0, R::kNonnegative);
   read(j, "tcs_slip_offset_mps", &p->tcs_slip_offset, 1.0, R::kNonnegative);
@@ -205,6 +208,8 @@ struct ControlStack::Impl {
   PerWheel<double> rolling_radius{};  // calibrated effective rolling radius, m (0: not yet)
   double torque_model = 0.0;     // engine lag model, N m
   double ax = 0.0;               // last longitudinal specific force, m/s^2
+  double ay = 0.0;               // last lateral specific force, m/s^2
+  double accel_hold = 0.0;       // largest recent |(ax, ay)|, decaying, m/s^2
   double steer_sw = 0.0;         // last steering-wheel angle, rad
 };
 
@@ -275,6 +280,7 @@ Actuation ControlStack::step(const ControlInputs& in) {
     const SensorFrame& s = *in.sensors;
     m.kin.step(s, &m.kin_st);
     if (s.has(kHasAx) && std::isfinite(s.ax)) m.ax = s.ax;
+    if (s.has(kHasAy) && std::isfinite(s.ay)) m.ay = s.ay;
     m.steer_sw = s.has(kHasSteer) && std::isfinite(s.steer_sw) ? s.steer_sw : steer_cmd;
   } else {
     m.steer_sw = steer_cmd;
@@ -373,11 +379,28 @@ Actuation ControlStack::step(const ControlInputs& in) {
         }
       }
     }
+    // The measured acceleration proves a minimum friction (held, decaying:
+    // friction drops only with a change of surface, which the baseline law
+    // handles): a belief whose peaks cannot explain it is contradicted.
+    m.accel_hold = std::max(std::hypot(m.ax, m.ay), m.accel_hold - p.abs_accel_hold_decay * dt);
+    bool belief_ok = true;
+    if (peak_mode && !oracle && b != nullptr) {
+      double sum_peak = 0.0;
+      for (int w = 0; w < kNumWheels; ++w) sum_peak += finite_or(b->wheel[w].fx_peak, 0.0);
+      belief_ok = sum_peak >= (1.0 - p.abs_belief_margin) * v.mass * m.accel_hold;
+    }
+    status_.abs_belief_contradicted = !belief_ok;
+    // Below abs_peak_min_speed (wheel-speed reference) the peak-aware ABS
+    // hands back to the driver, as production ABS does at a few m/s: the
+    // estimated slip is no longer resolvable, and a wheel that locks now
+    // stops within a few metres.
+    const bool hand_back = peak_mode && !oracle && v_ref < p.abs_peak_min_speed;
+    const double min_speed = p.abs_min_speed;
     PerWheel<bool> limited{};
     PerWheel<double> limit{};
     for (int w = 0; w < kNumWheels; ++w) {
       BaselineAbs::WheelState& bws = m.base_st.wheel[w];
-      const bool use_peak = est_ok && wheel_belief_usable(b, w) && e->vx > p.abs_min_speed;
+      const bool use_peak = est_ok && belief_ok && wheel_belief_usable(b, w) && e->vx > min_speed;
       if (use_peak) {
         PeakAwareAbs::WheelInput pi;
         pi.v_wx = wheel_heading_speed(v, w, e->vx, e->vy, e->r, delta);
@@ -408,6 +431,7 @@ Actuation ControlStack::step(const ControlInputs& in) {
       status_.abs_phase[w] = bws.phase;
     }
     m.axle.apply(limited, limit, dt, &pressure, &m.axle_st);
+    if (hand_back) pressure = demand;
     for (int w = 0; w < kNumWheels; ++w) status_.abs_active[w] = pressure[w] < demand[w];
   }
 

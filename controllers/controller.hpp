@@ -120,6 +120,21 @@ struct ControllerParams {
   // cross-check their speed sources).
   double abs_plausibility_offset = 3.0;   // m/s [abs_plausibility_offset_mps]
   double abs_plausibility_fraction = 0.15;// [abs_plausibility_fraction]
+  // Safety of the peak-aware law (not the oracle, whose slip and belief are
+  // true). Below abs_peak_min_speed the estimated slip cannot place the wheel
+  // on its curve (a speed error dv is a slip error dv / v: 0.2 m/s at 3 m/s
+  // is 0.07, at or beyond the peak slip of every surface, 0.04-0.15): the
+  // peak-aware ABS hands back to the driver (the demand passes, a wheel may
+  // lock, as production ABS allows at a few m/s) while the wheel-speed
+  // reference is below it.
+  double abs_peak_min_speed = 3.0;        // m/s [abs_peak_min_speed_mps]
+  // The vehicle's measured acceleration proves a minimum friction: the sum of
+  // the belief's peak forces must explain m |(ax, ay)| (held: the largest
+  // recent value, decaying at abs_accel_hold_decay), else the belief is
+  // contradicted and every wheel runs the baseline law:
+  //   sum_w fx_peak_w >= (1 - abs_belief_margin) m a_hold.
+  double abs_belief_margin = 0.3;         // [abs_belief_margin]
+  double abs_accel_hold_decay = 20.0;     // m/s^2 per s: forgets 1 g in 0.5 s, about the time the belief takes to follow a new surface [abs_accel_hold_decay_mps3]
 
   // --- TCS ---
   double tcs_slip_threshold = 0.08;       // baseline: spin (driven vs non-driven speed) threshold as a fraction of speed [tcs_slip_threshold]
@@ -177,6 +192,7 @@ struct ControlInputs {
 struct ControlStatus {
   PerWheel<bool> abs_active{};      // ABS lowered the pressure of the wheel
   PerWheel<bool> abs_peak_law{};    // ... with the peak-aware law (false: baseline law)
+  bool abs_belief_contradicted = false;  // the belief's peaks do not explain the measured acceleration
   PerWheel<int> abs_phase{};        // baseline phase (AbsPhase in abs_baseline.hpp)
   double v_ref = 0.0;               // baseline reference speed, m/s
   PerWheel<double> wheel_accel{};   // filtered R domega/dt, m/s^2

@@ -444,3 +444,93 @@ TEST(PeakAwareAbs, FallsBackWhenTheEstimatedSpeedContradictsTheWheels) {
 
 }  // namespace
 }  // namespace griplab
+
+namespace griplab {
+namespace {
+
+// A belief whose peaks cannot explain the measured acceleration is not used
+// (every wheel runs the baseline law), and stays unused while the held
+// acceleration decays at abs_accel_hold_decay: with sum_w fx_peak = S, the
+// belief is usable again once (1 - margin) m a_hold <= S.
+TEST(PeakAwareAbs, ABeliefThatCannotExplainTheMeasuredDecelerationIsNotUsed) {
+  PeakCase c;
+  double sum = 0.0;
+  for (int w = 0; w < kNumWheels; ++w) {
+    c.bel.wheel[w].fx_peak *= 0.3;  // collapsed: 0.3 of the peaks of the case (about mu 1)
+    sum += c.bel.wheel[w].fx_peak;
+  }
+  const double a_ok = sum / ((1.0 - c.p.abs_belief_margin) * c.v.mass);  // largest acceleration it explains
+  ControlStack stack(c.v, c.p, AbsMode::kPeakAware, TcsMode::kOff, EscMode::kOff);
+  const double dt = 1e-3, a0 = 9.0;
+  ASSERT_GT(a0, a_ok + 0.5);
+  int first_used = -1;
+  for (int k = 0; k < 2000; ++k) {
+    const double t = k * dt;
+    // A 9 m/s^2 deceleration for 0.1 s, then none.
+    SensorFrame s = frame(c.v, t, all(c.target_speed()), k < 100 ? -a0 : 0.0);
+    ControlInputs in = inputs(&s, t, dt, bar_to_pa(180.0));
+    in.estimate = &c.est;
+    in.belief = &c.bel;
+    stack.step(in);
+    const bool used = stack.status().abs_peak_law[kFL];
+    EXPECT_EQ(stack.status().abs_belief_contradicted, !used) << k;
+    if (used && first_used < 0) first_used = k;
+  }
+  // Held at a0 until step 99, then decaying: usable from the step where
+  // a0 - decay (k - 99) dt <= a_ok.
+  const double expected = 99 + (a0 - a_ok) / (c.p.abs_accel_hold_decay * dt);
+  EXPECT_NEAR(first_used, expected, 1.5);
+  // A belief at the true friction explains a hard stop.
+  PeakCase good;
+  ControlStack stack2(good.v, good.p, AbsMode::kPeakAware, TcsMode::kOff, EscMode::kOff);
+  SensorFrame s = frame(good.v, 0.0, all(good.target_speed()), -9.5);
+  ControlInputs in = inputs(&s, 0.0, dt, bar_to_pa(180.0));
+  in.estimate = &good.est;
+  in.belief = &good.bel;
+  stack2.step(in);
+  for (int w = 0; w < kNumWheels; ++w) EXPECT_TRUE(stack2.status().abs_peak_law[w]);
+}
+
+// Below abs_peak_min_speed (wheel-speed reference) the peak-aware ABS passes
+// the driver's demand unchanged; above it, the law limits the pressure. The
+// oracle keeps its law down to abs_min_speed.
+TEST(PeakAwareAbs, HandsBackToTheDriverBelowItsMinimumSpeed) {
+  for (double speed : {0.8 * ControllerParams{}.abs_peak_min_speed, 1.5 * ControllerParams{}.abs_peak_min_speed}) {
+    PeakCase c;
+    c.est.vx = speed;
+    const double demand = bar_to_pa(180.0);
+    for (AbsMode mode : {AbsMode::kPeakAware, AbsMode::kOracle}) {
+      ControlStack stack(c.v, c.p, mode, TcsMode::kOff, EscMode::kOff);
+      OracleTruth truth;
+      truth.vx = speed;
+      for (int w = 0; w < kNumWheels; ++w) {
+        truth.mu[w] = 1.0;
+        truth.fx_peak[w] = c.bel.wheel[w].fx_peak;
+        truth.kappa_peak[w] = 0.11;
+      }
+      TireForceEstimate oe;
+      FrictionBelief ob;
+      make_oracle_inputs(truth, &oe, &ob);
+      SensorFrame s = frame(c.v, 0.0, all(c.target_speed()));
+      ControlInputs in = inputs(&s, 0.0, 1e-3, demand);
+      in.estimate = &c.est;
+      in.belief = &c.bel;
+      in.oracle_estimate = &oe;
+      in.oracle_belief = &ob;
+      const Actuation a = stack.step(in);
+      const bool below = stack.status().v_ref < c.p.abs_peak_min_speed;
+      EXPECT_EQ(below, speed < c.p.abs_peak_min_speed);
+      for (int w = 0; w < kNumWheels; ++w) {
+        if (below && mode == AbsMode::kPeakAware) {
+          EXPECT_EQ(a.pressure_cmd[w], demand) << w;
+        } else {
+          EXPECT_TRUE(stack.status().abs_peak_law[w]) << w << " " << to_string(mode);
+          EXPECT_LT(a.pressure_cmd[w], demand) << w << " " << to_string(mode);
+        }
+      }
+    }
+  }
+}
+
+}  // namespace
+}  // namespace griplab

@@ -63,6 +63,15 @@ TEST(FrictionParams, ParsesKeysAndRejectsUnknownOnes) {
   Json many = parse_json_text(R"({"mu_step": 0.001})", "s.json");  // 1251 hypotheses
   JsonObject om(many, "s.json", "friction");
   EXPECT_THROW(parse_friction_keys(om, &q), InputError);
+  // lower_bound_loss: a fraction in [0, 1).
+  FrictionParams r;
+  Json lb = parse_json_text(R"({"lower_bound_loss": 0.1})", "s.json");
+  JsonObject olb(lb, "s.json", "friction");
+  parse_friction_keys(olb, &r);
+  EXPECT_DOUBLE_EQ(r.lower_bound_loss, 0.1);
+  Json lb_bad = parse_json_text(R"({"lower_bound_loss": 1.0})", "s.json");
+  JsonObject olb_bad(lb_bad, "s.json", "friction");
+  EXPECT_THROW(parse_friction_keys(olb_bad, &r), InputError);
 }
 
 // ---------------------------------------------------------------------------

@@ -12,8 +12,13 @@
 //     Phi = I + F h + (F h)^2 / 2 and Q_d = Q h + (F Q + Q F') h^2 / 2 + F Q F' h^3 / 3
 //     (second-order exp(F h) and Van Loan's integral).
 // Measurement update at a sample, over the valid channels only:
-//   S = H P H' + R solved by LDLT (no explicit inverse), K = P H' S^-1,
-//   x += K nu, P = (I - K H) P (I - K H)' + K R K' (Joseph form), symmetrised.
+//   S = H P H' + R factored as L D L' (no explicit inverse; Eigen's pivoted
+//   LDLT when S is not numerically positive definite), K = P H' S^-1,
+//   x += K nu, P = (I - K H) P (I - K H)' + K R K' (Joseph form), which for
+//   this gain is P - (L^-1 H P)' D^-1 (L^-1 H P), kept exactly symmetric.
+// Cost: only the fused channels' rows are formed and factored; F's sparsity
+// (its dense rows' nonzeros, the integrator chains) is used in every product;
+// h is differentiated only in the update.
 // Gating: each channel group's NIS nu_g' S_gg^-1 nu_g is compared with the
 // chi-square quantile of gate_probability for its dof; a group over the gate
 // is down-weighted (S_gg scaled so that its NIS equals the gate: a bounded
@@ -46,6 +51,7 @@
 #include <array>
 #include <cmath>
 #include <cstdint>
+#include <limits>
 
 #include "estimation/estimator_params.hpp"
 
@@ -103,6 +109,7 @@ class Ekbf {
     t_ = t;
     x_ = x0;
     P_ = P0;
+    p_symmetric_ = false;  // not known to be exactly symmetric until symmetrised
     reject_since_.fill(-1.0);
     rejections_.fill(0);
   }
@@ -141,6 +148,7 @@ class Ekbf {
       // A group over the gate for max_reject_time: the filter, not the
       // sensor, is wrong: inflate what predicts it, then gate again.
       bool inflated = false;
+      group_nis();
       for_each_group([&](int g, int i, int n, double nis_g) {
         if (nis_g > gate_[n]) {
           if (reject_since_[g] < 0.0) reject_since_[g] = t_;
@@ -154,7 +162,10 @@ class Ekbf {
           reject_since_[g] = -1.0;
         }
       });
-      if (inflated) compact(use, info.innovation);
+      if (inflated) {
+        compact(use, info.innovation);
+        group_nis();
+      }
       // Down-weight a group over the gate: its S_gg is scaled by
       // lambda = NIS_g / gate (R_g += (lambda - 1) S_gg), so that its NIS
       // equals the gate. The update's influence is bounded (K nu shrinks as
@@ -169,29 +180,9 @@ class Ekbf {
       });
     }
     if (m_ == 0) return info;
-
-    // K' = S^-1 (H P) by LDLT (no explicit inverse).
-    ldlt_.compute(S_);
-    Kt_.noalias() = ldlt_.solve(HP_);
-    x_.noalias() += Kt_.transpose() * nu_;
-    info.nis = nu_.dot(ldlt_.solve(nu_));
     info.dof = m_;
     info.used = use;
-
-    // Joseph form P = (I - K H) P (I - K H)' + K R K', expanded so that it
-    // costs O(N^2 M) and stays exact for any gain K (also a gated, partial one):
-    //   P - K (H P) - (H P)' K' + K S K'.
-    //   With G = S K'/2 - H P:  K S K' - K H P - (H P)' K' = K G + (K G)'.
-    SKt_.noalias() = S_ * Kt_;
-    const CRows Gm = 0.5 * SKt_ - HP_;
-    const Eigen::Matrix<double, N, Eigen::Dynamic, 0, N, M> K = Kt_.transpose();
-    StateMat KG = StateMat::Zero();
-    for (int j = 0; j < N; ++j) {
-      auto col = KG.col(j);
-      for (int i = 0; i < m_; ++i) col += Gm(i, j) * K.col(i);
-    }
-    P_ += KG + KG.transpose();
-    symmetrise();
+    if (!fuse_ldl(&info.nis)) fuse_ldlt(&info.nis);
     return info;
   }
 
@@ -206,7 +197,7 @@ class Ekbf {
     Eigen::Matrix<AD, M, 1> za;
     for (int i = 0; i < N; ++i) xa(i) = AD(x(i), Deriv::Zero());
     for (int j = 0; j < A; ++j) xa(Model::active_state(j)).derivatives()(j) = 1.0;
-    model_.evaluate(xa, u, &fa, &za);
+    model_.evaluate(xa, u, &fa, (H || z) ? &za : nullptr);  // h only when asked for
     for (int i = 0; i < Model::kDenseRows; ++i) {
       F->row(i).setZero();
       for (int j = 0; j < A; ++j) (*F)(i, Model::active_state(j)) = fa(i).derivatives()(j);
@@ -231,7 +222,10 @@ class Ekbf {
   const StateVec& x() const { return x_; }
   const StateMat& P() const { return P_; }
   StateVec& mutable_x() { return x_; }
-  StateMat& mutable_P() { return P_; }
+  StateMat& mutable_P() {
+    p_symmetric_ = false;
+    return P_;
+  }
   const UpdateInfo& last_update() const { return info_; }
   const Config& config() const { return c_; }
   const Model& model() const { return model_; }
@@ -262,6 +256,52 @@ class Ekbf {
     }
   }
 
+  // The nonzeros of the dense rows of F (row by row, columns ascending), so
+  // that the four Riccati/Lyapunov products of a sub-step do not scan F.
+  struct SparseRows {
+    std::array<int, D + 1> start{};  // row r: entries start[r] .. start[r+1]-1
+    std::array<int, D * N> col{};
+    std::array<double, D * N> val{};
+  };
+  static void sparse_rows(const DenseT& Ft, SparseRows* S) {
+    int n = 0;
+    for (int r = 0; r < D; ++r) {
+      S->start[r] = n;
+      for (int k = 0; k < N; ++k) {
+        const double a = Ft(k, r);
+        if (a != 0.0) {
+          S->col[n] = k;
+          S->val[n] = a;
+          ++n;
+        }
+      }
+    }
+    S->start[D] = n;
+  }
+  // Y = X F' for the structured F (as mul_sparse_t and the chain columns;
+  // the same operations in the same order).
+  static void mul_xft(const SparseRows& F, const StateMat& X, StateMat* Y) {
+    for (int r = 0; r < D; ++r) {
+      auto t = Y->col(r);
+      t.setZero();
+      for (int e = F.start[r]; e < F.start[r + 1]; ++e) t += F.val[e] * X.col(F.col[e]);
+    }
+    for (int i = D; i < N; ++i) {
+      const int src = Model::chain_source(i);
+      if (src >= 0) Y->col(i) = X.col(src);
+      else Y->col(i).setZero();
+    }
+  }
+  // out = Y + Y' (each element one addition: exactly symmetric).
+  static void sym_sum(const StateMat& Y, StateMat* out) {
+    for (int j = 0; j < N; ++j)
+      for (int i = j; i < N; ++i) {
+        const double v = Y(i, j) + Y(j, i);
+        (*out)(i, j) = v;
+        (*out)(j, i) = v;
+      }
+  }
+
   // out = F X for the structured Jacobian: dense rows, then the integrator chains.
   static void mul_F(const DenseT& Ft, const StateMat& X, StateMat* out) {
     DenseT T;
@@ -278,28 +318,18 @@ class Ekbf {
   // Riccati right-hand side F P + P F' + Q for symmetric P: with
   // Y = P F' (its first D columns P F_top', the chains copies of P's
   // columns), dP = Y + Y' + Q.
-  void riccati(const DenseT& Ft, const StateMat& P, StateMat* dP) const {
+  void riccati(const SparseRows& F, const StateMat& P, StateMat* dP) const {
     StateMat Y;
-    mul_sparse_t(P, Ft.transpose(), D, &Y);
-    for (int i = D; i < N; ++i) {
-      const int src = Model::chain_source(i);
-      if (src >= 0) Y.col(i) = P.col(src);
-      else Y.col(i).setZero();
-    }
-    dP->noalias() = Y + Y.transpose();
+    mul_xft(F, P, &Y);
+    sym_sum(Y, dP);
     dP->diagonal() += c_.q;
   }
 
   // F X + X F' for symmetric X (the linear part of the Riccati operator).
-  static void lyapunov(const DenseT& Ft, const StateMat& X, StateMat* out) {
+  static void lyapunov(const SparseRows& F, const StateMat& X, StateMat* out) {
     StateMat Y;
-    mul_sparse_t(X, Ft.transpose(), D, &Y);
-    for (int i = D; i < N; ++i) {
-      const int src = Model::chain_source(i);
-      if (src >= 0) Y.col(i) = X.col(src);
-      else Y.col(i).setZero();
-    }
-    out->noalias() = Y + Y.transpose();
+    mul_xft(F, X, &Y);
+    sym_sum(Y, out);
   }
 
   void substep(double h, const Input& u) {
@@ -311,15 +341,20 @@ class Ekbf {
       // For this linear ODE RK4 is exactly the 4th-order Taylor polynomial,
       // evaluated here in Horner form: D1 = L(P), D_k+1 = F D_k + D_k F',
       // P += h (D1 + h/2 (D2 + h/3 (D3 + h/4 D4))).
+      // Every D_k is exactly symmetric (sym_sum), so P stays exactly
+      // symmetric if it was: the symmetrisation is then the identity.
+      SparseRows Fs;
+      sparse_rows(Ft, &Fs);
       StateMat D1, D2, D3, D4;
-      riccati(Ft, P_, &D1);
-      lyapunov(Ft, D1, &D2);
-      lyapunov(Ft, D2, &D3);
-      lyapunov(Ft, D3, &D4);
+      riccati(Fs, P_, &D1);
+      lyapunov(Fs, D1, &D2);
+      lyapunov(Fs, D2, &D3);
+      lyapunov(Fs, D3, &D4);
       D3 += (0.25 * h) * D4;
       D2 += (h / 3.0) * D3;
       D1 += (0.5 * h) * D2;
       P_ += h * D1;
+      if (!p_symmetric_) symmetrise();
     } else {
       // Phi P Phi' = Phi Y' with Y = Phi P, Phi = I + h F + h^2/2 F^2,
       // each Phi-product as X + h F X + h^2/2 F (F X) (structured F).
@@ -337,8 +372,8 @@ class Ekbf {
       P_.diagonal() += h * c_.q;
       P_ += (0.5 * h * h) * (FQ + FQ.transpose());
       P_.noalias() += (h * h * h / 3.0) * (FQ * F_.transpose());
+      symmetrise();
     }
-    symmetrise();
     StateVec xt;
     xt = x_ + 0.5 * h * k1;
     model_.evaluate(xt, u, &k2, static_cast<MeasVec*>(nullptr));
@@ -354,40 +389,146 @@ class Ekbf {
     m_ = 0;
     for (int c = 0; c < M; ++c)
       if (use & (1u << c)) idx_[m_++] = c;
-    Hc_.resize(m_, N);
     nu_.resize(m_);
-    for (int i = 0; i < m_; ++i) {
-      Hc_.row(i) = H_.row(idx_[i]);
-      nu_(i) = innovation(idx_[i]);
-    }
+    for (int i = 0; i < m_; ++i) nu_(i) = innovation(idx_[i]);
+    // P H' over the nonzeros of H (columns of P), then S = H (P H') likewise.
     Eigen::Matrix<double, N, M> PHt;
-    mul_sparse_t(P_, Hc_, m_, &PHt);  // P H' (H sparse)
-    HP_ = PHt.leftCols(m_).transpose();
-    S_.resize(m_, m_);
-    S_.setZero();
-    for (int i = 0; i < m_; ++i)
+    std::array<std::array<int, N>, M> nz;
+    std::array<int, M> nnz;
+    for (int i = 0; i < m_; ++i) {
+      const int c = idx_[i];
+      auto t = PHt.col(i);
+      t.setZero();
+      nnz[i] = 0;
       for (int k = 0; k < N; ++k) {
-        const double hik = Hc_(i, k);
-        if (hik != 0.0) S_.row(i) += hik * PHt.row(k).head(m_);  // S = H (P H'), H sparse
+        const double a = H_(c, k);
+        if (a != 0.0) {
+          t += a * P_.col(k);
+          nz[i][nnz[i]++] = k;
+        }
       }
-    for (int i = 0; i < m_; ++i) S_(i, i) += r_(idx_[i]);
+      HP_.row(i) = t.transpose();
+    }
+    S_.resize(m_, m_);
+    for (int i = 0; i < m_; ++i) {
+      const int c = idx_[i];
+      for (int j = 0; j < m_; ++j) {
+        double sij = 0.0;
+        for (int e = 0; e < nnz[i]; ++e) sij += H_(c, nz[i][e]) * PHt(nz[i][e], j);
+        S_(i, j) = sij;
+      }
+      S_(i, i) += r_(idx_[i]);
+    }
   }
 
-  void symmetrise() { P_ = 0.5 * (P_ + P_.transpose()).eval(); }
+  void symmetrise() {
+    for (int j = 0; j < N; ++j)
+      for (int i = j + 1; i < N; ++i) {
+        const double v = 0.5 * (P_(i, j) + P_(j, i));
+        P_(i, j) = v;
+        P_(j, i) = v;
+      }
+    p_symmetric_ = true;
+  }
 
-  // Calls fn(group, first compact index, channels, NIS of the group) for each
-  // channel group among the fused channels.
-  template <class Fn>
-  void for_each_group(Fn&& fn) {
+  // Fuses the compact channels (S_, HP_, nu_) with S = L D L' (L unit lower
+  // triangular, no pivoting): with W = L^-1 (H P) and v = L^-1 nu,
+  // K nu = W' D^-1 v, the NIS is v' D^-1 v, and the Joseph form with the
+  // optimal gain for this S (also a down-weighted one: R_eff = S - H P H'),
+  // P - K (H P) - (H P)' K' + K S K', is P - W' D^-1 W.
+  // False (nothing changed) if S is not numerically positive definite.
+  bool fuse_ldl(double* nis) {
+    const int m = m_;
+    std::array<double, M> d{}, inv_d{}, ld{};
+    for (int j = 0; j < m; ++j) {
+      double dj = S_(j, j);
+      for (int k = 0; k < j; ++k) {
+        ld[k] = L_(j, k) * d[k];
+        dj -= ld[k] * L_(j, k);
+      }
+      if (!(dj > 0.0) || !std::isfinite(dj)) return false;
+      d[j] = dj;
+      inv_d[j] = 1.0 / dj;
+      for (int i = j + 1; i < m; ++i) {
+        double a = S_(i, j);
+        for (int k = 0; k < j; ++k) a -= L_(i, k) * ld[k];
+        L_(i, j) = a / dj;
+      }
+    }
+    Eigen::Matrix<double, M, 1> v;
+    double q = 0.0;
+    for (int i = 0; i < m; ++i) {
+      auto w = W_.row(i);
+      w = HP_.row(i);
+      double vi = nu_(i);
+      for (int k = 0; k < i; ++k) {
+        w -= L_(i, k) * W_.row(k);
+        vi -= L_(i, k) * v(k);
+      }
+      v(i) = vi;
+      const double ui = vi / d[i];
+      q += vi * ui;
+      x_ += ui * w.transpose();
+    }
+    *nis = q;
+    if (!p_symmetric_) symmetrise();
+    // Element (r, j) gets the same terms (W(i, r) W(i, j)) / d_i subtracted
+    // in the same order as (j, r): P stays exactly symmetric.
+    for (int j = 0; j < N; ++j) {
+      auto col = P_.col(j);
+      for (int i = 0; i < m; ++i) col -= (W_.row(i).transpose() * W_(i, j)) * inv_d[i];
+    }
+    return true;
+  }
+
+  // The general fusion (LDLT with pivoting; S semi-definite or worse):
+  // K' = S^-1 (H P) and the expanded Joseph form
+  //   P - K (H P) - (H P)' K' + K S K' = P + K G + (K G)',  G = S K'/2 - H P.
+  void fuse_ldlt(double* nis) {
+    const auto HP = HP_.topRows(m_);
+    ldlt_.compute(S_);
+    Kt_.noalias() = ldlt_.solve(HP);
+    x_.noalias() += Kt_.transpose() * nu_;
+    *nis = nu_.dot(ldlt_.solve(nu_));
+    SKt_.noalias() = S_ * Kt_;
+    const CRows Gm = 0.5 * SKt_ - HP;
+    const Eigen::Matrix<double, N, Eigen::Dynamic, 0, N, M> K = Kt_.transpose();
+    StateMat KG = StateMat::Zero();
+    for (int j = 0; j < N; ++j) {
+      auto col = KG.col(j);
+      for (int i = 0; i < m_; ++i) col += Gm(i, j) * K.col(i);
+    }
+    P_ += KG + KG.transpose();
+    symmetrise();
+  }
+
+  // The NIS nu_g' S_gg^-1 nu_g of each channel group among the fused channels.
+  void group_nis() {
+    groups_ = 0;
     for (int i = 0; i < m_;) {
       const int g = Model::group_of(idx_[i]);
       int n = 0;
       while (i + n < m_ && Model::group_of(idx_[i + n]) == g) ++n;
-      const auto Sg = S_.block(i, i, n, n);
-      const auto ng = nu_.segment(i, n);
-      fn(g, i, n, ng.dot(Sg.ldlt().solve(ng)));
+      double nis_g;
+      if (n == 1) {
+        // What the LDLT below gives for one channel (pseudo-inverse of a 0 pivot).
+        const double s = S_(i, i), e = nu_(i);
+        nis_g = std::abs(s) > std::numeric_limits<double>::min() ? e * (e / s) : 0.0;
+      } else {
+        const auto Sg = S_.block(i, i, n, n);
+        const auto ng = nu_.segment(i, n);
+        nis_g = ng.dot(Sg.ldlt().solve(ng));
+      }
+      group_[groups_++] = {g, i, n, nis_g};
       i += n;
     }
+  }
+
+  // Calls fn(group, first compact index, channels, NIS of the group) for each
+  // channel group among the fused channels (as of the last group_nis()).
+  template <class Fn>
+  void for_each_group(Fn&& fn) {
+    for (int k = 0; k < groups_; ++k) fn(group_[k].g, group_[k].i, group_[k].n, group_[k].nis);
   }
 
   // Inflates P by `factor` in the rows and columns of the states that predict
@@ -417,6 +558,7 @@ class Ekbf {
     const double s = std::sqrt(factor);
     for (int k = 0; k < N; ++k) d(k) = in[k] ? s : 1.0;
     P_ = (d.asDiagonal() * P_ * d.asDiagonal()).eval();
+    p_symmetric_ = false;
   }
 
   Model model_;  // held by value: the filter is copyable
@@ -433,7 +575,16 @@ class Ekbf {
   using CVec = Eigen::Matrix<double, Eigen::Dynamic, 1, 0, M, 1>;
   int m_ = 0;
   std::array<int, M> idx_{};
-  CRows Hc_, HP_, Kt_, SKt_;
+  CRows Kt_, SKt_;
+  Eigen::Matrix<double, M, N, (N == 1 && M != 1) ? Eigen::ColMajor : Eigen::RowMajor> HP_, W_;  // rows 0..m-1
+  Eigen::Matrix<double, M, M> L_;  // unit lower factor of S = L D L' (m x m)
+  bool p_symmetric_ = false;       // P_ is exactly symmetric
+  struct GroupNis {
+    int g, i, n;
+    double nis;
+  };
+  std::array<GroupNis, M> group_{};
+  int groups_ = 0;
   CMat S_;
   CVec nu_;
   Eigen::LDLT<CMat> ldlt_;

@@ -20,13 +20,15 @@
 
 #include "common/csv_io.hpp"
 #include "experiments/runner.hpp"
+#include "tests/experiments/scenario_runs.hpp"
 #include "experiments/scenario.hpp"
 #include "experiments/scenario_json.hpp"
 
 namespace griplab {
 namespace {
 
-const std::string kScenarios = std::string(GRIPLAB_SOURCE_DIR) + "/experiments/scenarios/";
+using test::kScenarios;
+using test::metric;
 
 RunResult run(const std::string& name, const std::string& abs, bool signals = false) {
   std::vector<Override> ov = {parse_override("controller.abs=\"" + abs + "\""),
@@ -34,11 +36,6 @@ RunResult run(const std::string& name, const std::string& abs, bool signals = fa
   RunOptions opt;
   opt.log_signals = signals;
   return run_scenario(load_scenario(kScenarios + name + ".json", ov), opt);
-}
-
-double metric(const RunResult& r, const char* key) {
-  const Json& v = r.metrics[key];
-  return v.is_number() ? v.get<double>() : std::nan("");
 }
 
 TEST(BaselineAbsPlant, StopsShorterThanLockedWheelsAndWithinTheIdealOnThreeSurfaces) {

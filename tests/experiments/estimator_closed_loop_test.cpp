@@ -16,13 +16,14 @@
 #include <vector>
 
 #include "experiments/runner.hpp"
+#include "tests/experiments/scenario_runs.hpp"
 #include "experiments/scenario.hpp"
 #include "experiments/scenario_json.hpp"
 
 namespace griplab {
 namespace {
 
-const std::string kScenarios = std::string(GRIPLAB_SOURCE_DIR) + "/experiments/scenarios/";
+using test::kScenarios;
 
 RunResult run(const std::string& name, const std::string& abs) {
   std::vector<Override> ov = {parse_override("controller.abs=\"" + abs + "\"")};

@@ -16,13 +16,14 @@
 #include <vector>
 
 #include "experiments/runner.hpp"
+#include "tests/experiments/scenario_runs.hpp"
 #include "experiments/scenario.hpp"
 #include "tests/target.hpp"
 
 namespace griplab {
 namespace {
 
-const std::string kScenarios = std::string(GRIPLAB_SOURCE_DIR) + "/experiments/scenarios/";
+using test::kScenarios;
 
 struct Stop {
   double distance = NAN;  // NaN: did not stop

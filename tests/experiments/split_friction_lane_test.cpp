@@ -24,11 +24,14 @@
 
 #include "common/csv_io.hpp"
 #include "experiments/runner.hpp"
+#include "tests/experiments/scenario_runs.hpp"
 #include "experiments/scenario.hpp"
 #include "experiments/scenario_json.hpp"
 
 namespace griplab {
 namespace {
+
+using test::metric;
 
 const std::string kSplit = std::string(GRIPLAB_SOURCE_DIR) + "/experiments/scenarios/brake_split.json";
 
@@ -40,11 +43,6 @@ struct SplitRun {
   double yaw_max_dps = 0.0;  // largest |r| while vx > 1 m/s
   double steer_min_deg = 0.0, steer_max_deg = 0.0;
 };
-
-double metric(const RunResult& r, const char* key) {
-  const Json& v = r.metrics[key];
-  return v.is_number() ? v.get<double>() : std::nan("");
-}
 
 SplitRun run(const std::string& abs) {
   std::vector<Override> ov = {parse_override("controller.abs=\"" + abs + "\"")};

@@ -106,6 +106,15 @@ void parse_estimator_keys(JsonObject& est, EstimatorParams* p) {
   p->free_slip = est.number_or("free_slip", p->free_slip);
   if (!(p->free_slip > 0.0 && p->free_slip < 1.0)) est.fail("free_slip", "expected a slip between 0 and 1 (exclusive)");
   if (p->reject_inflation < 1.0) est.fail("reject_inflation", "expected a factor >= 1");
+  p->sensor_checks = est.boolean_or("sensor_checks", p->sensor_checks);
+  p->repeat_false_alarm = est.number_or("repeat_false_alarm", p->repeat_false_alarm);
+  if (!(p->repeat_false_alarm > 0.0 && p->repeat_false_alarm < 0.1)) est.fail("repeat_false_alarm", "expected a probability between 0 and 0.1 (exclusive)");
+  p->gyro_range = est.nonnegative_or("gyro_range_radps", p->gyro_range);
+  p->wheel_cusum_drift = est.nonnegative_or("wheel_cusum_drift", p->wheel_cusum_drift);
+  p->wheel_cusum_threshold = est.positive_or("wheel_cusum_threshold", p->wheel_cusum_threshold);
+  p->health_min_speed = est.nonnegative_or("health_min_speed_mps", p->health_min_speed);
+  p->fault_hold = est.nonnegative_or("fault_hold_s", p->fault_hold);
+  p->intermittent_window = est.nonnegative_or("intermittent_window_s", p->intermittent_window);
   est.finish();
 }
 

@@ -124,6 +124,17 @@ struct EstimatorParams {
   bool free_rolling = true;
   double free_rolling_torque = 20.0;  // N m: brake capacity and |drive torque| below this count as free
   double free_slip = 0.005;           // slip of a free-rolling wheel (rolling resistance, noise)
+  // Sensor-level fault checks (estimation/sensor_health.hpp): repeats
+  // (stuck, clipped), the gyro range, the wheel-speed rate bound and zero
+  // test, and a CUSUM on the wheel speeds' common-mode normalised innovation.
+  bool sensor_checks = true;
+  double repeat_false_alarm = 1e-6;  // a run of exact repeats this unlikely for the channel's learnt repeat rate: stuck
+  double gyro_range = 0.0;           // rad/s: range of the yaw and roll gyros (0: unknown, no range check)
+  double wheel_cusum_drift = 2.0;    // k of the CUSUM, in sigma of the wheels' mean normalised innovation
+  double wheel_cusum_threshold = 10.0;  // h of the CUSUM
+  double health_min_speed = 5.0;     // m/s: the CUSUM runs only above this estimated speed
+  double fault_hold = 0.05;          // s: a detected fault keeps the health flag down this long after its last sign
+  double intermittent_window = 0.1;  // s: two implausible readings of a wheel this close make it faulty
 };
 
 // Estimator parameters of a vehicle, at its nominal values (no errors).
@@ -142,6 +153,9 @@ EstimatorParams estimator_params_from_vehicle(const VehicleParams& v);
 //   gating (bool) [true], gate_probability [0.9999], max_reject_time_s [0.05],
 //   reject_inflation [1], downweight_outliers (bool) [false],
 //   free_rolling (bool) [true], free_rolling_torque_Nm [20], free_slip [0.005]
+//   sensor_checks (bool) [true], repeat_false_alarm [1e-6], gyro_range_radps [0 = unknown],
+//   wheel_cusum_drift [2], wheel_cusum_threshold [10], health_min_speed_mps [5],
+//   fault_hold_s [0.05], intermittent_window_s [0.1]
 // Unknown key -> InputError naming it. Calls est.finish().
 void parse_estimator_keys(JsonObject& est, EstimatorParams* p);
 

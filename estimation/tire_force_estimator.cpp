@@ -78,7 +78,7 @@ constexpr double kMaxWindow = 0.2;       // s: a wheel-speed window longer than 
 }  // namespace
 
 TireForceEstimator::TireForceEstimator(const EstimatorParams& params)
-    : params_(params), filter_(EstimationModel(params), filter_config(params)) {
+    : params_(params), filter_(EstimationModel(params), filter_config(params)), health_(params) {
   est_.mz_front = {std::numeric_limits<double>::quiet_NaN(), std::numeric_limits<double>::quiet_NaN()};
 }
 
@@ -145,13 +145,25 @@ const TireForceEstimate& TireForceEstimator::update(const SensorFrame& s) {
   } else {
     filter_.predict(s.t, u_);
   }
+  // Sensor-level checks (sensor_health.hpp): the torques over the interval
+  // just propagated and those from now on (the larger counts).
+  PerWheel<double> tb, td;
+  for (int w = 0; w < kNumWheels; ++w) {
+    tb[w] = std::max(u_.brake_torque[w], u_new.brake_torque[w]);
+    td[w] = std::max(std::abs(u_.drive_torque[w]), std::abs(u_new.drive_torque[w]));
+  }
+  const std::uint32_t used_mask = mask & ~health_.screen(s, tb, td);
   u_ = u_new;
-  if (mask) {
+  if (used_mask) {
     Filter::MeasVec r = filter_.config().r;
     wheel_reading_model(s, &r);
-    const std::uint32_t all = mask | free_rolling(s, &r);
-    filter_.update(z, all, u_, r);
+    const std::uint32_t all = used_mask | free_rolling(s, used_mask, &r);
+    const auto& info = filter_.update(z, all, u_, r);
     constrain_forces();
+    double nu[kEstMeasurements];
+    for (int c = 0; c < kEstMeasurements; ++c)
+      nu[c] = info.innovation_var(c) > 0.0 ? info.innovation(c) / std::sqrt(info.innovation_var(c)) : 0.0;
+    health_.after_update(info.used, nu, s.omega, filter_.x()(Model::kVx));
   }
   fill_estimate(s);
   return est_;
@@ -184,7 +196,7 @@ void TireForceEstimator::constrain_forces() {
 // Free-rolling pseudo-measurements (z = 0 for omega_w R - v_wx) of the wheels
 // with a fresh, non-zero speed reading and brake capacity and |drive torque|
 // below free_rolling_torque; variances into *r. Returns their channel bits.
-std::uint32_t TireForceEstimator::free_rolling(const SensorFrame& s, Filter::MeasVec* r) {
+std::uint32_t TireForceEstimator::free_rolling(const SensorFrame& s, std::uint32_t wheels, Filter::MeasVec* r) {
   const EstimatorParams& p = params_;
   if (!p.free_rolling) return 0;
   const Filter::StateVec& x = filter_.x();
@@ -199,7 +211,7 @@ std::uint32_t TireForceEstimator::free_rolling(const SensorFrame& s, Filter::Mea
     }
     if (free_since_[w] < 0.0) free_since_[w] = s.t;
     if (s.t - free_since_[w] < kFreeSettle) continue;
-    if (!s.has(omega_bit(w)) || !(s.omega[w] > p.wheel_speed_min)) continue;
+    if (!(wheels & (1u << (kZOmegaFL + w))) || !(s.omega[w] > p.wheel_speed_min)) continue;
     const double fz_static = 0.5 * p.mass * kGravity * (axle_of(w) == kFront ? p.b : p.a) / L;
     const double slip = p.free_slip + std::abs(x(Model::kFx + w)) / (kMinSlipStiffness * fz_static);
     const double sd = slip * std::max(std::abs(x(Model::kVx)), 1.0) + kFreeSpeedFloor;
@@ -349,10 +361,12 @@ void TireForceEstimator::fill_estimate(const SensorFrame& s) {
   // Unhealthy while a channel group disagrees with the filter persistently
   // (over the gate for max_reject_time): a fault, or lost track; a single
   // spike, down-weighted, is not.
-  e.healthy = !filter_.rejecting_for(p.max_reject_time);
+  // Also unhealthy while the sensor checks hold a fault (sensor_health.hpp).
+  e.healthy = !filter_.rejecting_for(p.max_reject_time) && !health_.fault(s.t);
   for (int w = 0; w < kNumWheels; ++w) {
     if (info.rejected & (1u << (kZOmegaFL + w))) wheel_flag_t_[w] = s.t;
-    e.wheel_consistent[w] = !(s.t - wheel_flag_t_[w] < kWheelQuiet);
+    e.wheel_consistent[w] = !(s.t - wheel_flag_t_[w] < kWheelQuiet) && !health_.wheel_fault(w, s.t) &&
+                            !(health_.excluded() & (1u << (kZOmegaFL + w)));
   }
   e.P = P;
 }

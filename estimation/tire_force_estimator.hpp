@@ -23,6 +23,7 @@
 #include "estimation/ekbf.hpp"
 #include "estimation/estimation_model.hpp"
 #include "estimation/estimator_params.hpp"
+#include "estimation/sensor_health.hpp"
 
 namespace griplab {
 
@@ -51,17 +52,21 @@ class TireForceEstimator {
   const Ekbf<EstimationModel>& filter() const { return filter_; }
   // Number of updates in which a channel group was rejected by the gate.
   const std::array<long, kEstGroups>& rejections() const { return filter_.rejections(); }
+  // The sensor-level fault checks (what they excluded, their CUSUM).
+  const SensorHealth& sensor_health() const { return health_; }
 
  private:
   EstInput input_from(const SensorFrame& s) const;
   void fill_estimate(const SensorFrame& s);
   void constrain_forces();
-  std::uint32_t free_rolling(const SensorFrame& s, Ekbf<EstimationModel>::MeasVec* r);
+  // `wheels`: the measurement mask (a wheel excluded by the sensor checks gets none).
+  std::uint32_t free_rolling(const SensorFrame& s, std::uint32_t wheels, Ekbf<EstimationModel>::MeasVec* r);
   // Sets u_.omega_lag and adds the reading-model variances to *r.
   void wheel_reading_model(const SensorFrame& s, Ekbf<EstimationModel>::MeasVec* r);
 
   EstimatorParams params_;
   Ekbf<EstimationModel> filter_;
+  SensorHealth health_;
   EstInput u_{};           // inputs held since the last frame
   TireForceEstimate est_{};
   std::uint32_t seen_ = 0;

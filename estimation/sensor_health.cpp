@@ -11,6 +11,7 @@ namespace {
 constexpr double kRepeatRateGain = 0.02;  // exponential average of the repeat rate (~50 samples)
 constexpr double kRepeatRateFloor = 1e-3; // the learnt repeat rate is taken as at least this
 constexpr int kMinRepeats = 3;            // never fewer repeats than this for a stuck verdict
+constexpr int kMinChanges = 20;           // a channel must have changed this often before a run counts (evidence of noise)
 constexpr double kLimFriction = 1.5;      // road force on one wheel at most this x half the vehicle weight
 constexpr double kPadMargin = 1.5;        // brake torque capacity at most this x the nominal (pad friction)
 constexpr double kNoiseSigmas = 5.0;      // readings may differ by this many sqrt(2) sigma_omega of noise
@@ -58,8 +59,9 @@ bool SensorHealth::repeat_check(int ch, double value) {
     ++r.run;
   } else {
     r.run = 0;
+    if (r.changes < kMinChanges) ++r.changes;
   }
-  const bool stuck = same && r.run >= r.threshold;
+  const bool stuck = same && r.changes >= kMinChanges && r.run >= r.threshold;
   if (!stuck) r.rate += kRepeatRateGain * ((same ? 1.0 : 0.0) - r.rate);  // a stuck run does not teach the rate
   r.last = value;
   return stuck;

@@ -10,9 +10,12 @@
 //     channel (ax, ay, r, p, each wheel speed above 0) the rate of exact
 //     repeats is learnt (exponential average over ~50 samples, started at 0.5
 //     so that a new channel is not trusted to be noisy); a run of n repeats
-//     is a fault when rate^n < repeat_false_alarm, n >= 3. A noise-free
-//     channel (rate ~ 1) is never flagged. The channel is excluded until its
-//     reading changes.
+//     is a fault when rate^n < repeat_false_alarm, n >= 3, and the channel
+//     has changed at least 20 times before (evidence that it is noisy). A
+//     noise-free channel that stays constant (rate ~ 1) is never flagged; one
+//     that changed for a while and then holds a value exactly (a noise-free
+//     wheel sensor at steady speed) would be. The channel is excluded until
+//     its reading changes.
 //  2. Gyro range: a yaw or roll rate reading at the gyro's range
 //     (gyro_range, when known) is clipped: excluded while it stays there.
 //  3. Wheel-speed physics:
@@ -92,6 +95,7 @@ class SensorHealth {
     bool seen = false;
     double last = 0.0;
     int run = 0;         // repeats of `last` so far
+    int changes = 0;     // readings that differed from the previous one (counted up to kMinChanges)
     double rate = 0.5;   // learnt probability that a sample repeats the previous one exactly
     int threshold = 1000000;  // run length taken as stuck, fixed at the start of the run
   };

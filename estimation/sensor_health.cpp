@@ -69,6 +69,7 @@ bool SensorHealth::repeat_check(int ch, double value) {
 
 std::uint32_t SensorHealth::screen(const SensorFrame& s, const PerWheel<double>& brake_torque, const PerWheel<double>& drive_torque) {
   excluded_now_ = 0;
+  clipped_now_ = 0;
   if (!params_.enabled) return 0;
   const double t = s.t;
   if (last_t_ >= 0.0 && t > last_t_) interval_ = std::min(interval_, t - last_t_);
@@ -80,14 +81,13 @@ std::uint32_t SensorHealth::screen(const SensorFrame& s, const PerWheel<double>&
   const double imu[4] = {s.ax, s.ay, s.r, s.p};
   for (int c = 0; c < 4; ++c) {
     if (!s.has(imu_bits[c])) continue;
-    bool bad = !std::isfinite(imu[c]);
-    if (!bad) bad = repeat_check(c, imu[c]);
-    if (!bad && (c == kZR || c == kZP) && params_.gyro_range > 0.0)
-      bad = std::abs(imu[c]) >= params_.gyro_range * (1.0 - kRangeTolerance);
-    if (bad) {
-      out |= 1u << c;
-      flag(c, t);
-    }
+    const bool bad = !std::isfinite(imu[c]);
+    bool clip = !bad && repeat_check(c, imu[c]);
+    if (!bad && !clip && (c == kZR || c == kZP) && params_.gyro_range > 0.0)
+      clip = std::abs(imu[c]) >= params_.gyro_range * (1.0 - kRangeTolerance);
+    if (bad) out |= 1u << c;  // a non-finite reading is excluded
+    if (clip) clipped_now_ |= 1u << c;  // a repeating / clipped one only flagged (see the header)
+    if (bad || clip) flag(c, t);
   }
 
   // Wheel speeds.

@@ -14,10 +14,17 @@
 //     has changed at least 20 times before (evidence that it is noisy). A
 //     noise-free channel that stays constant (rate ~ 1) is never flagged; one
 //     that changed for a while and then holds a value exactly (a noise-free
-//     wheel sensor at steady speed) would be. The channel is excluded until
-//     its reading changes.
+//     wheel sensor at steady speed) would be. A wheel speed is excluded
+//     until its reading changes.
 //  2. Gyro range: a yaw or roll rate reading at the gyro's range
-//     (gyro_range, when known) is clipped: excluded while it stays there.
+//     (gyro_range, when known) is clipped.
+//     An IMU reading caught by 1 or 2 is flagged (health) but still fused.
+//     Measured on the gyro saturation in a turn (brake_in_turn, r clipped at
+//     0.1 rad/s for 0.5 s, seeds 1-4): excluding the yaw rate let the filter's
+//     yaw-rate / speed cross-covariance build up, and when the gyro came back
+//     its 5-sigma innovation threw vx by about 1.5 m/s (max |vx error| after
+//     the fault 1.5-1.9 m/s, also when the clipped reading was fused as a
+//     bound); fused, the clipped reading gives 0.5-0.87 m/s.
 //  3. Wheel-speed physics:
 //     - rate bound: between two accepted readings a wheel cannot change speed
 //       faster than its torques allow: down by (1.5 T_b + |T_d| + R F_lim) / Iw,
@@ -43,7 +50,8 @@
 //     min_speed and on non-zero wheel readings (near the stop the ABS cycles
 //     wheels through 0 and the reading model is coarse).
 //
-// The estimator excludes what checks 1-3 reject from the update (the free-
+// The estimator excludes the wheel speeds that checks 1 and 3 reject (and
+// non-finite IMU readings) from the update (the free-
 // rolling pseudo-measurement of an excluded wheel too), publishes healthy =
 // false while any check holds a fault (and for fault_hold after it), and
 // per wheel wheel_consistent = false while the wheel is faulty.
@@ -84,6 +92,9 @@ class SensorHealth {
   // Wheel w has a fault held at t (its own, or the common-mode CUSUM).
   bool wheel_fault(int w, double t) const { return t - wheel_fault_t_[w] < params_.fault_hold || cusum_alarm_; }
   std::uint32_t excluded() const { return excluded_now_; }
+  // The IMU channels flagged (not excluded) in this frame for repeating or
+  // sitting at the gyro range.
+  std::uint32_t clipped() const { return clipped_now_; }
   bool cusum_alarm() const { return cusum_alarm_; }
   double cusum_plus() const { return g_plus_; }
   double cusum_minus() const { return g_minus_; }
@@ -124,6 +135,7 @@ class SensorHealth {
   double interval_ = 1e9;  // shortest interval between frames seen
   double last_fault_t_ = -1e9;
   std::uint32_t excluded_now_ = 0;
+  std::uint32_t clipped_now_ = 0;
   double g_plus_ = 0.0, g_minus_ = 0.0;
   bool cusum_alarm_ = false;
   std::array<long, kChannels> exclusions_{};

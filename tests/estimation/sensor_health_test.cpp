@@ -1,7 +1,7 @@
 // The sensor-level fault checks (estimation/sensor_health.hpp) on synthetic
 // frames with known answers: a stuck noisy channel is excluded after the run
 // length its learnt repeat rate makes improbable, a noise-free one never; a
-// gyro at its range; a 0 wheel reading sooner than the tooth-wheel sensor can
+// gyro at its range (flagged, not excluded); a 0 wheel reading sooner than the tooth-wheel sensor can
 // give one; the wheel rate bound from the torques; the CUSUM's detection and
 // clearing delays in closed form; the scenario keys.
 #include <gtest/gtest.h>
@@ -91,41 +91,56 @@ TEST(SensorHealth, RepeatThresholdFollowsTheLearntRate) {
     SensorFrame s = frame(k, 60.0, &rng);
     if (k % 4 != 0) ax += 0.01;  // changes in 3 of 4 samples
     s.ax = ax;
-    ASSERT_EQ(h.screen(s, kNoTorque, kNoTorque) & bit(kZAx), 0u) << k;
+    h.screen(s, kNoTorque, kNoTorque);
+    ASSERT_EQ(h.clipped() & bit(kZAx), 0u) << k;
   }
   int first = -1;
   for (int k = 2000; k < 2020; ++k) {
     SensorFrame s = frame(k, 60.0, &rng);
     s.ax = ax;
-    if ((h.screen(s, kNoTorque, kNoTorque) & bit(kZAx)) && first < 0) first = k - 2000 + 1;  // repeats so far
+    h.screen(s, kNoTorque, kNoTorque);
+    if ((h.clipped() & bit(kZAx)) && first < 0) first = k - 2000 + 1;  // repeats so far
   }
   const int expected = static_cast<int>(std::ceil(std::log(1e-6) / std::log(0.25)));
   EXPECT_NEAR(first, expected, 1);
 }
 
-TEST(SensorHealth, AGyroAtItsRangeIsExcluded) {
+// A gyro at its range is flagged, not excluded (see sensor_health.hpp: the
+// clipped reading is still fused).
+TEST(SensorHealth, AGyroAtItsRangeIsFlagged) {
   EstimatorParams p = nominal();
   p.gyro_range = 0.1;
   SensorHealth h(p);
   std::mt19937 rng(4);
   for (int k = 0; k < 100; ++k) ASSERT_EQ(h.screen(frame(k, 60.0, &rng), kNoTorque, kNoTorque), 0u);
+  EXPECT_FALSE(h.fault(100 * kDt));
   SensorFrame s = frame(100, 60.0, &rng);
   s.r = 0.1;
-  EXPECT_EQ(h.screen(s, kNoTorque, kNoTorque), bit(kZR));
+  EXPECT_EQ(h.screen(s, kNoTorque, kNoTorque), 0u);
+  EXPECT_EQ(h.clipped(), bit(kZR));
   EXPECT_TRUE(h.fault(s.t));
   s = frame(101, 60.0, &rng);
   s.r = -0.1;
-  EXPECT_EQ(h.screen(s, kNoTorque, kNoTorque), bit(kZR));
+  h.screen(s, kNoTorque, kNoTorque);
+  EXPECT_EQ(h.clipped(), bit(kZR));
   s = frame(102, 60.0, &rng);
   s.r = 0.0999;
-  EXPECT_EQ(h.screen(s, kNoTorque, kNoTorque), 0u);
-  // Without a known range the same readings pass (no repeats).
+  h.screen(s, kNoTorque, kNoTorque);
+  EXPECT_EQ(h.clipped(), 0u);
+  EXPECT_FALSE(h.fault(s.t + p.fault_hold));
+  // Without a known range the same reading passes (no repeats).
   SensorHealth h0(nominal());
   std::mt19937 r0(4);
   for (int k = 0; k < 100; ++k) h0.screen(frame(k, 60.0, &r0), kNoTorque, kNoTorque);
   s = frame(100, 60.0, &r0);
   s.r = 0.1;
-  EXPECT_EQ(h0.screen(s, kNoTorque, kNoTorque), 0u);
+  h0.screen(s, kNoTorque, kNoTorque);
+  EXPECT_EQ(h0.clipped(), 0u);
+  EXPECT_FALSE(h0.fault(s.t));
+  // A non-finite reading is excluded.
+  s = frame(101, 60.0, &r0);
+  s.ax = NAN;
+  EXPECT_EQ(h0.screen(s, kNoTorque, kNoTorque), bit(kZAx));
 }
 
 TEST(SensorHealth, AZeroSoonerThanTheSensorCanGiveOneIsExcludedUntilANonZeroReading) {

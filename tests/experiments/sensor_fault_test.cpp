@@ -187,10 +187,12 @@ struct Summary {
 
 void print_header() {
   std::printf("| fault | ABS | stop m, mean +- sd (min..max) | vs fault-free (+- se) | unhealthy in fault, mean (max) | "
-              "unhealthy after, mean (max) | max vx error after, m/s |\n|---|---|---|---|---|---|---|\n");
+              "flagged in | unhealthy after, mean (max) | max vx error after, m/s |\n|---|---|---|---|---|---|---|---|\n");
 }
 
-void print(const char* name, const std::string& abs, const Summary& s, const Summary& clean) {
+// `flagged`: runs in which the flag was down in the window more often than
+// in the fault-free run of the same seed (-1: the fault-free row).
+void print(const char* name, const std::string& abs, const Summary& s, const Summary& clean, int flagged = -1) {
   char vs[64] = "";
   if (&s != &clean) {
     // Relative difference of the means and its standard error (first order).
@@ -204,8 +206,10 @@ void print(const char* name, const std::string& abs, const Summary& s, const Sum
   else
     std::snprintf(stop, sizeof stop, "%.2f +- %.2f (%.2f..%.2f)%s", s.stop.mean, s.stop.sd, s.stop.min, s.stop.max,
                   s.stop.finite < s.stop.n ? ", some did not stop" : "");
-  std::printf("| %s | %s | %s | %s | %.0f %% (%.0f %%) | %.0f %% (%.0f %%) | %.2f |\n", name, abs.c_str(), stop, vs,
-              100.0 * s.unhealthy_in.mean, 100.0 * s.unhealthy_in.max, 100.0 * s.unhealthy_after.mean,
+  char seen[32] = "";
+  if (flagged >= 0) std::snprintf(seen, sizeof seen, "%d of %d", flagged, s.stop.n);
+  std::printf("| %s | %s | %s | %s | %.0f %% (%.0f %%) | %s | %.0f %% (%.0f %%) | %.2f |\n", name, abs.c_str(), stop, vs,
+              100.0 * s.unhealthy_in.mean, 100.0 * s.unhealthy_in.max, seen, 100.0 * s.unhealthy_after.mean,
               100.0 * s.unhealthy_after.max, s.vx_error_after.max);
 }
 
@@ -261,7 +265,7 @@ void check_cases(const std::string& scenario, const std::vector<Override>& ov, c
       if (!(o.unhealthy_in_fault > c_in[seed - 1])) ++not_seen;
     }
     const Summary s{stat(f_stop), stat(f_in), stat(f_after), stat(f_vx)};
-    print(c.name, abs, s, clean);
+    print(c.name, abs, s, clean, kSeeds - not_seen);
     // Detection: in every run the innovation test flags the fault more often
     // than it flags the fault-free run of the same seed in the same window.
     if (c.detectable) {
@@ -313,6 +317,36 @@ TEST(SensorFaultClosedLoop, GyroSaturationInATurn) {
     check_cases(turn, ov, abs, list, 2.5025, 3.0025);
   }
   GRIPLAB_TARGETS_DONE();
+}
+
+// No false alarm: fault-free runs of the scenario library (each with its own
+// speed, surface and controller) keep the health flag up on every estimate
+// sample while the car moves (vx >= kSlowSpeed): neither the filter's gate
+// nor a sensor check (sensor_health.hpp) holds a fault.
+TEST(SensorFaultClosedLoop, NoFalseAlarmWithoutFaults) {
+  for (const char* name : {"brake_dry", "brake_ice", "brake_split", "sine_with_dwell", "double_lane_change"}) {
+    SCOPED_TRACE(name);
+    const Scenario s = load_scenario(kSrc + "/experiments/scenarios/" + name + ".json", {});
+    RunOptions opt;
+    opt.cache = &cache();
+    const RunResult r = run_scenario(s, opt);
+    const CsvTable sig = parse_csv(r.signals.text(), "signals.csv");
+    const auto& t = sig.col("t");
+    const auto& healthy = sig.col("est_healthy");
+    const auto& vx = sig.col("vx_true");
+    int n = 0, bad = 0;
+    double first_bad = NAN;
+    for (std::size_t i = 0; i < sig.rows(); ++i) {
+      if (std::isnan(healthy[i]) || vx[i] < kSlowSpeed) continue;
+      ++n;
+      if (healthy[i] == 0.0) {
+        if (bad++ == 0) first_bad = t[i];
+      }
+    }
+    std::printf("%s: %d estimate samples while moving, %d unhealthy (first at %.3f s)\n", name, n, bad, first_bad);
+    EXPECT_GT(n, 100);
+    EXPECT_EQ(bad, 0) << "first at " << first_bad << " s";
+  }
 }
 
 TEST(SensorFaultClosedLoop, FaultRunIsBitwiseRepeatable) {

@@ -165,6 +165,8 @@ void parse_controller_keys(JsonObject& j, ControllerParams* p) {
   read(j, "tcs_brake_speed_gain_per_s", &p->tcs_brake_speed_gain, 1.0, R::kNonnegative);
   read(j, "tcs_min_speed_mps", &p->tcs_min_speed, 1.0, R::kPositive);
   read(j, "tcs_slip_integral_gain_per_s", &p->tcs_slip_integral_gain, 1.0, R::kNonnegative);
+  read(j, "tcs_belief_margin", &p->tcs_belief_margin, 1.0, R::kFraction);
+  read(j, "tcs_accel_hold_decay_mps3", &p->tcs_accel_hold_decay, 1.0, R::kNonnegative);
   // ESC.
   read(j, "esc_cornering_stiffness_front_N_per_rad", &p->esc_cornering_stiffness_front, 1.0, R::kPositive);
   read(j, "esc_cornering_stiffness_rear_N_per_rad", &p->esc_cornering_stiffness_rear, 1.0, R::kPositive);
@@ -266,6 +268,16 @@ bool wheel_belief_usable(const FrictionBelief* b, int w) {
   const WheelFriction& f = b->wheel[w];
   return f.confident && std::isfinite(f.fx_peak) && f.fx_peak > 0.0 && std::isfinite(f.kappa_peak) &&
          f.kappa_peak > 0.0 && f.kappa_peak < 1.0;
+}
+
+// TCS on an unconfident belief: finite peaks and a finite interval whose
+// lower end is below its mean (tcs.hpp: the law then acts on mu_lo's peak).
+bool tcs_belief_cautious(const FrictionBelief* b, int w) {
+  if (b == nullptr) return false;
+  const WheelFriction& f = b->wheel[w];
+  return std::isfinite(f.fx_peak) && f.fx_peak > 0.0 && std::isfinite(f.kappa_peak) && f.kappa_peak > 0.0 &&
+         f.kappa_peak < 1.0 && std::isfinite(f.mu_lo) && std::isfinite(f.mu_mean) && f.mu_mean > 0.0 &&
+         f.mu_lo >= 0.0 && f.mu_lo <= f.mu_mean;
 }
 
 }  // namespace
@@ -469,9 +481,12 @@ Actuation ControlStack::step(const ControlInputs& in) {
       const bool oracle = tcs_mode_ == TcsMode::kOracle;
       const TireForceEstimate* e = oracle && in.oracle_estimate ? in.oracle_estimate : in.estimate;
       const FrictionBelief* b = oracle && in.oracle_belief ? in.oracle_belief : in.belief;
+      // The law runs on a confident belief and, cautiously (tcs.hpp), on an
+      // unconfident one whose peaks and interval are finite; the baseline
+      // takes over when the estimate is unusable.
       bool ok = estimate_usable(e);
       for (int w = 0; w < kNumWheels && ok; ++w) {
-        if (m.tcs.driven(w)) ok = wheel_belief_usable(b, w);
+        if (m.tcs.driven(w)) ok = wheel_belief_usable(b, w) || tcs_belief_cautious(b, w);
       }
       if (ok) {
         ti.aware = true;
@@ -479,10 +494,12 @@ Actuation ControlStack::step(const ControlInputs& in) {
           ti.v_wx[w] = wheel_heading_speed(v, w, e->vx, e->vy, e->r, delta);
           ti.fx_peak[w] = b->wheel[w].fx_peak;
           ti.kappa_peak[w] = b->wheel[w].kappa_peak;
+          ti.confident[w] = wheel_belief_usable(b, w);
+          ti.mu_lo_ratio[w] = ti.confident[w] ? 1.0 : b->wheel[w].mu_lo / b->wheel[w].mu_mean;
         }
-        ti.a_x = std::max(0.0, m.ax);
       }
     }
+    ti.a_x = std::max(0.0, m.ax);
     const Tcs::Output to = m.tcs.step(ti, &m.tcs_st);
     torque = std::min(torque, to.torque_limit);
     for (int w = 0; w < kNumWheels; ++w) pressure[w] += to.pressure[w];

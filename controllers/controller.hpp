@@ -150,6 +150,12 @@ struct ControllerParams {
   double tcs_brake_speed_gain = 40.0;     // estimator-aware wheel-speed feedback through the brake, 1/s [tcs_brake_speed_gain_per_s]
   double tcs_min_speed = 0.5;             // below this the slip is computed against this speed, m/s [tcs_min_speed_mps]
   double tcs_slip_integral_gain = 4.0;    // estimator-aware: integral of the slip error, in units of the belief's secant slope R F_peak / s* per s (loop rate about gain / 2), 1/s [tcs_slip_integral_gain_per_s]
+  // Estimator-aware / oracle: the measured acceleration proves a minimum
+  // traction: the driven wheels' feed-forward peak forces are scaled up
+  // together (their ratio kept) until they explain (1 - margin) m a_hold,
+  // a_hold the largest recent a_x, decaying (as the ABS's belief check).
+  double tcs_belief_margin = 0.3;         // [tcs_belief_margin]
+  double tcs_accel_hold_decay = 20.0;     // m/s^2 per s [tcs_accel_hold_decay_mps3]
 
   // --- ESC ---
   double esc_cornering_stiffness_front = 80000.0; // nominal front axle cornering stiffness, N/rad [esc_cornering_stiffness_front_N_per_rad]

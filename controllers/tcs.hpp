@@ -28,6 +28,43 @@
 //        because the slip is measured with the nominal radius: a 1 % radius
 //        error is half the target slip on ice and, with a correct peak force,
 //        would wind the torque down (seen on the front-drive volvo_v40).
+//   Before the belief is confident (a launch on an unknown road: the prior
+//   belief is wide and the wheels must slip before it can narrow) the same law
+//   runs on a cautious peak force, F_ff,w = (mu_lo / mu_mean) F_peak,w, the
+//   peak of the belief's 5 % quantile (the friction factor scales the peak
+//   force), and the target slip of the belief's mean:
+//   - it engages when a driven wheel spins as the baseline sees it (v_w - v_nd
+//     above the baseline's dead band); until then the baseline runs (without
+//     spin it passes the driver's torque). Not on the target slip: at walking
+//     pace a gripping wheel's wheel-speed slip swings far beyond its target
+//     while the tire's force builds up over its relaxation length, and the
+//     estimated speed is off by 0.05-0.15 m/s (0.04-0.1 in slip at 1.4 m/s);
+//   - on engagement J = 0 on a spinning wheel (its torque drops to the
+//     cautious feed-forward at once, J then raises it at the rate normalised
+//     by the belief's R F_peak / s*) and J at its maximum on a wheel that
+//     does not spin (it keeps the driver's torque: on split friction the
+//     gripping wheel is not the one to cut);
+//   - the brake acts on the measured spin only, I K_brake (omega - omega*)
+//     (the cautious peak is a lower bound, not the wheel's peak);
+//   - it hands back to the baseline when the law passes the driver's torque
+//     and brakes no wheel.
+//   A wheel whose belief becomes confident or loses confidence keeps its net
+//   torque: J += R (F_ff,before - F_ff,after) (on snow the flag flickers near
+//   the peak; falling back to the baseline there restarted at the driver's
+//   full torque, and the wheels spun up to slip 2).
+// The brake torque on a driven wheel is at most its share of the drive torque
+// (the brake removes drive torque; braking a wheel below the road speed only
+// makes it oscillate).
+// Fall-back to the baseline (estimate unusable, a belief not finite): the
+// baseline's engine integral starts at the aware law's last reduction, not at
+// zero (full torque).
+// Acceleration floor (estimator-aware / oracle): the driven wheels carry at
+// least the car's measured acceleration, so a belief whose peaks cannot
+// explain it is too low (on wet and snow it has been confident at mu 0.05
+// while the car accelerated at 3 m/s^2): the feed-forward forces of the
+// driven wheels are scaled by one factor k = max(1, (1 - tcs_belief_margin)
+// m a_hold / sum_w F_ff,w), keeping their ratio (split friction), with a_hold
+// the largest recent a_x decaying at tcs_accel_hold_decay.
 // T_actual is the drive torque at the wheels (sensor when valid, else a
 // first-order model of the engine lag on the command). Units SI.
 #pragma once
@@ -44,6 +81,12 @@ class Tcs {
     double engine_integral = 0.0;              // m (integral of m/s)
     PerWheel<double> brake_integral{};         // m
     PerWheel<double> slip_integral{};          // estimator-aware J_w, N m
+    PerWheel<double> ff_force{};               // estimator-aware feed-forward force of the last step, N
+    PerWheel<bool> ff_confident{};             // ... and whether it was the confident belief's
+    bool cautious_engaged = false;             // the law runs on an unconfident belief
+    bool aware_last = false;                   // the last step ran the estimator-aware law
+    double limit_last = 0.0;                   // its torque limit, N m
+    double accel_hold = 0.0;                   // largest recent a_x, decaying, m/s^2
   };
   struct Input {
     PerWheel<double> v_wheel{};      // R omega, m/s
@@ -56,6 +99,8 @@ class Tcs {
     PerWheel<double> v_wx{};         // wheel centre speed along the heading, m/s
     PerWheel<double> fx_peak{};      // N
     PerWheel<double> kappa_peak{};
+    PerWheel<bool> confident{true, true, true, true};  // the belief of wheel w is confident
+    PerWheel<double> mu_lo_ratio{1.0, 1.0, 1.0, 1.0};  // mu_lo / mu_mean of that belief, in [0, 1] (used when not confident)
     double a_x = 0.0;                // vehicle acceleration (>= 0), m/s^2
   };
   struct Output {
@@ -76,6 +121,7 @@ class Tcs {
   Output step_aware(const Input& in, State* st) const;
   PerWheel<double> share_{};
   double radius_;
+  double mass_;
   double inertia_;
   PerAxle<double> gain_;
   double max_pressure_;

@@ -2,6 +2,10 @@
 // wheel on split friction, the estimator-aware closed form.
 #include <gtest/gtest.h>
 
+#include <algorithm>
+
+#include "common/error.hpp"
+#include "common/json_io.hpp"
 #include "common/units.hpp"
 #include "controller_fixtures.hpp"
 #include "controllers/controller.hpp"
@@ -86,7 +90,8 @@ TEST(Tcs, EstimatorAwareSplitFrictionClosedForm) {
   EXPECT_NEAR(a.drive_torque_cmd, t_axle, 1e-6);
   EXPECT_NEAR(a.pressure_cmd[kRL], v.wheel_radius * (f_high - f_low) / v.brake_gain[kRear], 1e-3);
   EXPECT_NEAR(a.pressure_cmd[kRR], 0.0, 1e-3);
-  // Without a confident belief it is the baseline.
+  // Without a confident belief and without spin beyond the baseline's dead
+  // band (0.72 m/s here) it is the baseline, bit for bit.
   for (int w = 0; w < kNumWheels; ++w) bel.wheel[w].confident = false;
   ControlStack fallback(v, p, AbsMode::kOff, TcsMode::kEstimatorAware, EscMode::kOff);
   ControlStack base(v, p, AbsMode::kOff, TcsMode::kBaseline, EscMode::kOff);
@@ -142,6 +147,183 @@ TEST(Tcs, EstimatorAwareSlipIntegralRaisesTheTorqueAtTheClosedFormRate) {
   EXPECT_EQ(st.slip_integral[kRL], 0.0);
   EXPECT_EQ(st.slip_integral[kRR], 0.0);
   EXPECT_LT(o.torque_limit, first);
+}
+
+// An estimator-aware input with both rear wheels at speed v_wheel over a car
+// at vx, belief peak f_peak, kappa_peak kp (confident or at mu_lo / mu_mean =
+// lo_ratio).
+Tcs::Input aware_input(const VehicleParams& v, double vx, double v_rl, double v_rr, double f_peak, double kp,
+                       bool confident, double lo_ratio) {
+  Tcs::Input in;
+  in.aware = true;
+  in.dt = 5e-3;
+  in.torque_driver = v.max_drive_torque;
+  in.torque_actual = v.max_drive_torque;
+  const PerWheel<double> vw = {vx, vx, v_rl, v_rr};
+  for (int w = 0; w < kNumWheels; ++w) {
+    in.v_wx[w] = vx;
+    in.v_wheel[w] = vw[w];
+    in.omega[w] = vw[w] / v.wheel_radius;
+    in.fx_peak[w] = f_peak;
+    in.kappa_peak[w] = kp;
+    in.confident[w] = confident;
+    in.mu_lo_ratio[w] = confident ? 1.0 : lo_ratio;
+  }
+  return in;
+}
+
+TEST(Tcs, UnconfidentBeliefIsTheBaselineUntilItSpins) {
+  // No spin beyond the baseline's dead band: bit for bit the baseline, even
+  // above the belief's target slip (at walking pace a gripping wheel's slip
+  // swings beyond it while the tire's force builds up).
+  const VehicleParams v = test::sedan();
+  ControllerParams p;
+  const Tcs tcs(v, p);
+  Tcs::State sa, sb;
+  Tcs::Input in = aware_input(v, 2.0, 2.5, 2.5, 1000.0, 0.1, false, 0.2);
+  ASSERT_LT(0.5, p.tcs_slip_threshold * 2.0 + p.tcs_slip_offset);
+  Tcs::Input base = in;
+  base.aware = false;
+  for (int k = 0; k < 50; ++k) {
+    const Tcs::Output a = tcs.step(in, &sa), b = tcs.step(base, &sb);
+    ASSERT_EQ(a.torque_limit, b.torque_limit);
+    ASSERT_EQ(a.torque_limit, v.max_drive_torque);
+    for (int w = 0; w < kNumWheels; ++w) ASSERT_EQ(a.pressure[w], b.pressure[w]);
+  }
+  EXPECT_FALSE(sa.cautious_engaged);
+}
+
+TEST(Tcs, UnconfidentBeliefEngagesOnSpinAtTheCautiousPeak) {
+  // Both rear wheels spin (4 m/s over 2 m/s): the law engages with J = 0, the
+  // torque drops to the peak of mu_lo, (mu_lo / mu_mean) F_peak, less the
+  // engine's speed feedback; the brake acts on the spin only, I K_b (omega -
+  // omega*), and never beyond the wheel's drive torque.
+  const VehicleParams v = test::sedan();
+  ControllerParams p;
+  const Tcs tcs(v, p);
+  Tcs::State st;
+  const double vx = 2.0, vw = 4.0, f = 1000.0, kp = 0.1, lo = 0.2;
+  Tcs::Input in = aware_input(v, vx, vw, vw, f, kp, false, lo);
+  const Tcs::Output o = tcs.step(in, &st);
+  EXPECT_TRUE(st.cautious_engaged);
+  const double s_t = p.tcs_target_slip_fraction * kp;
+  const double err = (vw - vx * (1.0 + s_t)) / v.wheel_radius;
+  const double net = v.wheel_radius * lo * f - v.wheel_inertia * p.tcs_engine_speed_gain * err;
+  EXPECT_NEAR(o.torque_limit, std::max(0.0, net / 0.5), 1e-9);
+  const double tb = std::min(v.wheel_inertia * p.tcs_brake_speed_gain * err, 0.5 * in.torque_actual);
+  EXPECT_NEAR(o.pressure[kRL], tb / v.brake_gain[kRear], 1e-6);
+  EXPECT_NEAR(o.pressure[kRR], tb / v.brake_gain[kRear], 1e-6);
+  // A huge spin: the brake stops at the drive torque (it removes drive, it
+  // does not brake the wheel below the road speed).
+  in.omega[kRL] = in.omega[kRR] = 40.0 / v.wheel_radius;
+  in.torque_actual = 200.0;
+  const Tcs::Output h = tcs.step(in, &st);
+  EXPECT_NEAR(h.pressure[kRL] * v.brake_gain[kRear], 0.5 * in.torque_actual, 1e-9);
+}
+
+TEST(Tcs, UnconfidentBeliefOnSplitFrictionKeepsTheGrippingWheelsTorque) {
+  // Only the right rear wheel spins when the law engages: the left keeps the
+  // driver's torque (its J starts at its maximum), the right is braked.
+  const VehicleParams v = test::sedan();
+  ControllerParams p;
+  const Tcs tcs(v, p);
+  Tcs::State st;
+  Tcs::Input in = aware_input(v, 2.0, 2.05, 4.0, 1000.0, 0.1, false, 0.2);
+  const Tcs::Output o = tcs.step(in, &st);
+  EXPECT_TRUE(st.cautious_engaged);
+  EXPECT_EQ(o.torque_limit, v.max_drive_torque);
+  EXPECT_GT(o.pressure[kRR], 0.0);
+  EXPECT_EQ(o.pressure[kRL], 0.0);
+  EXPECT_EQ(st.slip_integral[kRR], 0.0);
+}
+
+TEST(Tcs, BeliefFlagChangeCarriesTheIntegralOverWithoutATorqueStep) {
+  // At the target slip (no integration, no speed feedback) a wheel's belief
+  // losing confidence lowers the feed-forward from F_peak to (mu_lo/mu_mean)
+  // F_peak; J takes the difference, so the torque limit does not move; and
+  // back again.
+  const VehicleParams v = test::sedan();
+  ControllerParams p;
+  const Tcs tcs(v, p);
+  Tcs::State st;
+  const double vx = 5.0, kp = 0.1, f = 800.0;
+  const double vw = vx * (1.0 + p.tcs_target_slip_fraction * kp);
+  Tcs::Input in = aware_input(v, vx, vw, vw, f, kp, true, 1.0);
+  const double confident = tcs.step(in, &st).torque_limit;
+  EXPECT_NEAR(confident, 2.0 * v.wheel_radius * f, 1e-6);
+  for (int w = 0; w < kNumWheels; ++w) {
+    in.confident[w] = false;
+    in.mu_lo_ratio[w] = 0.4;
+  }
+  const double unconfident = tcs.step(in, &st).torque_limit;
+  EXPECT_NEAR(unconfident, confident, 1e-6);
+  EXPECT_NEAR(st.slip_integral[kRL], 0.6 * v.wheel_radius * f, 1e-6);
+  for (int w = 0; w < kNumWheels; ++w) in.confident[w] = true;
+  EXPECT_NEAR(tcs.step(in, &st).torque_limit, confident, 1e-6);
+  EXPECT_NEAR(st.slip_integral[kRL], 0.0, 1e-9);
+}
+
+TEST(Tcs, MeasuredAccelerationFloorsTheBeliefsPeaks) {
+  // A belief confident at 150 N per rear wheel while the car accelerates at
+  // 2 m/s^2: the feed-forward forces are scaled together to (1 - margin) m a.
+  const VehicleParams v = test::sedan();
+  ControllerParams p;
+  const Tcs tcs(v, p);
+  Tcs::State st;
+  const double vx = 5.0, kp = 0.1, f = 150.0, a = 2.0;
+  const double vw = vx * (1.0 + p.tcs_target_slip_fraction * kp);
+  Tcs::Input in = aware_input(v, vx, vw, vw, f, kp, true, 1.0);
+  in.a_x = a;
+  const double proven = (1.0 - p.tcs_belief_margin) * v.mass * a;
+  ASSERT_GT(proven, 2.0 * f);
+  const double inertia_term = v.wheel_inertia * (1.0 + p.tcs_target_slip_fraction * kp) * a / v.wheel_radius;
+  EXPECT_NEAR(tcs.step(in, &st).torque_limit, (v.wheel_radius * 0.5 * proven + inertia_term) / 0.5, 1e-6);
+  // A belief above the floor is left as it is.
+  Tcs::State st2;
+  in.fx_peak[kRL] = in.fx_peak[kRR] = proven;
+  EXPECT_NEAR(tcs.step(in, &st2).torque_limit, (v.wheel_radius * proven + inertia_term) / 0.5, 1e-6);
+}
+
+TEST(Tcs, FallBackToTheBaselineGoesOnFromTheAwareLawsTorque) {
+  // The estimate becomes unusable while the aware law holds the torque low:
+  // the baseline's reduction starts there, not at the driver's full torque
+  // (which a fresh baseline gives without spin).
+  const VehicleParams v = test::sedan();
+  ControllerParams p;
+  const Tcs tcs(v, p);
+  Tcs::State st;
+  const double vx = 5.0, kp = 0.1, f = 300.0;
+  const double vw = vx * (1.0 + p.tcs_target_slip_fraction * kp);
+  Tcs::Input in = aware_input(v, vx, vw, vw, f, kp, true, 1.0);
+  const double aware_limit = tcs.step(in, &st).torque_limit;
+  ASSERT_LT(aware_limit, 0.5 * v.max_drive_torque);
+  in.aware = false;
+  const double handed = tcs.step(in, &st).torque_limit;
+  Tcs::State fresh;
+  const double fresh_limit = tcs.step(in, &fresh).torque_limit;
+  EXPECT_EQ(fresh_limit, v.max_drive_torque);
+  // Closed form: the baseline's PI with its integral starting at the aware
+  // law's reduction (T_driver - limit) / K_i.
+  const double th = p.tcs_slip_threshold * vx + p.tcs_slip_offset;
+  const double e = (vw - vx) - th;
+  const double td = v.max_drive_torque;
+  const double i0 = (td - aware_limit) / p.tcs_torque_integral_gain;
+  const double integral = std::clamp(i0 + e * in.dt, 0.0, td / p.tcs_torque_integral_gain);
+  const double reduction = std::clamp(p.tcs_torque_gain * e + p.tcs_torque_integral_gain * integral, 0.0, td);
+  EXPECT_NEAR(handed, td - reduction, 1e-9);
+  EXPECT_LT(handed, 0.5 * td);
+}
+
+TEST(Tcs, AccelerationFloorKeysParseAndAreChecked) {
+  const Json j = parse_json_text(R"({"tcs_belief_margin": 0.2, "tcs_accel_hold_decay_mps3": 10})", "s.json");
+  JsonObject o(j, "s.json", "controller");
+  ControllerParams p;
+  parse_controller_keys(o, &p);
+  EXPECT_EQ(p.tcs_belief_margin, 0.2);
+  EXPECT_EQ(p.tcs_accel_hold_decay, 10.0);
+  const Json bad = parse_json_text(R"({"tcs_belief_margin": 1.5})", "s.json");
+  JsonObject ob(bad, "s.json", "controller");
+  EXPECT_THROW(parse_controller_keys(ob, &p), InputError);
 }
 
 TEST(Tcs, InactiveWhileTheDriverBrakes) {

@@ -13,8 +13,9 @@
 //   run: 6.5 x delta_0.3g is 146 deg on the sedan, below 270).
 // - Double lane change on friction 0.3: the estimator-aware ESC's largest
 //   |sideslip| below the baseline ESC's, and no spin (|sideslip| < 15 deg).
-// - Full-throttle launch on ice and on split friction: the estimator-aware
-//   TCS reaches at least 90 % of the oracle TCS's mean acceleration.
+// - Full-throttle launch on ice and on split friction (and, to check the law
+//   is not tuned to one road, on snow and wet): the estimator-aware TCS
+//   reaches at least 90 % of the oracle TCS's mean acceleration.
 #include <gtest/gtest.h>
 
 #include "tests/target.hpp"
@@ -139,23 +140,36 @@ double mean_acceleration(const RunResult& r, double start_s) {
 }
 
 TEST(EscTcsClosedLoop, EstimatorAwareTcsReachesNinetyPercentOfTheOracle) {
-  for (const char* sc : {"accel_ice", "accel_split"}) {
+  // Ice and split friction are the cases; snow and wet (accel_ice on
+  // another surface) check that the law is not tuned to one road.
+  struct Case {
+    const char* name;
+    const char* scenario;
+    std::vector<std::string> sets;
+  };
+  const Case cases[] = {{"accel_ice", "accel_ice", {}},
+                        {"accel_split", "accel_split", {}},
+                        {"accel_snow", "accel_ice", {"road.surface=\"snow\""}},
+                        {"accel_wet", "accel_ice", {"road.surface=\"wet_asphalt\""}}};
+  for (const Case& c : cases) {
     double a[3];
     const char* modes[3] = {"baseline", "estimator_aware", "oracle"};
     for (int k = 0; k < 3; ++k) {
-      const RunResult r = run(sc, {std::string("controller.tcs=\"") + modes[k] + "\""}, true);
-      ASSERT_TRUE(r.finite) << sc << " " << modes[k];
+      std::vector<std::string> sets = c.sets;
+      sets.push_back(std::string("controller.tcs=\"") + modes[k] + "\"");
+      const RunResult r = run(c.scenario, sets, true);
+      ASSERT_TRUE(r.finite) << c.name << " " << modes[k];
       a[k] = mean_acceleration(r, 0.5);
     }
     std::printf("%s: mean acceleration TCS baseline %.3f, estimator-aware %.3f, oracle %.3f m/s^2 (%.0f %% of the oracle)\n",
-                sc, a[0], a[1], a[2], 100.0 * a[1] / a[2]);
-    ASSERT_GT(a[2], 0.0) << sc;
+                c.name, a[0], a[1], a[2], 100.0 * a[1] / a[2]);
+    ASSERT_GT(a[2], 0.0) << c.name;
     // Physics: no launch beats the road's friction (0.9 g on the high side).
-    EXPECT_LT(a[2], 0.9 * 9.81) << sc;
-    GRIPLAB_TARGET(a[1] >= 0.9 * a[2], sc << ": estimator-aware TCS " << a[1] << " m/s^2, oracle " << a[2]
-                                          << " m/s^2, target >= 90 %");
+    EXPECT_LT(a[2], 0.9 * 9.81) << c.name;
+    EXPECT_LT(a[1], 0.9 * 9.81) << c.name;
+    EXPECT_GE(a[1], 0.9 * a[2]) << c.name << ": estimator-aware TCS " << a[1] << " m/s^2, oracle " << a[2]
+                                << " m/s^2, target >= 90 %";
   }
-  GRIPLAB_TARGETS_DONE();
 }
 
 }  // namespace

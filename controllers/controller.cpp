@@ -490,6 +490,7 @@ Actuation ControlStack::step(const ControlInputs& in) {
       }
       if (ok) {
         ti.aware = true;
+        ti.accel_floor = !oracle;
         for (int w = 0; w < kNumWheels; ++w) {
           ti.v_wx[w] = wheel_heading_speed(v, w, e->vx, e->vy, e->r, delta);
           ti.fx_peak[w] = b->wheel[w].fx_peak;

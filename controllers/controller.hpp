@@ -150,7 +150,7 @@ struct ControllerParams {
   double tcs_brake_speed_gain = 40.0;     // estimator-aware wheel-speed feedback through the brake, 1/s [tcs_brake_speed_gain_per_s]
   double tcs_min_speed = 0.5;             // below this the slip is computed against this speed, m/s [tcs_min_speed_mps]
   double tcs_slip_integral_gain = 4.0;    // estimator-aware: integral of the slip error, in units of the belief's secant slope R F_peak / s* per s (loop rate about gain / 2), 1/s [tcs_slip_integral_gain_per_s]
-  // Estimator-aware / oracle: the measured acceleration proves a minimum
+  // Estimator-aware (not the oracle): the measured acceleration proves a minimum
   // traction: the driven wheels' feed-forward peak forces are scaled up
   // together (their ratio kept) until they explain (1 - margin) m a_hold,
   // a_hold the largest recent a_x, decaying (as the ABS's belief check).

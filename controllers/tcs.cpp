@@ -130,7 +130,7 @@ Tcs::Output Tcs::step_aware(const Input& in, State* st) const {
   double sum_force = 0.0;
   for (int w = 0; w < kNumWheels; ++w) sum_force += force[w];
   const double proven = (1.0 - p_.tcs_belief_margin) * mass_ * st->accel_hold;
-  if (sum_force > 0.0 && proven > sum_force) {
+  if (in.accel_floor && sum_force > 0.0 && proven > sum_force) {
     const double k = proven / sum_force;
     for (int w = 0; w < kNumWheels; ++w) force[w] *= k;
   }
@@ -206,11 +206,13 @@ Tcs::Output Tcs::step_aware(const Input& in, State* st) const {
     const double t_w = share_[w] * std::max(0.0, in.torque_actual);
     // Confident: the wheel is braked down to its own peak (split friction).
     // Unconfident: the cautious peak is a lower bound, not this wheel's peak,
-    // so the brake acts on the measured spin only. Either way the brake at
-    // most cancels the wheel's drive torque (it removes drive; braking the
-    // wheel below the road speed would only oscillate).
-    const double tb = all_confident ? t_w - net_fast[w] : inertia_ * p_.tcs_brake_speed_gain * err[w];
-    out.pressure[w] = std::clamp(tb, 0.0, t_w) / gain_[axle_of(w)];
+    // so the brake acts on the measured spin only, and at most cancels the
+    // wheel's drive torque (at walking pace, with the tire's force lagging by
+    // its relaxation length, a net braking torque stopped the wheel and set
+    // up an oscillation).
+    const double tb = all_confident ? std::max(0.0, t_w - net_fast[w])
+                                    : std::clamp(inertia_ * p_.tcs_brake_speed_gain * err[w], 0.0, t_w);
+    out.pressure[w] = tb / gain_[axle_of(w)];
     braking = braking || out.pressure[w] > 0.0;
   }
   // Unconfident and the law passes the driver's torque: back to the baseline.

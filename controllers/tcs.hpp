@@ -45,20 +45,21 @@
 //     does not spin (it keeps the driver's torque: on split friction the
 //     gripping wheel is not the one to cut);
 //   - the brake acts on the measured spin only, I K_brake (omega - omega*)
-//     (the cautious peak is a lower bound, not the wheel's peak);
+//     (the cautious peak is a lower bound, not the wheel's peak), and at most
+//     cancels the wheel's share of the drive torque (at walking pace, with
+//     the tire's force lagging by its relaxation length, a net braking torque
+//     stopped the wheel and set up an oscillation);
 //   - it hands back to the baseline when the law passes the driver's torque
 //     and brakes no wheel.
 //   A wheel whose belief becomes confident or loses confidence keeps its net
 //   torque: J += R (F_ff,before - F_ff,after) (on snow the flag flickers near
 //   the peak; falling back to the baseline there restarted at the driver's
 //   full torque, and the wheels spun up to slip 2).
-// The brake torque on a driven wheel is at most its share of the drive torque
-// (the brake removes drive torque; braking a wheel below the road speed only
-// makes it oscillate).
 // Fall-back to the baseline (estimate unusable, a belief not finite): the
 // baseline's engine integral starts at the aware law's last reduction, not at
 // zero (full torque).
-// Acceleration floor (estimator-aware / oracle): the driven wheels carry at
+// Acceleration floor (estimator-aware; not the oracle, whose peaks are the
+// truth's): the driven wheels carry at
 // least the car's measured acceleration, so a belief whose peaks cannot
 // explain it is too low (on wet and snow it has been confident at mu 0.05
 // while the car accelerated at 3 m/s^2): the feed-forward forces of the
@@ -102,6 +103,7 @@ class Tcs {
     PerWheel<bool> confident{true, true, true, true};  // the belief of wheel w is confident
     PerWheel<double> mu_lo_ratio{1.0, 1.0, 1.0, 1.0};  // mu_lo / mu_mean of that belief, in [0, 1] (used when not confident)
     double a_x = 0.0;                // vehicle acceleration (>= 0), m/s^2
+    bool accel_floor = true;         // floor the peaks by the measured acceleration (off for the oracle, whose peaks are true)
   };
   struct Output {
     double torque_limit = 0.0;       // N m

@@ -50,11 +50,11 @@
 //     min_speed and on non-zero wheel readings (near the stop the ABS cycles
 //     wheels through 0 and the reading model is coarse).
 //
-// The estimator excludes the wheel speeds that checks 1 and 3 reject (and
-// non-finite IMU readings) from the update (the free-
-// rolling pseudo-measurement of an excluded wheel too), publishes healthy =
-// false while any check holds a fault (and for fault_hold after it), and
-// per wheel wheel_consistent = false while the wheel is faulty.
+// The estimator leaves the wheel speeds that checks 1 and 3 reject (and
+// non-finite IMU readings) out of the update (an excluded wheel gets no
+// free-rolling pseudo-measurement either), publishes healthy = false while
+// any check holds a fault (and for fault_hold after it), and per wheel
+// wheel_consistent = false while the wheel is excluded or faulty.
 //
 // Per-step path: no allocation, no I/O, no virtual calls.
 #pragma once

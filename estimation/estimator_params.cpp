@@ -20,21 +20,45 @@ EstimatorParams estimator_params_from_vehicle(const VehicleParams& v) {
   p.track = v.track;
   p.roll_center_height = v.roll_center_height;
   const double L = v.wheelbase();
-  const double h_axis = (v.b * v.roll_center_height[kFront] + v.a * v.roll_center_height[kRear]) / L;
-  p.roll_arm = v.cg_height - h_axis;
-  // Roll stiffness per axle: springs (wheel rates) and anti-roll bar, in
-  // series with the tires' vertical stiffness (0 in the vehicle file = the
-  // VehicleParams default of 200 kN/m).
-  const double kt = v.tire_vertical_stiffness > 0.0 ? v.tire_vertical_stiffness : 200000.0;
-  PerAxle<double> k{};
+  // Roll. The wheels camber with the body and move along its vertical (the
+  // plant's sliding pillar with the roll centre set by the jacking force), so
+  // a contact lies where the body's vertical through its wheel meets the road
+  // and the CG is h tan(phi) outboard of the contacts' mid-line. Moment
+  // balance about the CG (steady), with the wheels' gyroscopic moment
+  // r sum(I_w omega_w) = a_y sum(I_w) / R:
+  //   sum_a dFz_a t_a = m h (a_y + g tan phi) + a_y sum(I_w) / R.
+  // Per axle, the vertical balance of each wheel along the body's vertical
+  // (spring and bar K_s = 0.5 k t^2 + k_arb, the roll-centre jacking force
+  // h_rc Y_a / t, the tires K_t = 0.5 k_t t^2 in series) gives
+  //   dFz_a t_a (1 + K_s / K_t) = K_s phi + h_rc (Y_a + Fz_a phi)   (first order;
+  // TireForceEstimator::fill_estimate uses the exact form), with Y_a = m_a a_y,
+  // Fz_a = m_a g, m_a = m (b | a) / L. Summed over the axles and solved for phi:
+  //   phi (sum K_ser - m g h + g sum f_a h_rc,a m_a) = a_y (m h + sum(I_w) / R - sum f_a h_rc,a m_a),
+  //   K_ser = K_s K_t / (K_s + K_t), f_a = K_t / (K_s + K_t).
+  // The model's steady roll, (K_phi - m_s g h') phi = m_s h' a_y, is that
+  // balance with m_s h' = m h + sum(I_w) / R - sum f_a h_rc,a m_a and
+  // K_phi = sum K_ser + g sum(I_w) / R (its gravity term m_s g h' phi counts
+  // the gyroscopic part of h', which has no weight). The textbook h' = h -
+  // h_axis of the sprung mass alone gave m_s h' 16 % short on the sedan (the
+  // unsprung masses' and the wheels' gyroscopic moments, and the roll centres'
+  // share taken at the tires rather than at the springs), and a roll angle 13 %
+  // low at the limit.
+  const double kt = v.tire_vertical_stiffness > 0.0 ? v.tire_vertical_stiffness : 200000.0;  // 0 in the file = the VehicleParams default
+  const double gyro = 4.0 * v.wheel_inertia / v.wheel_radius;  // kg m: sum(I_w) / R
+  double k_ser = 0.0, geometric = 0.0;
   for (int a = 0; a < kNumAxles; ++a) {
     const double t2 = v.track[a] * v.track[a];
     const double k_susp = 0.5 * v.spring[a] * t2 + v.antiroll[a], k_tire = 0.5 * kt * t2;
-    k[a] = k_susp * k_tire / (k_susp + k_tire);
+    p.suspension_roll_stiffness[a] = k_susp;
+    p.tire_roll_stiffness[a] = k_tire;
+    p.suspension_roll_damping[a] = 0.5 * v.damper[a] * t2;
+    k_ser += k_susp * k_tire / (k_susp + k_tire);
+    const double m_a = v.mass * (a == kFront ? v.b : v.a) / L;
+    geometric += k_tire / (k_susp + k_tire) * v.roll_center_height[a] * m_a;
   }
-  p.roll_stiffness = k[kFront] + k[kRear];
-  p.roll_stiffness_share = {k[kFront] / p.roll_stiffness, k[kRear] / p.roll_stiffness};
-  p.roll_damping = 0.5 * (v.damper[kFront] * v.track[kFront] * v.track[kFront] + v.damper[kRear] * v.track[kRear] * v.track[kRear]);
+  p.roll_arm = (v.mass * v.cg_height + gyro - geometric) / p.sprung_mass;
+  p.roll_stiffness = k_ser + kGravity * gyro;
+  p.roll_damping = p.suspension_roll_damping[kFront] + p.suspension_roll_damping[kRear];
   p.wheel_radius = v.wheel_radius;
   p.wheel_inertia = v.wheel_inertia;
   p.brake_gain = v.brake_gain;

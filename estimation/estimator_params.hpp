@@ -48,12 +48,21 @@ struct EstimatorParams {
   double roll_inertia = 0.0;   // Ixx of the sprung mass about its own CG, kg m^2
   double a = 0.0, b = 0.0;     // CG to front / rear axle, m
   double cg_height = 0.0;      // m
-  double roll_arm = 0.0;       // h': sprung CG above the roll axis at the CG (cg_height - roll-axis height), m
-  double roll_stiffness = 0.0; // K_phi: springs 0.5 k t^2 per axle + anti-roll bars, N m/rad
+  // Roll (see estimator_params_from_vehicle for the derivation): the model's
+  // steady roll m_s h' a_y = (K_phi - m_s g h') phi is the whole vehicle's
+  // roll-moment balance, so m_s h' is the roll-moment gain of a_y, not the
+  // sprung mass's CG height above a roll axis alone.
+  double roll_arm = 0.0;       // h' = [m h + sum(I_w)/R - sum_a f_a h_rc,a m_a] / m_s, m
+  double roll_stiffness = 0.0; // K_phi = sum_a (suspension in series with the tires) + g sum(I_w)/R, N m/rad
   double roll_damping = 0.0;   // C_phi: dampers 0.5 c t^2 per axle, N m s/rad
   PerAxle<double> track{};     // m
-  PerAxle<double> roll_stiffness_share{};  // front/rear share of K_phi (for the lateral load transfer), sums to 1
   PerAxle<double> roll_center_height{};    // m
+  // Per axle, for the normal loads: suspension roll stiffness (0.5 k t^2 +
+  // anti-roll bar), the tires' (0.5 k_t t^2) in series with it, and the
+  // dampers' 0.5 c t^2.
+  PerAxle<double> suspension_roll_stiffness{};  // N m/rad
+  PerAxle<double> tire_roll_stiffness{};        // N m/rad
+  PerAxle<double> suspension_roll_damping{};    // N m s/rad
   double wheel_radius = 0.0;   // R, m
   double wheel_inertia = 0.0;  // Iw, kg m^2
   PerAxle<double> brake_gain{};  // brake torque per wheel pressure at a CONSTANT pad friction, N m/Pa

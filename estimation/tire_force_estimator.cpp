@@ -276,20 +276,36 @@ void TireForceEstimator::fill_estimate(const SensorFrame& s) {
   double ax = (ax_m + rdot * p.imu_y + r * r * p.imu_x - r * pr * p.imu_z) / (1.0 - kGravity * p.pitch_gain);
   double ay = (ay_m - kGravity * std::sin(phi)) / std::cos(phi) - rdot * p.imu_x + pdot * p.imu_z + (r * r + pr * pr) * p.imu_y;
 
-  // Normal loads by static load transfer.
+  // Normal loads. Longitudinal: static transfer m a_x h / L. Lateral, per
+  // axle, from the estimated roll (the model's roll balance is the whole
+  // vehicle's, estimator_params.cpp): the vertical balance of each wheel
+  // along the body's vertical, which it cambers with (spring and bar K_s,
+  // damper C_s, the roll-centre jacking force h_rc (Y_a cos phi + Fz_a sin phi) / t
+  // of the axle's lateral force in body axes, the tires K_t in series, and
+  // the wheels' lateral forces' component along the rolled vertical,
+  // (Y_r - Y_l) (t / 2) sin phi, Y split by load as below), is exactly
+  //   dFz_a t_a (cos phi + K_s / K_t - (Y_a / Fz_a) sin phi)
+  //     = K_s tan phi + C_s p + h_rc (Y_a cos phi + Fz_a sin phi),
+  // Y_a the axle's lateral force from the measured a_y and the model's yaw
+  // acceleration, Fz_a the axle's load.
   const double m = p.mass, g = kGravity, L = p.a + p.b, h = p.cg_height;
-  const double roll_moment = p.roll_stiffness * phi + p.roll_damping * pr;  // carried by the springs, bars, dampers
   PerAxle<double> fy_inertial = {m * ay * p.b / L + p.yaw_inertia * rdot / L, m * ay * p.a / L - p.yaw_inertia * rdot / L};
   const double dlong = -m * ax * h / (2.0 * L);  // per front wheel (+ when braking)
   const double var_ax = p.sigma_ax * p.sigma_ax, var_ay = p.sigma_ay * p.sigma_ay;
+  const double cphi = std::cos(phi), sphi = std::sin(phi), tphi = sphi / cphi;
   for (int a = 0; a < kNumAxles; ++a) {
     const double stat = 0.5 * m * g * (a == kFront ? p.b : p.a) / L;
-    const double dlat = (fy_inertial[a] * p.roll_center_height[a] + p.roll_stiffness_share[a] * roll_moment) / p.track[a];
     const double dl = a == kFront ? dlong : -dlong;
-    // d dlat / d ay, d dlat / d phi, d dlat / d p, d dlong / d ax (for the variance)
-    const double j_ay = m * (a == kFront ? p.b : p.a) / L * p.roll_center_height[a] / p.track[a];
-    const double j_phi = p.roll_stiffness_share[a] * p.roll_stiffness / p.track[a];
-    const double j_p = p.roll_stiffness_share[a] * p.roll_damping / p.track[a];
+    const double fz_axle = std::max(2.0 * (stat + dl), 1e-3 * m * g);
+    const double ks = p.suspension_roll_stiffness[a], hrc = p.roll_center_height[a], t = p.track[a];
+    const double ya = fy_inertial[a];
+    // Floor: the bracket is 1 + K_s / K_t - O(0.1) for any car that does not roll over.
+    const double den = std::max(cphi + ks / p.tire_roll_stiffness[a] - ya / fz_axle * sphi, 0.5);
+    const double dlat = (ks * tphi + p.suspension_roll_damping[a] * pr + hrc * (ya * cphi + fz_axle * sphi)) / (den * t);
+    // d dlat / d ay, d dlat / d phi, d dlat / d p, d dlong / d ax (for the variance), to first order
+    const double j_ay = m * (a == kFront ? p.b : p.a) / L * hrc / (den * t);
+    const double j_phi = (ks + hrc * fz_axle) / (den * t);
+    const double j_p = p.suspension_roll_damping[a] / (den * t);
     const double j_ax = m * h / (2.0 * L);
     const double var = j_ax * j_ax * var_ax + j_ay * j_ay * var_ay + j_phi * j_phi * P(Model::kPhi, Model::kPhi) +
                        j_p * j_p * P(Model::kP, Model::kP) + 2.0 * j_phi * j_p * P(Model::kPhi, Model::kP);

@@ -11,6 +11,7 @@
 #include <cmath>
 #include <cstdio>
 #include <functional>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -20,6 +21,7 @@
 #include "estimation/tire_force_estimator.hpp"
 #include "plant/sensors.hpp"
 #include "plant/vehicle_plant.hpp"
+#include "tire/tir_file.hpp"
 
 namespace griplab {
 namespace {
@@ -70,7 +72,16 @@ std::vector<Sample> simulate(const PlantRun& run) {
   return out;
 }
 
-EstimatorParams nominal() { return estimator_params_from_vehicle(load_vehicle_file(kSedan)); }
+// The estimator's vehicle as the runner builds it (experiments/scenario.cpp):
+// the vehicle file with the .tir defaults (tire vertical stiffness) applied.
+VehicleParams vehicle_with_tire(const std::string& file) {
+  VehicleParams v = load_vehicle_file(file);
+  const TirFile tir = load_tir_file(v.tire_file);
+  apply_tire_defaults(v, tir.VERTICAL_STIFFNESS, tir.VERTICAL_DAMPING);
+  return v;
+}
+
+EstimatorParams nominal() { return estimator_params_from_vehicle(vehicle_with_tire(kSedan)); }
 
 double rms(const std::vector<double>& e) {
   double s = 0.0;
@@ -211,10 +222,101 @@ TEST(EstimatorOnPlant, RampSteerLateralForcesAndNormalLoads) {
               run.back().truth.t, ay_max, rms(ea[0]), rms(ea[1]), fy_axle_max, rms(ew[0]), rms(ew[1]), rms(ew[2]), rms(ew[3]), fy_max,
               rms(ez[0]), rms(ez[1]), rms(ez[2]), rms(ez[3]), fz_max);
   EXPECT_GT(ay_max, 6.0);  // the ramp reached the nonlinear range of the tires
+  // Lateral load transfer per axle (half the right-left difference) over the
+  // last 0.5 s, near the largest ay: within 5 % of the plant's.
+  PerAxle<double> dfz_est{}, dfz_true{};
+  int n_end = 0;
+  for (const Sample& s : run) {
+    if (!s.est[0].valid || s.truth.t < run.back().truth.t - 0.5) continue;
+    ++n_end;
+    for (int a = 0; a < kNumAxles; ++a) {
+      const int wl = wheel_of(a, true), wr = wheel_of(a, false);
+      dfz_est[a] += 0.5 * (s.est[0].fz[wr] - s.est[0].fz[wl]);
+      dfz_true[a] += 0.5 * (s.truth.fz[wr] - s.truth.fz[wl]);
+    }
+  }
+  std::printf("ramp steer, last 0.5 s: lateral load transfer f %.0f / %.0f N, r %.0f / %.0f N (estimate / plant)\n", dfz_est[0] / n_end,
+              dfz_true[0] / n_end, dfz_est[1] / n_end, dfz_true[1] / n_end);
+  for (int a = 0; a < kNumAxles; ++a) EXPECT_NEAR(dfz_est[a] / dfz_true[a], 1.0, 0.05) << kAxleNames[a];
   for (int a = 0; a < kNumAxles; ++a) EXPECT_LE(rms(ea[a]), 0.05 * fy_axle_max) << kAxleNames[a];
   for (int w = 0; w < kNumWheels; ++w) {
     EXPECT_LE(rms(ew[w]), 0.08 * fy_max) << kWheelNames[w];
     EXPECT_LE(rms(ez[w]), 0.05 * fz_max) << kWheelNames[w];
+  }
+}
+
+// Steady cornering (constant steering-wheel angle, speed held), averaged
+// over the last 2 s of 10 s.
+struct SteadyCorner {
+  double ay = 0.0, phi_plant = 0.0, phi_est = 0.0;
+  PerWheel<double> fz_plant{}, fz_est{};
+};
+
+SteadyCorner steady_corner(const VehicleParams& veh, const std::optional<TirFile>& tire, double sw_deg) {
+  PlantConfig pc;
+  pc.vehicle = veh;
+  pc.tire = tire;
+  pc.initial_speed = 22.0;
+  VehiclePlant plant(pc);
+  SensorSuite sensors(SensorConfig{}, plant.vehicle(), 3);
+  TireForceEstimator est(estimator_params_from_vehicle(veh));
+  SensorFrame frame;
+  SteadyCorner out;
+  int n = 0;
+  for (int i = 0; i < 10000; ++i) {
+    Actuation a;
+    a.steer_sw = deg_to_rad(sw_deg) * std::min(1.0, plant.truth().t / 3.0);
+    a.drive_torque_cmd = std::max(0.0, 300.0 + 3000.0 * (22.0 - plant.truth().vx));
+    plant.step(a);
+    const TruthFrame& t = plant.truth();
+    if (!sensors.sample(t, &frame)) continue;
+    const TireForceEstimate& e = est.update(frame);
+    frame.valid = 0;
+    if (t.t < 8.0) continue;
+    out.ay += t.ay;
+    out.phi_plant += t.phi;
+    out.phi_est += e.phi;
+    for (int w = 0; w < kNumWheels; ++w) out.fz_plant[w] += t.fz[w], out.fz_est[w] += e.fz[w];
+    ++n;
+  }
+  out.ay /= n, out.phi_plant /= n, out.phi_est /= n;
+  for (int w = 0; w < kNumWheels; ++w) out.fz_plant[w] /= n, out.fz_est[w] /= n;
+  return out;
+}
+
+// On vehicles with different mass, geometry, suspension and tire:
+// - the estimator's roll model (roll arm and stiffness derived from the
+//   vehicle file, estimator_params.cpp) gives the plant's steady roll
+//   gradient, in the linear range (a_y about 4 m/s^2) and with the tires'
+//   overturning moment switched off (the estimator has no tire model; the
+//   Volvo's book tire has one, QSX*, worth 4 % of its roll);
+// - with the real tires, at a moderate and a high a_y, every wheel's
+//   estimated normal load is within 5 % of the largest load of the plant's
+//   (the normal-load target), the lateral load transfer included.
+TEST(EstimatorOnPlant, SteadyCorneringRollAndNormalLoadsOnThreeVehicles) {
+  const std::string dir = std::string(GRIPLAB_SOURCE_DIR) + "/data/vehicles/";
+  for (const char* name : {"sedan.json", "volvo_v40.json", "uahl_vehicle.json"}) {
+    const VehicleParams veh = vehicle_with_tire(dir + name);
+    const EstimatorParams p = estimator_params_from_vehicle(veh);
+    TirFile no_mx = load_tir_file(veh.tire_file);
+    for (double* q : {&no_mx.QSX1, &no_mx.QSX2, &no_mx.QSX3, &no_mx.QSX4, &no_mx.QSX10, &no_mx.QSX12, &no_mx.QSX13, &no_mx.QSX14}) *q = 0.0;
+    const SteadyCorner lin = steady_corner(veh, no_mx, 30.0);
+    // The model's steady roll, (K_phi - m_s g h') phi = m_s h' a_y, at the plant's a_y.
+    const double phi_model = p.sprung_mass * p.roll_arm * lin.ay / (p.roll_stiffness - p.sprung_mass * kGravity * p.roll_arm);
+    std::printf("%s, no overturning moment: ay %.2f m/s^2, phi plant %.4f, model steady %.4f\n", name, lin.ay, lin.phi_plant, phi_model);
+    EXPECT_GT(lin.ay, 3.0) << name;
+    EXPECT_NEAR(phi_model / lin.phi_plant, 1.0, 0.02) << name;
+    for (double sw_deg : {30.0, 80.0}) {
+      const SteadyCorner c = steady_corner(veh, std::nullopt, sw_deg);
+      const double fz_max = *std::max_element(c.fz_plant.begin(), c.fz_plant.end());
+      std::printf("%s, steer %.0f deg: ay %.2f m/s^2, phi plant %.4f, estimate %.4f; lateral load transfer f %.0f / %.0f, r %.0f / %.0f N "
+                  "(estimate / plant)\n",
+                  name, sw_deg, c.ay, c.phi_plant, c.phi_est, 0.5 * (c.fz_est[kFR] - c.fz_est[kFL]), 0.5 * (c.fz_plant[kFR] - c.fz_plant[kFL]),
+                  0.5 * (c.fz_est[kRR] - c.fz_est[kRL]), 0.5 * (c.fz_plant[kRR] - c.fz_plant[kRL]));
+      EXPECT_GT(c.ay, sw_deg > 50.0 ? 6.0 : 3.0) << name;
+      for (int w = 0; w < kNumWheels; ++w)
+        EXPECT_NEAR(c.fz_est[w], c.fz_plant[w], 0.05 * fz_max) << name << " " << sw_deg << " " << kWheelNames[w];
+    }
   }
 }
 

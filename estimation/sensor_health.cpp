@@ -85,9 +85,14 @@ std::uint32_t SensorHealth::screen(const SensorFrame& s, const PerWheel<double>&
     bool clip = !bad && repeat_check(c, imu[c]);
     if (!bad && !clip && (c == kZR || c == kZP) && params_.gyro_range > 0.0)
       clip = std::abs(imu[c]) >= params_.gyro_range * (1.0 - kRangeTolerance);
-    if (bad) out |= 1u << c;  // a non-finite reading is excluded
-    if (clip) clipped_now_ |= 1u << c;  // a repeating / clipped one only flagged (see the header)
-    if (bad || clip) flag(c, t);
+    // A non-finite reading is excluded and a fault. A repeating / clipped one
+    // is only reported (clipped()): it neither is excluded nor lowers the
+    // health flag (see the header).
+    if (bad) {
+      out |= 1u << c;
+      flag(c, t);
+    }
+    if (clip) clipped_now_ |= 1u << c;
   }
 
   // Wheel speeds.

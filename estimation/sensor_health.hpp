@@ -18,13 +18,16 @@
 //     until its reading changes.
 //  2. Gyro range: a yaw or roll rate reading at the gyro's range
 //     (gyro_range, when known) is clipped.
-//     An IMU reading caught by 1 or 2 is flagged (health) but still fused.
-//     Measured on the gyro saturation in a turn (brake_in_turn, r clipped at
-//     0.1 rad/s for 0.5 s, seeds 1-4): excluding the yaw rate let the filter's
-//     yaw-rate / speed cross-covariance build up, and when the gyro came back
-//     its 5-sigma innovation threw vx by about 1.5 m/s (max |vx error| after
-//     the fault 1.5-1.9 m/s, also when the clipped reading was fused as a
-//     bound); fused, the clipped reading gives 0.5-0.87 m/s.
+//     An IMU reading caught by 1 or 2 is only reported (clipped()): still
+//     fused, and the health flag is not lowered. Measured on the gyro
+//     saturation in a turn (brake_in_turn, r clipped at 0.1 rad/s for 0.5 s):
+//     excluding the yaw rate let the yaw-rate / speed cross-covariance build
+//     up, and the gyro's 5-sigma innovation on its return threw vx by about
+//     1.5 m/s (max |vx error| after 1.5-1.9 m/s, 0.5-0.87 m/s fused); and
+//     lowering the flag (96 % of the window) sends the peak-aware ABS to the
+//     baseline law in the turn: 49.46 m against 43.74 m, beyond
+//     PeakAwareAbsClosedLoop's 1.15 x baseline (47.94 m), after main's
+//     normal-load change e567be4.
 //  3. Wheel-speed physics:
 //     - rate bound: between two accepted readings a wheel cannot change speed
 //       faster than its torques allow: down by (1.5 T_b + |T_d| + R F_lim) / Iw,
@@ -53,7 +56,8 @@
 // The estimator leaves the wheel speeds that checks 1 and 3 reject (and
 // non-finite IMU readings) out of the update (an excluded wheel gets no
 // free-rolling pseudo-measurement either), publishes healthy = false while
-// any check holds a fault (and for fault_hold after it), and per wheel
+// a wheel check, the CUSUM or a non-finite IMU reading holds a fault (and
+// for fault_hold after it), and per wheel
 // wheel_consistent = false while the wheel is excluded or faulty.
 //
 // Per-step path: no allocation, no I/O, no virtual calls.

@@ -105,9 +105,9 @@ TEST(SensorHealth, RepeatThresholdFollowsTheLearntRate) {
   EXPECT_NEAR(first, expected, 1);
 }
 
-// A gyro at its range is flagged, not excluded (see sensor_health.hpp: the
-// clipped reading is still fused).
-TEST(SensorHealth, AGyroAtItsRangeIsFlagged) {
+// A gyro at its range is reported (clipped()), neither excluded nor a health
+// fault (see sensor_health.hpp); a non-finite IMU reading is both.
+TEST(SensorHealth, AGyroAtItsRangeIsReported) {
   EstimatorParams p = nominal();
   p.gyro_range = 0.1;
   SensorHealth h(p);
@@ -118,7 +118,7 @@ TEST(SensorHealth, AGyroAtItsRangeIsFlagged) {
   s.r = 0.1;
   EXPECT_EQ(h.screen(s, kNoTorque, kNoTorque), 0u);
   EXPECT_EQ(h.clipped(), bit(kZR));
-  EXPECT_TRUE(h.fault(s.t));
+  EXPECT_FALSE(h.fault(s.t));
   s = frame(101, 60.0, &rng);
   s.r = -0.1;
   h.screen(s, kNoTorque, kNoTorque);
@@ -141,6 +141,7 @@ TEST(SensorHealth, AGyroAtItsRangeIsFlagged) {
   s = frame(101, 60.0, &r0);
   s.ax = NAN;
   EXPECT_EQ(h0.screen(s, kNoTorque, kNoTorque), bit(kZAx));
+  EXPECT_TRUE(h0.fault(s.t));
 }
 
 TEST(SensorHealth, AZeroSoonerThanTheSensorCanGiveOneIsExcludedUntilANonZeroReading) {

@@ -40,7 +40,14 @@
 //   template <class S> evaluate(const Matrix<S,kN,1>& x, const Input&, Matrix<S,kN,1>* xdot, Matrix<S,kM,1>* z) const,
 //   static chain_source(i) (rows >= kDenseRows of F are unit rows or zero),
 //   static group_of(channel).
-// Jacobians F = df/dx and H = dh/dx come from one forward-mode AutoDiff pass.
+// Jacobians F = df/dx and H = dh/dx: from the model's hand-written ones when
+// it has them (kAnalyticJacobian = true and
+//   f_jacobian(x, u, &xdot, &F): f and the rows 0..kDenseRows-1 of F,
+//   h_jacobian(x, u, &z, &H): h and H;
+// the propagation then gets f and F from one call, the update h and H from
+// another, F at the update being formed only when the gate inflates), else
+// (or with Config::analytic_jacobian false) from one forward-mode AutoDiff
+// pass over evaluate<AutoDiffScalar>.
 // No heap allocation in predict/update (fixed-size Eigen types only).
 #pragma once
 
@@ -52,10 +59,17 @@
 #include <cmath>
 #include <cstdint>
 #include <limits>
+#include <type_traits>
 
 #include "estimation/estimator_params.hpp"
 
 namespace griplab {
+
+// Model::kAnalyticJacobian, false when the model does not declare it.
+template <class Model, class = void>
+struct HasAnalyticJacobian : std::false_type {};
+template <class Model>
+struct HasAnalyticJacobian<Model, std::enable_if_t<Model::kAnalyticJacobian>> : std::true_type {};
 
 template <class Model>
 class Ekbf {
@@ -83,7 +97,10 @@ class Ekbf {
     // Per channel group: down-weight (and inflate) when over the gate (true),
     // or only flag it and fuse it at its nominal weight (false).
     std::array<bool, G> downweight = all_true();
+    // The model's analytic Jacobians when it has them; false: AutoDiff.
+    bool analytic_jacobian = true;
   };
+  static constexpr bool kModelHasAnalyticJacobian = HasAnalyticJacobian<Model>::value;
 
   // What the last update did.
   struct UpdateInfo {
@@ -103,6 +120,7 @@ class Ekbf {
 
   Ekbf(const Model& model, const Config& config) : model_(model), c_(config) {
     for (int k = 1; k <= M && k <= 10; ++k) gate_[k] = chi_square_quantile(k, c_.gate_probability);
+    chain_rows(&F_);  // the analytic path writes only the dense rows of F_
   }
 
   void reset(double t, const StateVec& x0, const StateMat& P0) {
@@ -134,7 +152,7 @@ class Ekbf {
   const UpdateInfo& update(const MeasVec& z, std::uint32_t valid, const Input& u, const MeasVec& r) {
     r_ = r;
     MeasVec zp;
-    jacobians(x_, u, &F_, &H_, nullptr, &zp);
+    measurement_jacobian(u, &zp);
     UpdateInfo& info = info_;
     info = UpdateInfo{};
     for (int c = 0; c < M; ++c)
@@ -161,7 +179,7 @@ class Ekbf {
           if (c_.downweight[g] && t_ - reject_since_[g] >= c_.max_reject_time) {
             std::uint32_t channels = 0;
             for (int k = 0; k < n; ++k) channels |= 1u << idx_[k + i];
-            inflate_for(channels, c_.reject_inflation * nis_g / gate_[n]);
+            inflate_for(channels, c_.reject_inflation * nis_g / gate_[n], u);
             inflated = true;
           }
         } else {
@@ -192,8 +210,33 @@ class Ekbf {
     return info;
   }
 
-  // F = df/dx, H = dh/dx at (x, u) by forward-mode AutoDiff; also f and h.
+  // F = df/dx, H = dh/dx at (x, u) (any of the four may be null), as the
+  // filter forms them: the model's analytic Jacobians or AutoDiff.
   void jacobians(const StateVec& x, const Input& u, StateMat* F, MeasJac* H, StateVec* f, MeasVec* z) const {
+    if (!analytic()) return jacobians_autodiff(x, u, F, H, f, z);
+    if constexpr (kModelHasAnalyticJacobian) {
+      if (F || f) {
+        StateVec fl;
+        StateMat Fl;
+        model_.f_jacobian(x, u, &fl, &Fl);
+        if (F) {
+          F->template topRows<Model::kDenseRows>() = Fl.template topRows<Model::kDenseRows>();
+          chain_rows(F);
+        }
+        if (f) *f = fl;
+      }
+      if (H || z) {
+        MeasVec zl;
+        MeasJac Hl;
+        model_.h_jacobian(x, u, &zl, &Hl);
+        if (H) *H = Hl;
+        if (z) *z = zl;
+      }
+    }
+  }
+
+  // The same by forward-mode AutoDiff of Model::evaluate (the reference).
+  void jacobians_autodiff(const StateVec& x, const Input& u, StateMat* F, MeasJac* H, StateVec* f, MeasVec* z) const {
     // Only the states that f and h depend on (Model::kActive of them) carry a
     // derivative direction; F and H are zero in the other columns.
     constexpr int A = Model::kActive;
@@ -204,14 +247,12 @@ class Ekbf {
     for (int i = 0; i < N; ++i) xa(i) = AD(x(i), Deriv::Zero());
     for (int j = 0; j < A; ++j) xa(Model::active_state(j)).derivatives()(j) = 1.0;
     model_.evaluate(xa, u, &fa, (H || z) ? &za : nullptr);  // h only when asked for
-    for (int i = 0; i < Model::kDenseRows; ++i) {
-      F->row(i).setZero();
-      for (int j = 0; j < A; ++j) (*F)(i, Model::active_state(j)) = fa(i).derivatives()(j);
-    }
-    for (int i = Model::kDenseRows; i < N; ++i) {
-      F->row(i).setZero();
-      const int src = Model::chain_source(i);
-      if (src >= 0) (*F)(i, src) = 1.0;
+    if (F) {
+      for (int i = 0; i < Model::kDenseRows; ++i) {
+        F->row(i).setZero();
+        for (int j = 0; j < A; ++j) (*F)(i, Model::active_state(j)) = fa(i).derivatives()(j);
+      }
+      chain_rows(F);
     }
     if (H)
       for (int c = 0; c < M; ++c) {
@@ -248,6 +289,41 @@ class Ekbf {
 
  private:
   static constexpr int D = Model::kDenseRows;
+
+  bool analytic() const {
+    if constexpr (kModelHasAnalyticJacobian) return c_.analytic_jacobian;
+    else return false;
+  }
+  // Rows kDenseRows.. of F: unit entries at the chain sources, else zero.
+  static void chain_rows(StateMat* F) {
+    for (int i = D; i < N; ++i) {
+      F->row(i).setZero();
+      const int src = Model::chain_source(i);
+      if (src >= 0) (*F)(i, src) = 1.0;
+    }
+  }
+  // H_ and h at (x_, u): the model's h_jacobian (F_ is then not formed:
+  // inflate_for does when it needs it), or AutoDiff (with F_).
+  void measurement_jacobian(const Input& u, MeasVec* z) {
+    if constexpr (kModelHasAnalyticJacobian)
+      if (c_.analytic_jacobian) {
+        model_.h_jacobian(x_, u, z, &H_);
+        f_current_ = false;
+        return;
+      }
+    jacobians_autodiff(x_, u, &F_, &H_, nullptr, z);
+    f_current_ = true;
+  }
+  // F_ and f at (x_, u): the model's f_jacobian (dense rows; the chain rows of
+  // F_ are constant) or AutoDiff.
+  void propagation_jacobian(const Input& u, StateVec* f) {
+    if constexpr (kModelHasAnalyticJacobian)
+      if (c_.analytic_jacobian) {
+        model_.f_jacobian(x_, u, f, &F_);
+        return;
+      }
+    jacobians_autodiff(x_, u, &F_, nullptr, f, nullptr);
+  }
   using DenseT = Eigen::Matrix<double, N, D>;  // the dense rows of F, transposed
 
   // T(:, r) = X A(r, :)' for r < rows, skipping the structural zeros of A
@@ -342,7 +418,7 @@ class Ekbf {
 
   void substep(double h, const Input& u) {
     StateVec k1, k2, k3, k4;
-    jacobians(x_, u, &F_, nullptr, &k1, nullptr);
+    propagation_jacobian(u, &k1);
     const DenseT Ft = F_.template topRows<D>().transpose();
     if (c_.form == FilterForm::kKalmanBucy) {
       // RK4 on dP/dt = L(P) = F P + P F' + Q with F, Q held over the step.
@@ -548,7 +624,12 @@ class Ekbf {
   // semi-definite, correlations kept). States that only integrate them (vx
   // from the forces) keep their variances.
   static constexpr int kInflateLevels = 1;
-  void inflate_for(std::uint32_t channels, double factor) {
+  void inflate_for(std::uint32_t channels, double factor, const Input& u) {
+    if (!f_current_) {
+      StateVec f;
+      propagation_jacobian(u, &f);  // F at this update's x (x_ not yet updated)
+      f_current_ = true;
+    }
     std::array<bool, N> in{};
     for (int i = 0; i < m_; ++i) {
       const int c = idx_[i];
@@ -587,6 +668,7 @@ class Ekbf {
   Eigen::Matrix<double, M, N, (N == 1 && M != 1) ? Eigen::ColMajor : Eigen::RowMajor> HP_, W_;  // rows 0..m-1
   Eigen::Matrix<double, M, M> L_;  // unit lower factor of S = L D L' (m x m)
   bool p_symmetric_ = false;       // P_ is exactly symmetric
+  bool f_current_ = false;         // F_ is the Jacobian at x_ (this update's)
   struct GroupNis {
     int g, i, n;
     double nis;

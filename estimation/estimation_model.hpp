@@ -1,7 +1,10 @@
 // The 8-DOF estimation model of Ray (1995 IEEE TCST 3(1), 1997 Automatica
 // 33(10)), augmented with the tire forces as random walks: 21 states.
-// Written once, templated on the scalar, so that the filter gets its
-// Jacobians by automatic differentiation (Eigen AutoDiffScalar).
+// Written once, templated on the scalar (evaluate), so that the filter can get
+// its Jacobians by automatic differentiation (Eigen AutoDiffScalar); the
+// hand-written sparse Jacobians (f_jacobian, h_jacobian, the same values to
+// rounding) are what the filter uses (kAnalyticJacobian), AutoDiff is the
+// fallback and the tests' reference.
 //
 // State x (21), SI:
 //   0 vx, 1 vy (CG velocity, vehicle frame, m/s), 2 r (yaw rate), 3 p (roll
@@ -40,6 +43,7 @@
 #include <Eigen/Core>
 #include <unsupported/Eigen/AutoDiff>
 
+#include <array>
 #include <cmath>
 
 #include "common/frames.hpp"
@@ -92,6 +96,112 @@ class EstimationModel {
   static constexpr int group_of(int channel) {
     return channel <= kZAy ? kGroupAccel : channel <= kZP ? kGroupGyro : channel < kZVx ? wheel_group(channel - kZOmegaFL)
            : channel < kZFreeFL ? kGroupGroundSpeed : kGroupFreeRolling;
+  }
+
+  // The filter uses f_jacobian / h_jacobian instead of AutoDiff.
+  static constexpr bool kAnalyticJacobian = true;
+
+  // xdot = f(x, u) (bitwise what evaluate<double> gives) and the dense rows
+  // of F = df/dx: rows 0..kDenseRows-1 of *F, every column written (rows
+  // kDenseRows.. are the chains, left untouched). Drag has no derivative.
+  void f_jacobian(const StateT<double>& x, const Input& u, StateT<double>* xdot, Eigen::Matrix<double, kN, kN>* F) const {
+    Chassis c;
+    chassis(x, u, &c);
+    StateT<double>& d = *xdot;
+    d(kVx) = c.ax_cg + x(kR) * x(kVy);
+    d(kVy) = c.ay_cg - x(kR) * x(kVx);
+    d(kR) = c.rdot;
+    d(kP) = c.pdot;
+    d(kPhi) = x(kP);
+    for (int w = 0; w < kNumWheels; ++w) d(kOmega + w) = c.omega_dot[w];
+    for (int i = kDenseRows; i < kN; ++i) {
+      const int src = chain_source(i);
+      d(i) = src >= 0 ? x(src) : 0.0;
+    }
+    F->template topRows<kDenseRows>().setZero();
+    Eigen::Matrix<double, kN, kN>& J = *F;
+    for (int k = 0; k < kG; ++k) {
+      const int j = g_state(k);
+      J(kVx, j) = c.ax_g[k];
+      J(kVy, j) = c.ay_g[k];
+      J(kR, j) = c.rdot_g[k];
+      J(kP, j) = c.pdot_g[k];
+    }
+    J(kVx, kVy) = x(kR);
+    J(kVx, kR) = x(kVy);
+    J(kVy, kVx) = -x(kR);
+    J(kVy, kR) = -x(kVx);
+    J(kVy, kP) = c.ay_p;
+    J(kP, kP) = c.pdot_p;
+    J(kPhi, kP) = 1.0;
+    for (int w = 0; w < kNumWheels; ++w) {
+      J(kOmega + w, kFx + w) = c.omega_fx[w];
+      J(kOmega + w, kOmega + w) = c.omega_om[w];
+    }
+  }
+
+  // z = h(x, u) (bitwise what evaluate<double> gives) and H = dh/dx, every
+  // entry written.
+  void h_jacobian(const StateT<double>& x, const Input& u, MeasT<double>* z, Eigen::Matrix<double, kM, kN>* H) const {
+    using std::cos;
+    using std::sin;
+    Chassis c;
+    chassis(x, u, &c);
+    MeasT<double>& y = *z;
+    Eigen::Matrix<double, kM, kN>& J = *H;
+    J.setZero();
+    const double r = x(kR), pr = x(kP), phi = x(kPhi);
+    const double theta = p_.pitch_gain * c.ax_cg;
+    const double sin_theta = sin(theta), cos_theta = cos(theta);
+    y(kZAx) = c.ax_cg - c.rdot * p_.imu_y - r * r * p_.imu_x + r * pr * p_.imu_z - kGravity * sin_theta;
+    const double A = c.ay_cg + c.rdot * p_.imu_x - c.pdot * p_.imu_z - (r * r + pr * pr) * p_.imu_y;
+    const double cos_phi = cos(phi), sin_phi = sin(phi);
+    y(kZAy) = A * cos_phi + kGravity * sin_phi;
+    // d ax_meas = d ax_cg (1 - g cos(theta) pitch_gain) - imu_y d rdot + lever-arm terms in r, p.
+    const double ax_scale = 1.0 - kGravity * cos_theta * p_.pitch_gain;
+    for (int k = 0; k < kG; ++k) {
+      const int j = g_state(k);
+      J(kZAx, j) = c.ax_g[k] * ax_scale - p_.imu_y * c.rdot_g[k];
+      J(kZAy, j) = (c.ay_g[k] + p_.imu_x * c.rdot_g[k] - p_.imu_z * c.pdot_g[k]) * cos_phi;
+    }
+    J(kZAy, kPhi) += -A * sin_phi + kGravity * cos_phi;
+    J(kZAx, kR) = -2.0 * r * p_.imu_x + pr * p_.imu_z;
+    J(kZAx, kP) = r * p_.imu_z;
+    J(kZAy, kR) = -2.0 * r * p_.imu_y * cos_phi;
+    J(kZAy, kP) = (c.ay_p - p_.imu_z * c.pdot_p - 2.0 * pr * p_.imu_y) * cos_phi;
+    y(kZR) = r;
+    J(kZR, kR) = 1.0;
+    y(kZP) = pr;
+    J(kZP, kP) = 1.0;
+    for (int w = 0; w < kNumWheels; ++w) {
+      const double lag = u.omega_lag[w];
+      y(kZOmegaFL + w) = x(kOmega + w) - lag * c.omega_dot[w];
+      J(kZOmegaFL + w, kOmega + w) = 1.0 - lag * c.omega_om[w];
+      J(kZOmegaFL + w, kFx + w) = -lag * c.omega_fx[w];
+    }
+    y(kZVx) = x(kVx) - r * p_.gss_y;
+    J(kZVx, kVx) = 1.0;
+    J(kZVx, kR) = -p_.gss_y;
+    y(kZVy) = x(kVy) + r * p_.gss_x;
+    J(kZVy, kVy) = 1.0;
+    J(kZVy, kR) = p_.gss_x;
+    for (int w = 0; w < kNumWheels; ++w) {
+      const int a = axle_of(w);
+      const double xw = a == kFront ? p_.a : -p_.b;
+      const double yw = side_sign(w) * 0.5 * p_.track[a];
+      const double cw = c.cos_delta[w], sw = c.sin_delta[w];
+      const double ul = x(kVx) - r * yw, ut = x(kVy) + r * xw;
+      const double vwx = ul * cw + ut * sw;
+      const int ch = kZFreeFL + w;
+      y(ch) = x(kOmega + w) * p_.wheel_radius - vwx;
+      const double dv_ddelta = -ul * sw + ut * cw;  // d vwx / d delta_w
+      J(ch, kOmega + w) = p_.wheel_radius;
+      J(ch, kVx) = -cw;
+      J(ch, kVy) = -sw;
+      J(ch, kR) = yw * cw - xw * sw;
+      J(ch, kPhi) = -dv_ddelta * p_.roll_steer[a];
+      J(ch, kFy + a) = -dv_ddelta * p_.compliance_steer[a];
+    }
   }
 
   // Road-wheel steer of each wheel from the held input and the state.
@@ -180,6 +290,84 @@ class EstimationModel {
   }
 
  private:
+  // The states the chassis forces (through the steer and the tire forces)
+  // depend on: phi, Fx_fl..rr, Fy_f, Fy_r (index k of the gradients below).
+  static constexpr int kG = 7;
+  static constexpr int g_state(int k) { return k == 0 ? kPhi : k <= kNumWheels ? kFx + k - 1 : kFy + k - 1 - kNumWheels; }
+  // The chassis and wheel accelerations and their gradients (what f and h
+  // share), in the operation order of evaluate<double> for the values.
+  struct Chassis {
+    PerWheel<double> cos_delta, sin_delta;
+    double ax_cg, ay_cg, rdot, pdot;
+    std::array<double, kG> ax_g, ay_g, rdot_g, pdot_g;  // d / d(phi, Fx_w, Fy_a)
+    double ay_p, pdot_p;                                 // d / dp
+    PerWheel<double> omega_dot, omega_fx, omega_om;      // domega_w/dt, its d / dFx_w and d / domega_w
+  };
+  void chassis(const StateT<double>& x, const Input& u, Chassis* out) const {
+    using std::cos;
+    using std::sin;
+    Chassis& c = *out;
+    PerWheel<double> delta;
+    steer(x, u, &delta);
+    const double vx0 = x(kVx);
+    double X = -p_.drag * vx0 * std::abs(vx0);
+    double Y = 0.0, N = 0.0;
+    std::array<double, kG> Xg{}, Yg{}, Ng{};
+    for (int w = 0; w < kNumWheels; ++w) {
+      const int a = axle_of(w);
+      const double cw = cos(delta[w]), sw = sin(delta[w]);
+      c.cos_delta[w] = cw;
+      c.sin_delta[w] = sw;
+      const double fx = x(kFx + w), fy = 0.5 * x(kFy + a);
+      const double Xw = fx * cw - fy * sw, Yw = fx * sw + fy * cw;
+      const double xw = a == kFront ? p_.a : -p_.b;
+      const double yw = side_sign(w) * 0.5 * p_.track[a];
+      X += Xw;
+      Y += Yw;
+      N += xw * Yw - yw * Xw;
+      // dXw/d delta = -Yw, dYw/d delta = Xw; delta = delta0 + rs phi + cs Fy_a.
+      const double Xphi = -Yw * p_.roll_steer[a], Yphi = Xw * p_.roll_steer[a];
+      const double Xfy = -0.5 * sw - Yw * p_.compliance_steer[a], Yfy = 0.5 * cw + Xw * p_.compliance_steer[a];
+      Xg[0] += Xphi;
+      Yg[0] += Yphi;
+      Ng[0] += xw * Yphi - yw * Xphi;
+      Xg[1 + w] = cw;
+      Yg[1 + w] = sw;
+      Ng[1 + w] = xw * sw - yw * cw;
+      Xg[1 + kNumWheels + a] += Xfy;
+      Yg[1 + kNumWheels + a] += Yfy;
+      Ng[1 + kNumWheels + a] += xw * Yfy - yw * Xfy;
+    }
+    const double m = p_.mass, ms = p_.sprung_mass, h = p_.roll_arm;
+    const double phi = x(kPhi);
+    const double roll_moment = ms * kGravity * h * sin(phi) - p_.roll_stiffness * phi - p_.roll_damping * x(kP);
+    c.pdot = (roll_moment + ms * h * Y / m) / roll_den_;
+    c.ay_cg = (Y + ms * h * c.pdot) / m;
+    c.ax_cg = X / m;
+    c.rdot = N / p_.yaw_inertia;
+    const double moment_phi = ms * kGravity * h * cos(phi) - p_.roll_stiffness;
+    for (int k = 0; k < kG; ++k) {
+      c.pdot_g[k] = ((k == 0 ? moment_phi : 0.0) + ms * h * Yg[k] / m) / roll_den_;
+      c.ay_g[k] = (Yg[k] + ms * h * c.pdot_g[k]) / m;
+      c.ax_g[k] = Xg[k] / m;
+      c.rdot_g[k] = Ng[k] / p_.yaw_inertia;
+    }
+    c.pdot_p = -p_.roll_damping / roll_den_;
+    c.ay_p = ms * h * c.pdot_p / m;
+    for (int w = 0; w < kNumWheels; ++w) {
+      // As evaluate: B = net + Iw omega / tau_lock, clamped to +-T_b.
+      const double net = -p_.wheel_radius * x(kFx + w) + u.drive_torque[w];
+      const double tb = u.brake_torque[w];
+      double B = net + (p_.wheel_inertia / p_.brake_lock_time) * x(kOmega + w);
+      bool held = true;  // B inside the capacity: the wheel is being stopped
+      if (B > tb) B = tb, held = false;
+      else if (B < -tb) B = -tb, held = false;
+      c.omega_dot[w] = (net - B) / p_.wheel_inertia;
+      c.omega_fx[w] = held ? 0.0 : -p_.wheel_radius / p_.wheel_inertia;
+      c.omega_om[w] = held ? -(p_.wheel_inertia / p_.brake_lock_time) / p_.wheel_inertia : 0.0;
+    }
+  }
+
   EstimatorParams p_;
   double roll_den_ = 1.0;  // Ixx + m_s h'^2 - m_s^2 h'^2 / m
 };

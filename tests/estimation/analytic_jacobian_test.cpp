@@ -1,0 +1,278 @@
+// The estimation model's hand-written Jacobians (f_jacobian, h_jacobian)
+// against forward AutoDiff of evaluate<AutoDiffScalar> (equal to 1e-12 of
+// each row's largest entry, the same exact zeros) and against central finite
+// differences, at the operating points of estimation_model_test.cpp (cruise,
+// low speed near lock, combined braking and cornering with an IMU and a
+// ground-speed sensor off the CG), at points on both sides of the brake's
+// hold/slide switch, and at random states and parameters; f and h from the
+// analytic path are bitwise those of evaluate<double>.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <random>
+#include <string>
+#include <vector>
+
+#include "common/units.hpp"
+#include "estimation/ekbf.hpp"
+#include "estimation/estimation_model.hpp"
+#include "estimation/estimator_params.hpp"
+
+namespace griplab {
+namespace {
+
+using Model = EstimationModel;
+using Filter = Ekbf<Model>;
+const std::string kSedan = std::string(GRIPLAB_SOURCE_DIR) + "/data/vehicles/sedan.json";
+
+EstimatorParams sedan_params() { return estimator_params_from_vehicle(load_vehicle_file(kSedan)); }
+
+// Sensors off the CG and steer compliance, so that every term of F and H is exercised.
+EstimatorParams offset_params() {
+  EstimatorParams p = sedan_params();
+  p.imu_x = 0.3;
+  p.imu_y = -0.2;
+  p.imu_z = 0.25;
+  p.gss_x = -1.0;
+  p.gss_y = 0.1;
+  p.roll_steer = {0.08, -0.04};
+  p.compliance_steer = {2e-6, 1e-6};
+  return p;
+}
+
+struct Point {
+  std::string name;
+  Filter::StateVec x;
+  EstInput u;
+};
+
+std::vector<Point> points() {
+  std::vector<Point> ops;
+  {
+    Point o{"cruise", Filter::StateVec::Zero(), {}};
+    o.x(Model::kVx) = 25.0;
+    for (int w = 0; w < 4; ++w) o.x(Model::kOmega + w) = 25.0 / 0.344;
+    for (int w = 0; w < 4; ++w) o.x(Model::kFx + w) = -60.0;
+    ops.push_back(o);
+  }
+  {
+    Point o{"low_speed_near_lock", Filter::StateVec::Zero(), {}};
+    o.x(Model::kVx) = 1.0;
+    o.x(Model::kVy) = 0.02;
+    o.x(Model::kR) = 0.01;
+    for (int w = 0; w < 4; ++w) o.x(Model::kOmega + w) = 0.3 + 0.2 * w;
+    for (int w = 0; w < 4; ++w) o.x(Model::kFx + w) = -2500.0;
+    o.u.brake_torque = {1200.0, 1200.0, 600.0, 600.0};
+    ops.push_back(o);
+  }
+  {
+    Point o{"braking_and_cornering", Filter::StateVec::Zero(), {}};
+    o.x(Model::kVx) = 18.0;
+    o.x(Model::kVy) = -0.6;
+    o.x(Model::kR) = 0.35;
+    o.x(Model::kP) = 0.05;
+    o.x(Model::kPhi) = 0.04;
+    const double om[4] = {45.0, 50.0, 48.0, 51.0};
+    const double fx[4] = {-3500.0, -4200.0, -1500.0, -2100.0};
+    for (int w = 0; w < 4; ++w) {
+      o.x(Model::kOmega + w) = om[w];
+      o.x(Model::kFx + w) = fx[w];
+      o.x(Model::kDFx + w) = 2000.0 * (w + 1);
+    }
+    o.x(Model::kFy + 0) = 5200.0;
+    o.x(Model::kFy + 1) = 3900.0;
+    o.x(Model::kDFy + 0) = -1000.0;
+    o.u.steer0 = {0.06, 0.055, 0.0, 0.0};
+    o.u.brake_torque = {1400.0, 1400.0, 700.0, 700.0};
+    o.u.drive_torque = {0.0, 0.0, 50.0, 50.0};
+    ops.push_back(o);
+  }
+  {
+    // Wheels fl, rl held by the brake (B inside the capacity: domega/dt =
+    // -omega / tau), fr, rr sliding against it (domega/dt from Fx).
+    Point o{"held_and_sliding_wheels", Filter::StateVec::Zero(), {}};
+    o.x(Model::kVx) = 8.0;
+    o.x(Model::kR) = -0.1;
+    o.x(Model::kPhi) = -0.01;
+    o.x(Model::kFy + 0) = -1500.0;
+    o.x(Model::kFy + 1) = -1100.0;
+    const double om[4] = {0.5, 20.0, 1.0, 22.0};
+    for (int w = 0; w < 4; ++w) {
+      o.x(Model::kOmega + w) = om[w];
+      o.x(Model::kFx + w) = -3000.0 + 200.0 * w;
+    }
+    o.u.steer0 = {-0.03, -0.028, 0.0, 0.0};
+    o.u.brake_torque = {3000.0, 900.0, 3000.0, 900.0};
+    ops.push_back(o);
+  }
+  return ops;
+}
+
+// Random states and inputs over the operating range (fixed seed).
+std::vector<Point> random_points(int n) {
+  std::mt19937 rng(20261217);
+  std::uniform_real_distribution<double> U(-1.0, 1.0);
+  std::vector<Point> ops;
+  for (int k = 0; k < n; ++k) {
+    Point o{"random_" + std::to_string(k), Filter::StateVec::Zero(), {}};
+    o.x(Model::kVx) = 15.0 + 14.0 * U(rng);
+    o.x(Model::kVy) = 1.0 * U(rng);
+    o.x(Model::kR) = 0.5 * U(rng);
+    o.x(Model::kP) = 0.2 * U(rng);
+    o.x(Model::kPhi) = 0.08 * U(rng);
+    for (int w = 0; w < 4; ++w) {
+      o.x(Model::kOmega + w) = o.x(Model::kVx) / 0.33 * (1.0 + 0.3 * U(rng));
+      o.x(Model::kFx + w) = 5000.0 * U(rng);
+      o.x(Model::kDFx + w) = 1e5 * U(rng);
+      o.u.brake_torque[w] = k % 3 == 0 ? 0.0 : 1500.0 * (1.0 + U(rng));
+      o.u.drive_torque[w] = k % 2 == 0 ? 0.0 : 300.0 * U(rng);
+      o.u.omega_lag[w] = 0.005 * (1.0 + U(rng));
+    }
+    for (int a = 0; a < 2; ++a) {
+      o.x(Model::kFy + a) = 8000.0 * U(rng);
+      o.x(Model::kDFy + a) = 1e5 * U(rng);
+    }
+    o.u.steer0 = {0.1 * U(rng), 0.1 * U(rng), 0.0, 0.0};
+    ops.push_back(o);
+  }
+  return ops;
+}
+
+double row_scale(const Eigen::Ref<const Eigen::RowVectorXd>& row) { return std::max(row.cwiseAbs().maxCoeff(), 1e-300); }
+
+// Analytic == AutoDiff (1e-12 of the row's largest entry, same zeros), and
+// the analytic f, h bitwise those of evaluate<double>.
+void expect_analytic_equals_autodiff(const Model& model, const Point& op, double* worst) {
+  Filter::Config cfg;
+  const Filter filter(model, cfg);
+  Filter::StateMat Fa, Fd;
+  Filter::MeasJac Ha, Hd;
+  Filter::StateVec fa, fd, fe;
+  Filter::MeasVec za, zd, ze;
+  filter.jacobians(op.x, op.u, &Fa, &Ha, &fa, &za);
+  filter.jacobians_autodiff(op.x, op.u, &Fd, &Hd, &fd, &zd);
+  model.evaluate(op.x, op.u, &fe, &ze);
+  for (int i = 0; i < Model::kN; ++i) {
+    EXPECT_EQ(fa(i), fe(i)) << op.name << " f(" << i << ")";
+    EXPECT_EQ(fd(i), fe(i)) << op.name << " AutoDiff f(" << i << ")";
+  }
+  for (int c = 0; c < Model::kM; ++c) EXPECT_EQ(za(c), ze(c)) << op.name << " h(" << c << ")";
+  for (int i = 0; i < Model::kN; ++i) {
+    const double s = row_scale(Fd.row(i));
+    for (int j = 0; j < Model::kN; ++j) {
+      EXPECT_LE(std::abs(Fa(i, j) - Fd(i, j)), 1e-12 * s) << op.name << " F(" << i << "," << j << ") " << Fa(i, j) << " vs " << Fd(i, j);
+      EXPECT_EQ(Fa(i, j) == 0.0, Fd(i, j) == 0.0) << op.name << " zero pattern F(" << i << "," << j << ")";
+      *worst = std::max(*worst, std::abs(Fa(i, j) - Fd(i, j)) / s);
+    }
+  }
+  for (int c = 0; c < Model::kM; ++c) {
+    const double s = row_scale(Hd.row(c));
+    for (int j = 0; j < Model::kN; ++j) {
+      EXPECT_LE(std::abs(Ha(c, j) - Hd(c, j)), 1e-12 * s) << op.name << " H(" << c << "," << j << ") " << Ha(c, j) << " vs " << Hd(c, j);
+      EXPECT_EQ(Ha(c, j) == 0.0, Hd(c, j) == 0.0) << op.name << " zero pattern H(" << c << "," << j << ")";
+      *worst = std::max(*worst, std::abs(Ha(c, j) - Hd(c, j)) / s);
+    }
+  }
+}
+
+TEST(AnalyticJacobian, ModelProvidesItAndTheFilterUsesIt) {
+  static_assert(Filter::kModelHasAnalyticJacobian, "EstimationModel declares kAnalyticJacobian");
+  EXPECT_TRUE(Filter::Config{}.analytic_jacobian);
+}
+
+TEST(AnalyticJacobian, EqualsAutoDiffAtTheOperatingPoints) {
+  double worst = 0.0;
+  for (const EstimatorParams& p : {sedan_params(), offset_params()}) {
+    const Model model(p);
+    for (Point op : points()) {
+      expect_analytic_equals_autodiff(model, op, &worst);
+      op.u.omega_lag = {0.003, 0.004, 0.005, 0.006};  // the reading lag enters h through domega/dt
+      expect_analytic_equals_autodiff(model, op, &worst);
+    }
+  }
+  RecordProperty("worst_relative_difference", std::to_string(worst));
+  std::printf("analytic vs AutoDiff, worst |difference| / row max: %.3g\n", worst);
+}
+
+TEST(AnalyticJacobian, EqualsAutoDiffAtRandomStatesAndParameters) {
+  std::mt19937 rng(17);
+  std::uniform_real_distribution<double> U(-1.0, 1.0);
+  double worst = 0.0;
+  const std::vector<Point> ops = random_points(300);
+  for (std::size_t k = 0; k < ops.size(); ++k) {
+    EstimatorParams p = offset_params();
+    p.imu_x = 0.5 * U(rng);
+    p.imu_y = 0.5 * U(rng);
+    p.imu_z = 0.5 * U(rng);
+    p.gss_x = 2.0 * U(rng);
+    p.gss_y = 0.5 * U(rng);
+    p.roll_steer = {0.1 * U(rng), 0.1 * U(rng)};
+    p.compliance_steer = {3e-6 * U(rng), 3e-6 * U(rng)};
+    p.pitch_gain = 0.01 * U(rng);
+    expect_analytic_equals_autodiff(Model(p), ops[k], &worst);
+  }
+  std::printf("analytic vs AutoDiff at 300 random points, worst |difference| / row max: %.3g\n", worst);
+}
+
+// Analytic (and AutoDiff) against central differences of evaluate<double>.
+TEST(AnalyticJacobian, MatchesCentralFiniteDifferences) {
+  EstimatorParams p = offset_params();
+  p.drag = 0.0;  // drag has no derivative by design (a known input)
+  const Model model(p);
+  Filter::Config cfg;
+  const Filter filter(model, cfg);
+  const double step = 1e-6, tol = 1e-5;
+  std::vector<Point> ops = points();
+  for (const Point& o : random_points(20)) ops.push_back(o);
+  for (Point op : ops) {
+    op.u.omega_lag = {0.003, 0.004, 0.005, 0.006};
+    Filter::StateMat F, F_fd;
+    Filter::MeasJac H, H_fd;
+    filter.jacobians(op.x, op.u, &F, &H, nullptr, nullptr);
+    for (int j = 0; j < Model::kN; ++j) {
+      const double hj = step * std::max(1.0, std::abs(op.x(j)));
+      Filter::StateVec xp = op.x, xm = op.x, fp, fm;
+      Filter::MeasVec zp, zm;
+      xp(j) += hj;
+      xm(j) -= hj;
+      model.evaluate(xp, op.u, &fp, &zp);
+      model.evaluate(xm, op.u, &fm, &zm);
+      F_fd.col(j) = (fp - fm) / (2.0 * hj);
+      H_fd.col(j) = (zp - zm) / (2.0 * hj);
+    }
+    double max_diff = 0.0;
+    for (int i = 0; i < Model::kN; ++i)
+      for (int j = 0; j < Model::kN; ++j) {
+        EXPECT_NEAR(F(i, j), F_fd(i, j), tol * row_scale(F.row(i))) << op.name << " F(" << i << "," << j << ")";
+        max_diff = std::max(max_diff, std::abs(F(i, j) - F_fd(i, j)));
+      }
+    for (int c = 0; c < Model::kM; ++c)
+      for (int j = 0; j < Model::kN; ++j) {
+        EXPECT_NEAR(H(c, j), H_fd(c, j), tol * row_scale(H.row(c))) << op.name << " H(" << c << "," << j << ")";
+        max_diff = std::max(max_diff, std::abs(H(c, j) - H_fd(c, j)));
+      }
+    EXPECT_GT(max_diff, 0.0) << op.name << ": analytic and finite differences are bitwise identical";
+  }
+}
+
+// The dense rows of F in the filter: the brake's hold/slide switch moves the
+// wheel row's entry between the omega and the Fx column.
+TEST(AnalyticJacobian, WheelRowFollowsTheBrakeSwitch) {
+  const EstimatorParams p = sedan_params();
+  const Model model(p);
+  const Filter filter(model, Filter::Config{});
+  const Point op = points()[3];
+  Filter::StateMat F;
+  filter.jacobians(op.x, op.u, &F, nullptr, nullptr, nullptr);
+  const double k = -(p.wheel_inertia / p.brake_lock_time) / p.wheel_inertia;
+  const double rf = -p.wheel_radius / p.wheel_inertia;
+  for (int w = 0; w < 4; ++w) {
+    const bool held = w == kFL || w == kRL;
+    EXPECT_EQ(F(Model::kOmega + w, Model::kOmega + w), held ? k : 0.0) << w;
+    EXPECT_EQ(F(Model::kOmega + w, Model::kFx + w), held ? 0.0 : rf) << w;
+    EXPECT_NEAR(k, -1.0 / p.brake_lock_time, 1e-9);
+  }
+}
+
+}  // namespace
+}  // namespace griplab

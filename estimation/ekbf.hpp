@@ -290,6 +290,20 @@ class Ekbf {
  private:
   static constexpr int D = Model::kDenseRows;
 
+  // Calls fn(integral_constant start, integral_constant length) for the
+  // consecutive chunks of kChunk rows (the last one shorter) of an N-vector:
+  // a chunk fits in the SSE registers, so that an accumulation over many
+  // terms does not go through memory.
+  static constexpr int kChunk = 8;
+  template <int Start = 0, class Fn>
+  static void for_chunks(Fn&& fn) {
+    if constexpr (Start < N) {
+      constexpr int len = N - Start < kChunk ? N - Start : kChunk;
+      fn(std::integral_constant<int, Start>{}, std::integral_constant<int, len>{});
+      for_chunks<Start + len>(fn);
+    }
+  }
+
   bool analytic() const {
     if constexpr (kModelHasAnalyticJacobian) return c_.analytic_jacobian;
     else return false;
@@ -347,12 +361,12 @@ class Ekbf {
     std::array<int, D * N> col{};
     std::array<double, D * N> val{};
   };
-  static void sparse_rows(const DenseT& Ft, SparseRows* S) {
+  static void sparse_rows(const StateMat& F, SparseRows* S) {
     int n = 0;
     for (int r = 0; r < D; ++r) {
       S->start[r] = n;
       for (int k = 0; k < N; ++k) {
-        const double a = Ft(k, r);
+        const double a = F(r, k);
         if (a != 0.0) {
           S->col[n] = k;
           S->val[n] = a;
@@ -366,9 +380,9 @@ class Ekbf {
   // the same operations in the same order).
   static void mul_xft(const SparseRows& F, const StateMat& X, StateMat* Y) {
     for (int r = 0; r < D; ++r) {
-      auto t = Y->col(r);
-      t.setZero();
+      StateVec t = StateVec::Zero();  // a local accumulator, not Y's column
       for (int e = F.start[r]; e < F.start[r + 1]; ++e) t += F.val[e] * X.col(F.col[e]);
+      Y->col(r) = t;
     }
     for (int i = D; i < N; ++i) {
       const int src = Model::chain_source(i);
@@ -419,7 +433,6 @@ class Ekbf {
   void substep(double h, const Input& u) {
     StateVec k1, k2, k3, k4;
     propagation_jacobian(u, &k1);
-    const DenseT Ft = F_.template topRows<D>().transpose();
     if (c_.form == FilterForm::kKalmanBucy) {
       // RK4 on dP/dt = L(P) = F P + P F' + Q with F, Q held over the step.
       // For this linear ODE RK4 is exactly the 4th-order Taylor polynomial,
@@ -428,20 +441,20 @@ class Ekbf {
       // Every D_k is exactly symmetric (sym_sum), so P stays exactly
       // symmetric if it was: the symmetrisation is then the identity.
       SparseRows Fs;
-      sparse_rows(Ft, &Fs);
+      sparse_rows(F_, &Fs);
       StateMat D1, D2, D3, D4;
       riccati(Fs, P_, &D1);
       lyapunov(Fs, D1, &D2);
       lyapunov(Fs, D2, &D3);
       lyapunov(Fs, D3, &D4);
-      D3 += (0.25 * h) * D4;
-      D2 += (h / 3.0) * D3;
-      D1 += (0.5 * h) * D2;
-      P_ += h * D1;
+      // One pass, per element the same operations as
+      // D3 += h/4 D4; D2 += h/3 D3; D1 += h/2 D2; P += h D1.
+      P_ += h * (D1 + (0.5 * h) * (D2 + (h / 3.0) * (D3 + (0.25 * h) * D4)));
       if (!p_symmetric_) symmetrise();
     } else {
       // Phi P Phi' = Phi Y' with Y = Phi P, Phi = I + h F + h^2/2 F^2,
       // each Phi-product as X + h F X + h^2/2 F (F X) (structured F).
+      const DenseT Ft = F_.template topRows<D>().transpose();
       StateMat A, B, Y;
       mul_F(Ft, P_, &A);
       mul_F(Ft, A, &B);
@@ -556,12 +569,21 @@ class Ekbf {
     }
     *nis = q;
     if (!p_symmetric_) symmetrise();
-    // Element (r, j) gets the same terms (W(i, r) W(i, j)) / d_i subtracted
-    // in the same order as (j, r): P stays exactly symmetric.
-    for (int j = 0; j < N; ++j) {
-      auto col = P_.col(j);
-      for (int i = 0; i < m; ++i) col -= (W_.row(i).transpose() * W_(i, j)) * inv_d[i];
-    }
+    // P -= W' D^-1 W: element (r, j) gets (W(i, r) W(i, j)) / d_i subtracted
+    // for i = 0..m-1 in this order (as before this was blocked); each column
+    // in row chunks held in registers over the m terms; the chunks wholly
+    // above the diagonal are skipped and the lower triangle is mirrored at the
+    // end (P stays exactly symmetric).
+    for (int j = 0; j < N; ++j)
+      for_chunks([&](auto start, auto len) {
+        constexpr int S = decltype(start)::value, L = decltype(len)::value;
+        if (S + L <= j) return;
+        Eigen::Matrix<double, L, 1> acc = P_.col(j).template segment<L>(S);
+        for (int i = 0; i < m; ++i) acc -= (W_.row(i).transpose().template segment<L>(S) * W_(i, j)) * inv_d[i];
+        P_.col(j).template segment<L>(S) = acc;
+      });
+    for (int j = 0; j < N; ++j)
+      for (int r = j + 1; r < N; ++r) P_(j, r) = P_(r, j);
     return true;
   }
 

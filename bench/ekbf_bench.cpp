@@ -1,5 +1,5 @@
 // One step of the 21-state tire-force EKBF: propagation over one sample
-// interval (Jacobian by AutoDiff, RK4 on the state, Riccati RK4 or
+// interval (the model's analytic Jacobian, RK4 on the state, Riccati RK4 or
 // Phi/Q_d), and the measurement update with 8 channels (ax, ay, r, p, four
 // wheel speeds): Jacobian H, gating, LDLT, Joseph form. Target <= 4 us.
 #include <benchmark/benchmark.h>

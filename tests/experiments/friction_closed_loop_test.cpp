@@ -1,14 +1,23 @@
 // Friction identification in the loop: ODE plant -> sensors -> EKBF ->
 // FrictionEstimator, straight-line braking with a pressure ramp through the
 // peak (no ABS: the issue's "before the ABS exists" case) and steady
-// cruising. Compares the belief with the plant's true road friction.
+// cruising; and the belief in ABS braking (the default suite's runs with the
+// peak-aware ABS, issue 6). Compares the belief with the plant's true road
+// friction.
 #include <gtest/gtest.h>
 
 #include "tests/target.hpp"
 
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <string>
+#include <vector>
+
+#include "common/csv_io.hpp"
+#include "experiments/runner.hpp"
+#include "experiments/scenario.hpp"
+#include "tests/experiments/scenario_runs.hpp"
 
 #include "common/vehicle_params.hpp"
 #include "estimation/estimator_params.hpp"
@@ -85,6 +94,67 @@ TEST(FrictionClosedLoop, PressureRampThroughThePeak) {
     GRIPLAB_TARGET(r.worst_after <= 0.05, "mu " << mu << " vx sensor " << vx << ": worst |mu_est - mu| " << r.worst_after << " from 0.5 s after onset, target 0.05");
     GRIPLAB_TARGET(r.coverage >= 0.85, "mu " << mu << " vx sensor " << vx << ": 90 % interval coverage " << r.coverage << ", target 0.85");
     GRIPLAB_TARGET(r.min_width_cruise >= 0.5, "mu " << mu << " vx sensor " << vx << ": interval width while cruising " << r.min_width_cruise << ", target >= 0.5");
+  }
+  GRIPLAB_TARGETS_DONE();
+}
+
+// The belief in ABS braking (issue 6): the six runs of the default suite
+// (100 km/h, full pedal) with the peak-aware ABS, ODE plant, default sensors
+// (no ground speed), EKBF and this estimator in the loop. Samples: from 0.5 s
+// after brake onset while the true vx > 5 m/s, all four wheels. Printed per
+// run: median and largest |mu_mean - mu_true|, the fraction within 0.05 (the
+// issue's bound, a target), the fraction whose 90 % interval holds the truth,
+// and the fraction of confident samples. Asserted: every sample finite, lo <=
+// hi, and the interval inside the hypothesis grid (mu_min - step/2 ..
+// mu_max + step/2, FrictionParams defaults).
+TEST(FrictionClosedLoop, BeliefInAbsBrakingOfTheDefaultSuite) {
+  const FrictionParams fp;
+  const char* names[] = {"brake_dry", "brake_wet", "brake_snow", "brake_ice", "brake_split", "brake_jump_high_low"};
+  for (const char* name : names) {
+    SCOPED_TRACE(name);
+    const RunResult r = run_scenario(
+        load_scenario(test::kScenarios + name + ".json", {{"controller.abs", "\"peak_aware\""}}));
+    ASSERT_TRUE(r.finite);
+    const CsvTable t = parse_csv(r.signals.text(), name, CsvReadOptions{true});
+    const auto& time = t.col("t");
+    const auto& pedal = t.col("brake_pedal");
+    const auto& vx = t.col("vx_true");
+    double onset = NAN;
+    for (std::size_t i = 0; i < t.rows(); ++i)
+      if (pedal[i] > 0.0) {
+        onset = time[i];
+        break;
+      }
+    ASSERT_TRUE(std::isfinite(onset));
+    std::vector<double> err;
+    long inside = 0, confident = 0;
+    for (const char* w : {"fl", "fr", "rl", "rr"}) {
+      const std::string sw(w);
+      const auto& est = t.col("mu_" + sw + "_est");
+      const auto& lo = t.col("mu_" + sw + "_lo");
+      const auto& hi = t.col("mu_" + sw + "_hi");
+      const auto& tru = t.col("mu_" + sw + "_true");
+      const auto& conf = t.col("mu_confident_" + sw);
+      for (std::size_t i = 0; i < t.rows(); ++i) {
+        if (time[i] < onset + 0.5 || !(vx[i] > 5.0)) continue;
+        ASSERT_TRUE(std::isfinite(est[i]) && std::isfinite(lo[i]) && std::isfinite(hi[i])) << w << " t " << time[i];
+        ASSERT_LE(lo[i], hi[i]) << w << " t " << time[i];
+        ASSERT_GE(lo[i], fp.mu_min - 0.5 * fp.mu_step - 1e-9);
+        ASSERT_LE(hi[i], fp.mu_max + 0.5 * fp.mu_step + 1e-9);
+        err.push_back(std::abs(est[i] - tru[i]));
+        inside += lo[i] <= tru[i] && tru[i] <= hi[i];
+        confident += conf[i] > 0.5;
+      }
+    }
+    ASSERT_GT(err.size(), 400u);
+    const double n = static_cast<double>(err.size());
+    const double within = std::count_if(err.begin(), err.end(), [](double e) { return e <= 0.05; }) / n;
+    std::vector<double> sorted = err;
+    std::sort(sorted.begin(), sorted.end());
+    std::printf("%-20s belief: median %.3f  max %.3f  within 0.05 %5.1f %%  interval holds truth %5.1f %%  confident %5.1f %%  (%zu samples)\n",
+                name, sorted[sorted.size() / 2], sorted.back(), 100.0 * within, 100.0 * inside / n,
+                100.0 * confident / n, err.size());
+    GRIPLAB_TARGET(within >= 0.95, name << ": " << 100.0 * within << " % of the samples within 0.05 of the true friction from 0.5 s after onset, target 95 %");
   }
   GRIPLAB_TARGETS_DONE();
 }

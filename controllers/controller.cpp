@@ -152,6 +152,8 @@ void parse_controller_keys(JsonObject& j, ControllerParams* p) {
   read(j, "abs_peak_min_speed_mps", &p->abs_peak_min_speed, 1.0, R::kNonnegative);
   read(j, "abs_belief_margin", &p->abs_belief_margin, 1.0, R::kFraction);
   read(j, "abs_accel_hold_decay_mps3", &p->abs_accel_hold_decay, 1.0, R::kNonnegative);
+  read(j, "abs_belief_upper_margin", &p->abs_belief_upper_margin, 1.0, R::kNonnegative);
+  if (p->abs_belief_upper_margin >= 1.0) j.fail("abs_belief_upper_margin", "expected a fraction in [0, 1) (0: off)");
   // TCS.
   read(j, "tcs_slip_threshold", &p->tcs_slip_threshold, 1.0, R::kNonnegative);
   read(j, "tcs_slip_offset_mps", &p->tcs_slip_offset, 1.0, R::kNonnegative);
@@ -213,6 +215,8 @@ struct ControlStack::Impl {
 
   PerWheel<double> p_model{};    // modulator model (when no pressure sensor), Pa
   PerWheel<bool> peak_used{};    // the peak-aware law ran on the wheel in the last step
+  bool upper_contradicted = false;  // the regulated wheels' peaks promise more than the car's |a|
+  PerWheel<bool> upper_wheels{};    // ... those wheels
   PerWheel<double> rolling_radius{};  // calibrated effective rolling radius, m (0: not yet)
   double torque_model = 0.0;     // engine lag model, N m
   double ax = 0.0;               // last longitudinal specific force, m/s^2
@@ -403,6 +407,21 @@ Actuation ControlStack::step(const ControlInputs& in) {
       double sum_peak = 0.0;
       for (int w = 0; w < kNumWheels; ++w) sum_peak += finite_or(b->wheel[w].fx_peak, 0.0);
       belief_ok = sum_peak >= (1.0 - p.abs_belief_margin) * v.mass * m.accel_hold;
+      // From above: the wheels the peak-aware law held below their demand in
+      // the last step regulate at their believed peaks, and the other wheels
+      // can only add braking force, so the car's m |a| must reach the sum of
+      // those peaks; a belief that promises much more is stale (a friction
+      // drop it has not followed yet).
+      // Once contradicted, the same wheels' peaks are compared (they no
+      // longer regulate) until their beliefs have come down.
+      if (!m.upper_contradicted)
+        for (int w = 0; w < kNumWheels; ++w) m.upper_wheels[w] = m.peak_used[w] && m.peak_st.wheel[w].limiting;
+      double sum_regulated = 0.0;
+      for (int w = 0; w < kNumWheels; ++w)
+        if (m.upper_wheels[w]) sum_regulated += finite_or(b->wheel[w].fx_peak, 0.0);
+      m.upper_contradicted = braking && p.abs_belief_upper_margin > 0.0 &&
+                             v.mass * std::hypot(m.ax, m.ay) < (1.0 - p.abs_belief_upper_margin) * sum_regulated;
+      if (m.upper_contradicted) belief_ok = false;
     }
     status_.abs_belief_contradicted = !belief_ok;
     // Below abs_peak_min_speed (wheel-speed reference) the peak-aware ABS

@@ -136,6 +136,13 @@ struct ControllerParams {
   //   sum_w fx_peak_w >= (1 - abs_belief_margin) m a_hold.
   double abs_belief_margin = 0.3;         // [abs_belief_margin]
   double abs_accel_hold_decay = 20.0;     // m/s^2 per s: forgets 1 g in 0.5 s, about the time the belief takes to follow a new surface [abs_accel_hold_decay_mps3]
+  // ... and from above: the wheels the peak-aware law holds below their
+  // demand regulate at their believed peaks and the others only add braking
+  // force, so m |(ax, ay)| must reach the sum of those wheels' fx_peak; when
+  // m |a| < (1 - abs_belief_upper_margin) sum_regulated fx_peak the belief is
+  // too high (a friction drop it has not followed yet, a stale wheel) and
+  // every wheel runs the baseline law, all at once (0: off).
+  double abs_belief_upper_margin = 0.3;   // [abs_belief_upper_margin]
 
   // --- TCS ---
   double tcs_slip_threshold = 0.08;       // baseline: spin (driven vs non-driven speed) threshold as a fraction of speed [tcs_slip_threshold]
@@ -201,7 +208,7 @@ struct ControlInputs {
 struct ControlStatus {
   PerWheel<bool> abs_active{};      // ABS lowered the pressure of the wheel
   PerWheel<bool> abs_peak_law{};    // ... with the peak-aware law (false: baseline law)
-  bool abs_belief_contradicted = false;  // the belief's peaks do not explain the measured acceleration
+  bool abs_belief_contradicted = false;  // the belief's peaks do not explain the measured acceleration (too low or, under ABS, too high)
   PerWheel<int> abs_phase{};        // baseline phase (AbsPhase in abs_baseline.hpp)
   double v_ref = 0.0;               // baseline reference speed, m/s
   PerWheel<double> wheel_accel{};   // filtered R domega/dt, m/s^2

@@ -6,6 +6,8 @@
 #include <cmath>
 #include <random>
 
+#include "common/error.hpp"
+#include "common/json_io.hpp"
 #include "common/units.hpp"
 #include "controller_fixtures.hpp"
 #include "controllers/abs_baseline.hpp"
@@ -529,6 +531,89 @@ TEST(PeakAwareAbs, HandsBackToTheDriverBelowItsMinimumSpeed) {
         }
       }
     }
+  }
+}
+
+// From above: while the peak-aware law holds wheels below their demand (at
+// their believed peaks), the car must decelerate with at least the sum of
+// those peaks (the other wheels only add force). Closed form: contradicted
+// exactly when m |a| < (1 - abs_belief_upper_margin) sum fx_peak; then every
+// wheel runs the baseline law at once, and stays there while the same wheels'
+// beliefs promise too much, although they no longer regulate; a belief that
+// has come down to the measured deceleration is used again. Off with 0, and
+// not applied while the driver's demand is below the law (no wheel limited).
+TEST(PeakAwareAbs, ABeliefAboveWhatTheCarAchievesIsNotUsed) {
+  PeakCase c;
+  double sum = 0.0;
+  for (int w = 0; w < kNumWheels; ++w) sum += c.bel.wheel[w].fx_peak;
+  const double a_star = (1.0 - c.p.abs_belief_upper_margin) * sum / c.v.mass;  // smallest |a| the belief allows
+  const double dt = 1e-3;
+  for (double margin : {c.p.abs_belief_upper_margin, 0.0}) {
+    SCOPED_TRACE(margin);
+    ControllerParams p = c.p;
+    p.abs_belief_upper_margin = margin;
+    FrictionBelief bel = c.bel;
+    ControlStack stack(c.v, p, AbsMode::kPeakAware, TcsMode::kOff, EscMode::kOff);
+    auto step = [&](int k, double a, double demand_bar) {
+      SensorFrame s = frame(c.v, k * dt, all(c.target_speed()), -a);
+      ControlInputs in = inputs(&s, k * dt, dt, bar_to_pa(demand_bar));
+      in.estimate = &c.est;
+      in.belief = &bel;
+      stack.step(in);
+      bool any = false;
+      for (int w = 0; w < kNumWheels; ++w) any = any || stack.status().abs_peak_law[w];
+      return any;
+    };
+    int k = 0;
+    // Just above the bound: the law regulates every wheel.
+    for (; k < 50; ++k) ASSERT_TRUE(step(k, a_star + 0.05, 180.0)) << k;
+    for (int w = 0; w < kNumWheels; ++w) EXPECT_TRUE(stack.status().abs_peak_law[w]) << w;
+    // Just below it (a friction drop): in that step, every wheel to the baseline.
+    const bool used = step(k++, a_star - 0.05, 180.0);
+    EXPECT_EQ(stack.status().abs_belief_contradicted, margin > 0.0);
+    EXPECT_EQ(used, margin == 0.0);
+    // It stays so while the belief is unchanged, though no wheel regulates now.
+    for (int n = 0; n < 100; ++n, ++k) EXPECT_EQ(step(k, a_star - 0.05, 180.0), margin == 0.0) << k;
+    // The belief comes down to what the car achieves: used again.
+    const double scale = c.v.mass * (a_star - 0.05) / sum;
+    for (int w = 0; w < kNumWheels; ++w) bel.wheel[w].fx_peak *= scale;
+    EXPECT_TRUE(step(k++, a_star - 0.05, 180.0));
+    EXPECT_FALSE(stack.status().abs_belief_contradicted);
+  }
+  // A gentle stop (demand below the law's pressure: no wheel limited) with
+  // little deceleration is no contradiction.
+  ControlStack gentle(c.v, c.p, AbsMode::kPeakAware, TcsMode::kOff, EscMode::kOff);
+  for (int k = 0; k < 100; ++k) {
+    SensorFrame s = frame(c.v, k * dt, all(c.target_speed()), -1.0);
+    ControlInputs in = inputs(&s, k * dt, dt, bar_to_pa(5.0));
+    in.estimate = &c.est;
+    in.belief = &c.bel;
+    const Actuation a = gentle.step(in);
+    EXPECT_FALSE(gentle.status().abs_belief_contradicted) << k;
+    EXPECT_EQ(a.pressure_cmd[kFL], bar_to_pa(5.0)) << k;
+  }
+}
+
+TEST(PeakAwareAbs, BeliefUpperMarginKeyParsesAndIsRejectedOutsideZeroToOne) {
+  auto parse = [](const std::string& text, ControllerParams* p) {
+    const Json j = parse_json_text(text, "s.json");
+    JsonObject o(j, "s.json", "controller");
+    try {
+      parse_controller_keys(o, p);
+    } catch (const InputError& e) {
+      return std::string(e.what());
+    }
+    return std::string();
+  };
+  ControllerParams p;
+  EXPECT_EQ(p.abs_belief_upper_margin, 0.3);
+  EXPECT_EQ(parse(R"({"abs_belief_upper_margin": 0.5})", &p), "");
+  EXPECT_EQ(p.abs_belief_upper_margin, 0.5);
+  EXPECT_EQ(parse(R"({"abs_belief_upper_margin": 0})", &p), "");
+  EXPECT_EQ(p.abs_belief_upper_margin, 0.0);
+  for (const char* bad : {R"({"abs_belief_upper_margin": 1.0})", R"({"abs_belief_upper_margin": -0.1})"}) {
+    ControllerParams q;
+    EXPECT_NE(parse(bad, &q).find("abs_belief_upper_margin"), std::string::npos) << bad;
   }
 }
 

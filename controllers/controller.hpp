@@ -141,8 +141,11 @@ struct ControllerParams {
   // force, so m |(ax, ay)| must reach the sum of those wheels' fx_peak; when
   // m |a| < (1 - abs_belief_upper_margin) sum_regulated fx_peak the belief is
   // too high (a friction drop it has not followed yet, a stale wheel) and
-  // every wheel runs the baseline law, all at once (0: off).
-  double abs_belief_upper_margin = 0.3;   // [abs_belief_upper_margin]
+  // every wheel runs the baseline law, all at once (0: off). Off by default:
+  // 0.3 takes the friction jump's lateral deviation from 0.53 to 0.11 m, but
+  // braking in a turn with the gyro saturated, seed 2, then does not stop
+  // within 8 s (the belief collapses at low speed afterwards, as before).
+  double abs_belief_upper_margin = 0.0;   // [abs_belief_upper_margin]
 
   // --- TCS ---
   double tcs_slip_threshold = 0.08;       // baseline: spin (driven vs non-driven speed) threshold as a fraction of speed [tcs_slip_threshold]

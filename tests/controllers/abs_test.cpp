@@ -544,6 +544,7 @@ TEST(PeakAwareAbs, HandsBackToTheDriverBelowItsMinimumSpeed) {
 // not applied while the driver's demand is below the law (no wheel limited).
 TEST(PeakAwareAbs, ABeliefAboveWhatTheCarAchievesIsNotUsed) {
   PeakCase c;
+  c.p.abs_belief_upper_margin = 0.3;  // off by default
   double sum = 0.0;
   for (int w = 0; w < kNumWheels; ++w) sum += c.bel.wheel[w].fx_peak;
   const double a_star = (1.0 - c.p.abs_belief_upper_margin) * sum / c.v.mass;  // smallest |a| the belief allows
@@ -606,7 +607,7 @@ TEST(PeakAwareAbs, BeliefUpperMarginKeyParsesAndIsRejectedOutsideZeroToOne) {
     return std::string();
   };
   ControllerParams p;
-  EXPECT_EQ(p.abs_belief_upper_margin, 0.3);
+  EXPECT_EQ(p.abs_belief_upper_margin, 0.0);  // off by default
   EXPECT_EQ(parse(R"({"abs_belief_upper_margin": 0.5})", &p), "");
   EXPECT_EQ(p.abs_belief_upper_margin, 0.5);
   EXPECT_EQ(parse(R"({"abs_belief_upper_margin": 0})", &p), "");

@@ -17,15 +17,15 @@
 #include "estimation/ekbf.hpp"
 #include "estimation/estimation_model.hpp"
 #include "estimation/estimator_params.hpp"
+#include "tests/estimation/operating_points.hpp"
 
 namespace griplab {
 namespace {
 
 using Model = EstimationModel;
 using Filter = Ekbf<Model>;
-const std::string kSedan = std::string(GRIPLAB_SOURCE_DIR) + "/data/vehicles/sedan.json";
 
-EstimatorParams sedan_params() { return estimator_params_from_vehicle(load_vehicle_file(kSedan)); }
+EstimatorParams sedan_params() { return test::sedan_estimator_params(); }
 
 // Sensors off the CG and steer compliance, so that every term of F and H is exercised.
 EstimatorParams offset_params() {
@@ -40,53 +40,11 @@ EstimatorParams offset_params() {
   return p;
 }
 
-struct Point {
-  std::string name;
-  Filter::StateVec x;
-  EstInput u;
-};
+using Point = test::OperatingPoint;
 
+// The shared operating points, and one with held and sliding wheels.
 std::vector<Point> points() {
-  std::vector<Point> ops;
-  {
-    Point o{"cruise", Filter::StateVec::Zero(), {}};
-    o.x(Model::kVx) = 25.0;
-    for (int w = 0; w < 4; ++w) o.x(Model::kOmega + w) = 25.0 / 0.344;
-    for (int w = 0; w < 4; ++w) o.x(Model::kFx + w) = -60.0;
-    ops.push_back(o);
-  }
-  {
-    Point o{"low_speed_near_lock", Filter::StateVec::Zero(), {}};
-    o.x(Model::kVx) = 1.0;
-    o.x(Model::kVy) = 0.02;
-    o.x(Model::kR) = 0.01;
-    for (int w = 0; w < 4; ++w) o.x(Model::kOmega + w) = 0.3 + 0.2 * w;
-    for (int w = 0; w < 4; ++w) o.x(Model::kFx + w) = -2500.0;
-    o.u.brake_torque = {1200.0, 1200.0, 600.0, 600.0};
-    ops.push_back(o);
-  }
-  {
-    Point o{"braking_and_cornering", Filter::StateVec::Zero(), {}};
-    o.x(Model::kVx) = 18.0;
-    o.x(Model::kVy) = -0.6;
-    o.x(Model::kR) = 0.35;
-    o.x(Model::kP) = 0.05;
-    o.x(Model::kPhi) = 0.04;
-    const double om[4] = {45.0, 50.0, 48.0, 51.0};
-    const double fx[4] = {-3500.0, -4200.0, -1500.0, -2100.0};
-    for (int w = 0; w < 4; ++w) {
-      o.x(Model::kOmega + w) = om[w];
-      o.x(Model::kFx + w) = fx[w];
-      o.x(Model::kDFx + w) = 2000.0 * (w + 1);
-    }
-    o.x(Model::kFy + 0) = 5200.0;
-    o.x(Model::kFy + 1) = 3900.0;
-    o.x(Model::kDFy + 0) = -1000.0;
-    o.u.steer0 = {0.06, 0.055, 0.0, 0.0};
-    o.u.brake_torque = {1400.0, 1400.0, 700.0, 700.0};
-    o.u.drive_torque = {0.0, 0.0, 50.0, 50.0};
-    ops.push_back(o);
-  }
+  std::vector<Point> ops = test::operating_points();
   {
     // Wheels fl, rl held by the brake (B inside the capacity: domega/dt =
     // -omega / tau), fr, rr sliding against it (domega/dt from Fx).

@@ -187,17 +187,7 @@ TEST(AnalyticJacobian, MatchesCentralFiniteDifferences) {
     Filter::StateMat F, F_fd;
     Filter::MeasJac H, H_fd;
     filter.jacobians(op.x, op.u, &F, &H, nullptr, nullptr);
-    for (int j = 0; j < Model::kN; ++j) {
-      const double hj = step * std::max(1.0, std::abs(op.x(j)));
-      Filter::StateVec xp = op.x, xm = op.x, fp, fm;
-      Filter::MeasVec zp, zm;
-      xp(j) += hj;
-      xm(j) -= hj;
-      model.evaluate(xp, op.u, &fp, &zp);
-      model.evaluate(xm, op.u, &fm, &zm);
-      F_fd.col(j) = (fp - fm) / (2.0 * hj);
-      H_fd.col(j) = (zp - zm) / (2.0 * hj);
-    }
+    test::central_difference_jacobians(model, op.x, op.u, step, &F_fd, &H_fd);
     double max_diff = 0.0;
     for (int i = 0; i < Model::kN; ++i)
       for (int j = 0; j < Model::kN; ++j) {

@@ -3,6 +3,8 @@
 // near wheel lock, combined braking and cornering).
 #pragma once
 
+#include <algorithm>
+#include <cmath>
 #include <string>
 #include <vector>
 
@@ -64,6 +66,25 @@ inline std::vector<OperatingPoint> operating_points() {
     ops.push_back(o);
   }
   return ops;
+}
+
+// F and H by central differences of the model at (x, u), each state's step
+// `rel_step` times max(1, |x_j|).
+inline void central_difference_jacobians(const EstimationModel& model, const Ekbf<EstimationModel>::StateVec& x,
+                                         const EstInput& u, double rel_step, Ekbf<EstimationModel>::StateMat* F,
+                                         Ekbf<EstimationModel>::MeasJac* H) {
+  using Filter = Ekbf<EstimationModel>;
+  for (int j = 0; j < EstimationModel::kN; ++j) {
+    const double hj = rel_step * std::max(1.0, std::abs(x(j)));
+    Filter::StateVec xp = x, xm = x, fp, fm;
+    Filter::MeasVec zp, zm;
+    xp(j) += hj;
+    xm(j) -= hj;
+    model.evaluate(xp, u, &fp, &zp);
+    model.evaluate(xm, u, &fm, &zm);
+    F->col(j) = (fp - fm) / (2.0 * hj);
+    H->col(j) = (zp - zm) / (2.0 * hj);
+  }
 }
 
 }  // namespace griplab::test

@@ -55,6 +55,7 @@ std::vector<std::string> split_dots(const std::string& key) {
 }  // namespace
 
 void apply_override(Json& scenario, const Override& o, const std::string& file) {
+  if (!scenario.is_object()) throw InputError(file + ": expected a JSON object at the top level (for --set " + o.key + ")");
   const auto parts = split_dots(o.key);
   for (const auto& p : parts)
     if (p.empty()) throw InputError("--set " + o.key + ": empty component in the dotted key");

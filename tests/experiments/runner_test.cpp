@@ -13,6 +13,7 @@
 #include <sstream>
 
 #include "common/csv_io.hpp"
+#include "common/error.hpp"
 #include "common/json_io.hpp"
 #include "experiments/runner.hpp"
 #include "experiments/scenario.hpp"
@@ -207,6 +208,22 @@ TEST(Runner, BadScenarioFilesAreOneLineErrorsWithExitCode2) {
     EXPECT_EQ(std::count(r.err.begin(), r.err.end(), '\n'), 1) << c.name << ": " << r.err;
     EXPECT_FALSE(fs::exists(out)) << c.name << ": output directory left behind";
     fs::remove_all(dir);
+  }
+}
+
+}  // namespace
+}  // namespace griplab
+
+namespace griplab {
+namespace {
+
+// Found by json_fuzz: --set on a scenario whose top level is not an object
+// threw nlohmann's type_error (a crash) instead of an input error.
+TEST(Runner, SetOnANonObjectScenarioIsAnInputError) {
+  for (const char* text : {"\"text\"", "[1, 2]", "3.5"}) {
+    Json s = Json::parse(text);
+    EXPECT_THROW(apply_override(s, parse_override("road.surface=dry"), "s.json"), InputError) << text;
+    EXPECT_THROW(apply_override(s, parse_override("seed=2"), "s.json"), InputError) << text;
   }
 }
 

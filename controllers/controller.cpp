@@ -154,6 +154,8 @@ void parse_controller_keys(JsonObject& j, ControllerParams* p) {
   read(j, "abs_accel_hold_decay_mps3", &p->abs_accel_hold_decay, 1.0, R::kNonnegative);
   read(j, "abs_belief_upper_margin", &p->abs_belief_upper_margin, 1.0, R::kNonnegative);
   if (p->abs_belief_upper_margin >= 1.0) j.fail("abs_belief_upper_margin", "expected a fraction in [0, 1) (0: off)");
+  p->abs_per_wheel_fallback = j.boolean_or("abs_per_wheel_fallback", p->abs_per_wheel_fallback);
+  read(j, "abs_fault_return_s", &p->abs_fault_return, 1.0, R::kNonnegative);
   // TCS.
   read(j, "tcs_slip_threshold", &p->tcs_slip_threshold, 1.0, R::kNonnegative);
   read(j, "tcs_slip_offset_mps", &p->tcs_slip_offset, 1.0, R::kNonnegative);
@@ -225,6 +227,9 @@ struct ControlStack::Impl {
   double ay = 0.0;               // last lateral specific force, m/s^2
   double accel_hold = 0.0;       // largest recent |(ax, ay)|, decaying, m/s^2
   double steer_sw = 0.0;         // last steering-wheel angle, rad
+  double clock = 0.0;            // sum of the control steps, s
+  PerWheel<double> t_wheel_bad{-1e9, -1e9, -1e9, -1e9};  // last sign of a fault of the wheel's speed (clock), s
+  double t_car_bad = -1e9;       // last unhealthy estimate with a fault that is not local (clock), s
 };
 
 ControlStack::ControlStack(const VehicleParams& vehicle, const ControllerParams& params, AbsMode abs, TcsMode tcs,
@@ -262,10 +267,11 @@ double wheel_heading_speed(const VehicleParams& v, int w, double vx, double vy, 
   return ux * std::cos(d) + uy * std::sin(d);
 }
 
-bool estimate_usable(const TireForceEstimate* e) {
-  return e != nullptr && e->valid && e->healthy && std::isfinite(e->vx) && std::isfinite(e->vy) &&
-         std::isfinite(e->r);
+bool estimate_finite(const TireForceEstimate* e) {
+  return e != nullptr && e->valid && std::isfinite(e->vx) && std::isfinite(e->vy) && std::isfinite(e->r);
 }
+
+bool estimate_usable(const TireForceEstimate* e) { return estimate_finite(e) && e->healthy; }
 
 bool wheel_belief_usable(const FrictionBelief* b, int w) {
   if (b == nullptr) return false;
@@ -317,13 +323,49 @@ Actuation ControlStack::step(const ControlInputs& in) {
     v_wheel[w] = m.kin.speed(m.kin_st, w);
     p_actual[w] = has_pressure && std::isfinite(in.sensors->pbrake[w]) ? in.sensors->pbrake[w] : m.p_model[w];
   }
+  // Wheels whose speed the ABS cannot trust (abs_per_wheel_fallback, in the
+  // modes that read the estimate): the estimator's per-wheel flag, or a
+  // signal the kinematics found lost.
+  const bool peak_mode = abs_mode_ == AbsMode::kPeakAware || abs_mode_ == AbsMode::kOracle;
+  const bool abs_oracle = abs_mode_ == AbsMode::kOracle;
+  const TireForceEstimate* abs_e = abs_oracle && in.oracle_estimate ? in.oracle_estimate : in.estimate;
+  const bool per_wheel = peak_mode && p.abs_per_wheel_fallback;
+  PerWheel<bool> faulty{};
+  int n_faulty = 0;
+  if (dt > 0.0) m.clock += dt;
+  if (per_wheel) {
+    // The estimator's per-wheel flag counts while it reports a fault
+    // (healthy false): wheel_consistent alone also drops for 0.1 s after any
+    // gate rejection, which the baseline law's own cycling causes, so that
+    // reading it alone kept the wheels on the baseline law after a fault had
+    // cleared (measured: delayed wheel speeds, seed 1, 26.6 -> 31.0 m).
+    // A wheel stays faulty for abs_fault_return_s after its last sign (0 by
+    // default: while the sign lasts).
+    const bool unhealthy = abs_e != nullptr && abs_e->valid && !abs_e->healthy;
+    for (int w = 0; w < kNumWheels; ++w) {
+      const bool now = WheelKinematics::lost(m.kin_st, w) || (unhealthy && !abs_e->wheel_consistent[w]);
+      if (now) m.t_wheel_bad[w] = m.clock;
+      faulty[w] = now || m.clock - m.t_wheel_bad[w] < p.abs_fault_return;
+      n_faulty += faulty[w] ? 1 : 0;
+    }
+  }
+  status_.abs_wheel_faulty = faulty;
+  // The reference leaves faulty wheels out while some wheel is not faulty
+  // (a lost wheel already reads its substitute's speed).
+  PerWheel<double> v_ref_in = v_wheel;
+  if (n_faulty > 0 && n_faulty < kNumWheels) {
+    int good = 0;
+    while (faulty[good]) ++good;
+    for (int w = 0; w < kNumWheels; ++w)
+      if (faulty[w]) v_ref_in[w] = v_wheel[good];
+  }
   const bool braking = driver_p > 0.0;
   bool in_cycle = false;
   for (int w = 0; w < kNumWheels; ++w) in_cycle = in_cycle || BaselineAbs::active(m.base_st.wheel[w]);
   double brake_torque = 0.0;
   for (int w = 0; w < kNumWheels; ++w) brake_torque += v.brake_gain[axle_of(w)] * std::max(0.0, p_actual[w]);
   const double decel_cap = brake_torque / (v.wheel_radius * v.mass) + p.ref_decel_cap_margin;
-  m.ref.step(v_wheel, braking, in_cycle, decel_cap, dt, &m.ref_st);
+  m.ref.step(v_ref_in, braking, in_cycle, decel_cap, dt, &m.ref_st);
   const double v_ref = m.ref_st.v_ref;
   status_.v_ref = v_ref;
   status_.wheel_accel = m.kin_st.accel;
@@ -380,6 +422,11 @@ Actuation ControlStack::step(const ControlInputs& in) {
   // --- ABS (lowers the demand)
   PerWheel<double> pressure = demand;
   if (abs_mode_ != AbsMode::kOff) {
+    // A faulty wheel whose axle partner is not faulty takes the partner's
+    // command (limit and cycle state); its own speed is not used.
+    PerWheel<int> follows{-1, -1, -1, -1};
+    for (int w = 0; w < kNumWheels; ++w)
+      if (faulty[w] && !faulty[w ^ 1]) follows[w] = w ^ 1;  // fl<->fr, rl<->rr
     BaselineAbs::Input bi;
     bi.v_wheel = v_wheel;
     bi.accel = m.kin_st.accel;
@@ -390,12 +437,24 @@ Actuation ControlStack::step(const ControlInputs& in) {
     bi.follow = m.kin_st.follow;
     m.base.step(bi, &m.base_st);
 
-    const bool peak_mode = abs_mode_ == AbsMode::kPeakAware || abs_mode_ == AbsMode::kOracle;
-    const bool oracle = abs_mode_ == AbsMode::kOracle;
-    const TireForceEstimate* e = oracle && in.oracle_estimate ? in.oracle_estimate : in.estimate;
+    const bool oracle = abs_oracle;
+    const TireForceEstimate* e = abs_e;
     const FrictionBelief* b = oracle && in.oracle_belief ? in.oracle_belief : in.belief;
-    const bool est_ok = peak_mode && estimate_usable(e) &&
-                        (oracle || std::abs(e->vx - v_ref) <= p.abs_plausibility_offset + p.abs_plausibility_fraction * v_ref);
+    const bool est_plausible =
+        peak_mode && estimate_finite(e) &&
+        (oracle || std::abs(e->vx - v_ref) <= p.abs_plausibility_offset + p.abs_plausibility_fraction * v_ref);
+    // An unhealthy estimate still serves the wheels that are not faulty when
+    // the fault is local: some wheel is faulty and every axle keeps one that
+    // is not (the estimator excludes the faulty wheel; its vx rests on the
+    // others and on the IMU).
+    const bool local_fault = per_wheel && n_faulty > 0 && (!faulty[kFL] || !faulty[kFR]) && (!faulty[kRL] || !faulty[kRR]);
+    // After a fault that is not local the peak-aware law returns only once
+    // the estimate has been healthy for abs_fault_return_s (a flag that
+    // toggles, as under delayed wheel speeds, would switch the law every few
+    // samples).
+    if (per_wheel && estimate_finite(e) && !e->healthy && !local_fault) m.t_car_bad = m.clock;
+    const bool est_ok = est_plausible && (e->healthy || local_fault) &&
+                        !(per_wheel && m.clock - m.t_car_bad < p.abs_fault_return);
     // Rolling-radius calibration while the wheels roll freely: no brake, no
     // drive torque to speak of, a speed where slip noise is small.
     if (est_ok && driver_p <= 0.0 && throttle < p.abs_radius_max_throttle && dt > 0.0) {
@@ -403,7 +462,7 @@ Actuation ControlStack::step(const ControlInputs& in) {
       for (int w = 0; w < kNumWheels; ++w) {
         const double vw = wheel_heading_speed(v, w, e->vx, e->vy, e->r, delta);
         const double om = m.kin_st.omega[w];
-        if (vw > p.abs_radius_min_speed && om > 0.0 && demand[w] <= 0.0) {
+        if (vw > p.abs_radius_min_speed && om > 0.0 && demand[w] <= 0.0 && !faulty[w]) {
           const double ratio = std::clamp(vw / om, 0.9 * v.wheel_radius, 1.1 * v.wheel_radius);
           double& re = m.rolling_radius[w];
           re = re > 0.0 ? re + k * (ratio - re) : ratio;
@@ -445,8 +504,9 @@ Actuation ControlStack::step(const ControlInputs& in) {
     PerWheel<bool> limited{};
     PerWheel<double> limit{};
     for (int w = 0; w < kNumWheels; ++w) {
+      if (follows[w] >= 0) continue;  // after its partner, below
       BaselineAbs::WheelState& bws = m.base_st.wheel[w];
-      const bool use_peak = est_ok && belief_ok && wheel_belief_usable(b, w) && e->vx > min_speed;
+      const bool use_peak = est_ok && !faulty[w] && belief_ok && wheel_belief_usable(b, w) && e->vx > min_speed;
       if (use_peak) {
         PeakAwareAbs::WheelInput pi;
         pi.v_wx = wheel_heading_speed(v, w, e->vx, e->vy, e->r, delta);
@@ -475,6 +535,21 @@ Actuation ControlStack::step(const ControlInputs& in) {
       }
       m.peak_used[w] = use_peak;
       status_.abs_phase[w] = bws.phase;
+    }
+    for (int w = 0; w < kNumWheels; ++w) {
+      const int q = follows[w];
+      if (q < 0) continue;
+      // The partner's limit and cycle state, within the wheel's own demand:
+      // on its return the wheel's own law starts from the level it has.
+      BaselineAbs::WheelState& bws = m.base_st.wheel[w];
+      bws = m.base_st.wheel[q];
+      bws.p_cmd = std::clamp(bws.p_cmd, 0.0, std::max(0.0, demand[w]));
+      limited[w] = limited[q];
+      limit[w] = limit[q];
+      pressure[w] = limited[q] ? std::min(demand[w], limit[q]) : demand[w];
+      m.peak_used[w] = false;
+      status_.abs_phase[w] = bws.phase;
+      status_.abs_follows[w] = q;
     }
     m.axle.apply(limited, limit, dt, &pressure, &m.axle_st);
     if (hand_back) pressure = demand;

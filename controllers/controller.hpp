@@ -146,6 +146,31 @@ struct ControllerParams {
   // braking in a turn with the gyro saturated, seed 2, then does not stop
   // within 8 s (the belief collapses at low speed afterwards, as before).
   double abs_belief_upper_margin = 0.0;   // [abs_belief_upper_margin]
+  // Per-wheel fallback under sensor faults (peak-aware and oracle ABS; issue
+  // 9, item 5). A wheel whose speed the controller cannot trust (the
+  // estimate's wheel_consistent[w] is false while the estimate is unhealthy,
+  // or WheelKinematics has found its signal lost) is "faulty":
+  //   - it never runs the peak-aware law (its slip comes from that speed);
+  //   - while its axle partner is not faulty it takes the partner's ABS
+  //     command (limit and cycle state), as production ABS controls a wheel
+  //     with a failed sensor from the other wheel of its axle; with both
+  //     wheels of an axle faulty they run the baseline law;
+  //   - the reference speed leaves it out while some wheel is not faulty.
+  // An unhealthy estimate still drives the peak-aware law on the other wheels
+  // when the fault is local: some wheel is faulty and every axle keeps a
+  // wheel that is not (a fault the estimator has put on a wheel it excludes;
+  // anything else, e.g. the common-mode CUSUM that flags all four wheels or
+  // an IMU fault that flags none, still sends every wheel to the baseline
+  // law). false: the former whole-car fallback (any unhealthy estimate sends
+  // every wheel to the baseline law; wheel_consistent is not read).
+  bool abs_per_wheel_fallback = true;     // [abs_per_wheel_fallback]
+  // A wheel stays faulty, and after an unhealthy estimate whose fault is not
+  // local every wheel stays on the baseline law, until the sign has been
+  // absent this long. 0: off (default). Measured with 0.1 s (the
+  // estimator's own quiet time for a wheel channel): delayed wheel speeds no
+  // better, spikes and an ax bias much worse (README, fb), because the
+  // baseline law then runs longer. s [abs_fault_return_s]
+  double abs_fault_return = 0.0;
 
   // --- TCS ---
   double tcs_slip_threshold = 0.08;       // baseline: spin (driven vs non-driven speed) threshold as a fraction of speed [tcs_slip_threshold]
@@ -217,6 +242,8 @@ struct ControlInputs {
 struct ControlStatus {
   PerWheel<bool> abs_active{};      // ABS lowered the pressure of the wheel
   PerWheel<bool> abs_peak_law{};    // ... with the peak-aware law (false: baseline law)
+  PerWheel<bool> abs_wheel_faulty{};  // the wheel's speed is not trusted (abs_per_wheel_fallback)
+  PerWheel<int> abs_follows{-1, -1, -1, -1};  // ... and it takes this wheel's ABS command (-1: its own law)
   bool abs_belief_contradicted = false;  // the belief's peaks do not explain the measured acceleration (too low or, under ABS, too high)
   PerWheel<int> abs_phase{};        // baseline phase (AbsPhase in abs_baseline.hpp)
   double v_ref = 0.0;               // baseline reference speed, m/s

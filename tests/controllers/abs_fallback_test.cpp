@@ -1,0 +1,256 @@
+// Per-wheel fallback of the peak-aware ABS under sensor faults
+// (abs_per_wheel_fallback, controller.hpp): a wheel the estimator flags
+// (wheel_consistent false while the estimate is unhealthy) leaves the
+// peak-aware law, takes its axle partner's command and is left out of the
+// reference speed; the other wheels keep the peak-aware law while the fault
+// is local. A fault that is not local (no wheel flagged, or both wheels of
+// an axle) sends every wheel to the baseline law, as before. Synthetic frames,
+// no plant.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <string>
+#include <vector>
+
+#include "common/error.hpp"
+#include "common/json_io.hpp"
+#include "common/units.hpp"
+#include "controller_fixtures.hpp"
+#include "controllers/controller.hpp"
+
+namespace griplab {
+namespace {
+
+using test::all;
+using test::frame;
+using test::inputs;
+
+struct Case {
+  VehicleParams v = test::sedan();
+  ControllerParams p;
+  TireForceEstimate est;
+  FrictionBelief bel;
+  Case() {
+    est.valid = true;
+    est.healthy = true;
+    est.vx = 20.0;
+    for (int w = 0; w < kNumWheels; ++w) {
+      bel.wheel[w].confident = true;
+      bel.wheel[w].fx_peak = axle_of(w) == kFront ? 4200.0 : 2900.0;
+      bel.wheel[w].kappa_peak = 0.11;
+    }
+  }
+};
+
+// Straight braking at 150 bar with the car at est.vx decelerating at 9 m/s^2
+// and every wheel near the target slip, each with its own small offset so
+// that the laws of the four wheels differ. `fault(k, &frame, &est)` may
+// corrupt step k. Calls `check(k, stack, actuation)` after each step.
+template <class Fault, class Check>
+void run(Case& c, ControlStack& stack, Fault fault, Check check, int steps = 400) {
+  const double dt = 5e-3;
+  const PerWheel<double> offset{0.05, -0.08, 0.03, -0.02};
+  for (int k = 0; k < steps; ++k) {
+    const double t = dt * k;
+    const double vx = 20.0 - 9.0 * t;
+    PerWheel<double> vw{};
+    for (int w = 0; w < kNumWheels; ++w) vw[w] = vx * (1.0 - 0.1) + offset[w] + 0.02 * std::sin(7.0 * k + w);
+    SensorFrame s = frame(c.v, t, vw, -9.0);
+    TireForceEstimate e = c.est;
+    e.vx = vx;
+    fault(k, &s, &e);
+    ControlInputs in = inputs(&s, t, dt, bar_to_pa(150.0));
+    in.estimate = &e;
+    in.belief = &c.bel;
+    const Actuation a = stack.step(in);
+    check(k, stack, a, s);
+  }
+}
+
+constexpr int kFaultStart = 100, kFaultEnd = 200;
+
+// FR reads far above the car, a different value each sample (spikes, not a
+// frozen reading, which WheelKinematics would take for a lost signal); the
+// estimator excludes it and reports unhealthy.
+void fr_reads_high(int k, SensorFrame* s, TireForceEstimate* e) {
+  if (k < kFaultStart || k >= kFaultEnd) return;
+  s->omega[kFR] = 100.0 + 0.5 * std::sin(0.9 * k);
+  e->healthy = false;
+  e->wheel_consistent[kFR] = false;
+}
+
+// The reference speed of a fault-free run of the same case, per step.
+std::vector<double> fault_free_reference(const ControllerParams& p) {
+  Case c;
+  c.p = p;
+  ControlStack stack(c.v, c.p, AbsMode::kPeakAware, TcsMode::kOff, EscMode::kOff);
+  std::vector<double> ref;
+  run(
+      c, stack, [](int, SensorFrame*, TireForceEstimate*) {},
+      [&](int, const ControlStack& st, const Actuation&, const SensorFrame&) { ref.push_back(st.status().v_ref); });
+  return ref;
+}
+
+TEST(AbsPerWheelFallback, AFlaggedWheelFollowsItsPartnerAndTheOthersKeepThePeakLaw) {
+  Case c;
+  ControlStack stack(c.v, c.p, AbsMode::kPeakAware, TcsMode::kOff, EscMode::kOff);
+  const std::vector<double> clean_ref = fault_free_reference(c.p);
+  int peak_steps = 0, follow_steps = 0;
+  run(
+      c, stack, fr_reads_high,
+      [&](int k, const ControlStack& st, const Actuation& a, const SensorFrame&) {
+        const ControlStatus& cs = st.status();
+        const bool in_fault = k >= kFaultStart && k < kFaultEnd;
+        for (int w = 0; w < kNumWheels; ++w) ASSERT_EQ(cs.abs_wheel_faulty[w], in_fault && w == kFR) << k;
+        if (!in_fault) {
+          for (int w = 0; w < kNumWheels; ++w) ASSERT_EQ(cs.abs_follows[w], -1) << k;
+          return;
+        }
+        // FR takes FL's command; FL, RL, RR keep the peak-aware law.
+        ASSERT_EQ(cs.abs_follows[kFR], kFL) << k;
+        ASSERT_FALSE(cs.abs_peak_law[kFR]) << k;
+        ASSERT_EQ(a.pressure_cmd[kFR], a.pressure_cmd[kFL]) << k;
+        for (int w : {kFL, kRL, kRR}) {
+          ASSERT_TRUE(cs.abs_peak_law[w]) << k << " wheel " << w;
+          ++peak_steps;
+        }
+        ++follow_steps;
+        // The reference ignores FR's 30 m/s: the other three wheels give it
+        // within 0.1 m/s of the fault-free run's (FR's own reading, 0.1 m/s
+        // below FL's, is the only difference).
+        ASSERT_NEAR(cs.v_ref, clean_ref[k], 0.1) << k;
+      });
+  EXPECT_EQ(follow_steps, kFaultEnd - kFaultStart);
+  EXPECT_EQ(peak_steps, 3 * (kFaultEnd - kFaultStart));
+}
+
+TEST(AbsPerWheelFallback, WithTheFallbackOffAnUnhealthyEstimateSendsEveryWheelToTheBaseline) {
+  Case c;
+  c.p.abs_per_wheel_fallback = false;
+  ControlStack stack(c.v, c.p, AbsMode::kPeakAware, TcsMode::kOff, EscMode::kOff);
+  const std::vector<double> clean_ref = fault_free_reference(c.p);
+  run(
+      c, stack, fr_reads_high,
+      [&](int k, const ControlStack& st, const Actuation&, const SensorFrame&) {
+        if (k < kFaultStart || k >= kFaultEnd) return;
+        for (int w = 0; w < kNumWheels; ++w) {
+          ASSERT_FALSE(st.status().abs_peak_law[w]) << k;
+          ASSERT_FALSE(st.status().abs_wheel_faulty[w]) << k;
+          ASSERT_EQ(st.status().abs_follows[w], -1) << k;
+        }
+        // FR's high reading lifts the reference (the former behaviour): it
+        // rises at ref_accel_max while the car decelerates at 9 m/s^2.
+        if (k == kFaultEnd - 1) {
+          EXPECT_GT(st.status().v_ref, clean_ref[k] + 1.0);
+        }
+      });
+}
+
+TEST(AbsPerWheelFallback, AFaultThatIsNotLocalSendsEveryWheelToTheBaseline) {
+  // Unhealthy with no wheel flagged (an IMU fault), with all four flagged
+  // (the common-mode CUSUM) and with both fronts flagged: no peak-aware law
+  // on any wheel. Both fronts flagged: they have no partner to follow.
+  const PerWheel<bool> none{true, true, true, true}, four{false, false, false, false},
+      fronts{false, false, true, true};
+  for (const PerWheel<bool>& consistent : {none, four, fronts}) {
+    Case c;
+    ControlStack stack(c.v, c.p, AbsMode::kPeakAware, TcsMode::kOff, EscMode::kOff);
+    int in_fault = 0;
+    run(
+        c, stack,
+        [&](int k, SensorFrame*, TireForceEstimate* e) {
+          if (k < kFaultStart || k >= kFaultEnd) return;
+          e->healthy = false;
+          e->wheel_consistent = consistent;
+        },
+        [&](int k, const ControlStack& st, const Actuation&, const SensorFrame&) {
+          const bool fault = k >= kFaultStart && k < kFaultEnd;
+          for (int w = 0; w < kNumWheels; ++w) {
+            if (fault) {
+              ASSERT_FALSE(st.status().abs_peak_law[w]) << k;
+              ASSERT_EQ(st.status().abs_wheel_faulty[w], !consistent[w]) << k;
+              ASSERT_EQ(st.status().abs_follows[w], -1) << k;
+            } else if (k > 20) {
+              ASSERT_TRUE(st.status().abs_peak_law[w]) << k;  // before and after: the peak-aware law
+            }
+          }
+          in_fault += fault;
+        });
+    EXPECT_EQ(in_fault, kFaultEnd - kFaultStart);
+  }
+}
+
+TEST(AbsPerWheelFallback, AFlaggedRearWheelFollowsTheOtherRear) {
+  Case c;
+  ControlStack stack(c.v, c.p, AbsMode::kPeakAware, TcsMode::kOff, EscMode::kOff);
+  run(
+      c, stack,
+      [](int k, SensorFrame* s, TireForceEstimate* e) {
+        if (k < kFaultStart || k >= kFaultEnd) return;
+        s->omega[kRL] = 0.0;  // reads a standing wheel
+        e->healthy = false;
+        e->wheel_consistent[kRL] = false;
+      },
+      [&](int k, const ControlStack& st, const Actuation& a, const SensorFrame&) {
+        if (k < kFaultStart || k >= kFaultEnd) return;
+        ASSERT_EQ(st.status().abs_follows[kRL], kRR) << k;
+        ASSERT_EQ(a.pressure_cmd[kRL], a.pressure_cmd[kRR]) << k;
+        // Its 0 reading would have dumped it: it keeps braking.
+        ASSERT_GT(a.pressure_cmd[kRL], bar_to_pa(5.0)) << k;
+        for (int w : {kFL, kFR, kRR}) ASSERT_TRUE(st.status().abs_peak_law[w]) << k;
+      });
+}
+
+TEST(AbsPerWheelFallback, WithoutAFaultTheStackIsBitwiseTheFormerOne) {
+  // Healthy estimate; a wheel_consistent flag that drops on its own (a gate
+  // rejection) is not a fault while the estimate is healthy.
+  Case c;
+  ControllerParams off = c.p;
+  off.abs_per_wheel_fallback = false;
+  ControlStack on_stack(c.v, c.p, AbsMode::kPeakAware, TcsMode::kOff, EscMode::kOff);
+  ControlStack off_stack(c.v, off, AbsMode::kPeakAware, TcsMode::kOff, EscMode::kOff);
+  std::vector<Actuation> on_out, off_out;
+  std::vector<double> on_ref, off_ref;
+  auto flag = [](int k, SensorFrame*, TireForceEstimate* e) {
+    if (k % 37 < 5) e->wheel_consistent[k % 4] = false;
+  };
+  run(c, on_stack, flag, [&](int, const ControlStack& st, const Actuation& a, const SensorFrame&) {
+    on_out.push_back(a);
+    on_ref.push_back(st.status().v_ref);
+  });
+  run(c, off_stack, flag, [&](int, const ControlStack& st, const Actuation& a, const SensorFrame&) {
+    off_out.push_back(a);
+    off_ref.push_back(st.status().v_ref);
+  });
+  ASSERT_EQ(on_out.size(), off_out.size());
+  for (std::size_t k = 0; k < on_out.size(); ++k) {
+    for (int w = 0; w < kNumWheels; ++w) ASSERT_EQ(on_out[k].pressure_cmd[w], off_out[k].pressure_cmd[w]) << k;
+    ASSERT_EQ(on_ref[k], off_ref[k]) << k;
+  }
+}
+
+TEST(AbsPerWheelFallback, KeysParseAndBadValuesAreRejected) {
+  auto parse = [](const std::string& text, ControllerParams* p) {
+    const Json j = parse_json_text(text, "s.json");
+    JsonObject o(j, "s.json", "controller");
+    try {
+      parse_controller_keys(o, p);
+    } catch (const InputError& e) {
+      return std::string(e.what());
+    }
+    return std::string();
+  };
+  ControllerParams p;
+  EXPECT_TRUE(p.abs_per_wheel_fallback);
+  EXPECT_EQ(p.abs_fault_return, 0.0);
+  EXPECT_EQ(parse(R"({"abs_per_wheel_fallback": false, "abs_fault_return_s": 0.1})", &p), "");
+  EXPECT_FALSE(p.abs_per_wheel_fallback);
+  EXPECT_EQ(p.abs_fault_return, 0.1);
+  ControllerParams q;
+  EXPECT_NE(parse(R"({"abs_fault_return_s": -0.1})", &q).find("abs_fault_return_s"), std::string::npos);
+  EXPECT_NE(parse(R"({"abs_per_wheel_fallback": 1})", &q).find("abs_per_wheel_fallback"), std::string::npos);
+  EXPECT_NE(parse(R"({"abs_per_wheel_fallbak": true})", &q).find("abs_per_wheel_fallbak"), std::string::npos);
+}
+
+}  // namespace
+}  // namespace griplab

@@ -410,7 +410,9 @@ TEST(SensorFaultControllers, NoNanOrInfReachesTheActuators) {
       }
       ASSERT_TRUE(std::isfinite(a.drive_torque_cmd)) << k;
       ASSERT_TRUE(std::isfinite(a.steer_sw)) << k;
-      // An unhealthy or non-finite estimate never drives the peak-aware law.
+      // An unhealthy or non-finite estimate never drives the peak-aware law
+      // (no wheel is flagged here, so an unhealthy estimate's fault is not
+      // local: abs_per_wheel_fallback does not apply).
       if (!e.healthy || !std::isfinite(e.vx) || !std::isfinite(e.vy)) {
         for (int w = 0; w < kNumWheels; ++w) ASSERT_FALSE(stack.status().abs_peak_law[w]) << k;
       }

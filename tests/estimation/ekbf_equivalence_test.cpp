@@ -66,10 +66,13 @@ Config config_of(const EstimatorParams& p, bool downweight) {
 // m/s^2 added to ax for 0.12 s (40 sd: down-weighted, then inflation).
 // With 10 m/s^2 the inflation throws the wheel speeds off by 20 rad/s for a
 // few samples and the rounding-level differences of the Jacobians grow to
-// 2e-9 there (measured); with 20 m/s^2 or more the down-weighting filter
-// (reference and current alike) ends in NaN: a limitation of the inflation,
-// not of this comparison.
+// 2e-9 there (measured). With 20 m/s^2 or more the down-weighting filter
+// (reference and current alike) ended in NaN while it inflated on every
+// sample past max_reject_time; it now inflates once per max_reject_time
+// (both filters), and DownWeightingSurvivesAGrossAccelerometerOutlier checks
+// the gross outliers.
 constexpr double kOutlier = 2.0;
+constexpr double kOutlierStart = 5.0, kOutlierEnd = 5.12;  // s
 
 struct Sample {
   double t;
@@ -82,7 +85,7 @@ struct Sample {
 // A truth run of the same model with the forces from a simple tire law
 // (Fx = mu Fz sin(1.5 atan(12 kappa)), axle Fy = mu Fz sin(1.3 atan(10 alpha))),
 // a slip-threshold ABS on the truth slip, and noisy measurements.
-std::vector<Sample> truth_run(const EstimatorParams& p, double dt, double duration) {
+std::vector<Sample> truth_run(const EstimatorParams& p, double dt, double duration, double outlier = kOutlier) {
   const Model model(p);
   std::mt19937 rng(4711);
   std::normal_distribution<double> n01(0.0, 1.0);
@@ -144,7 +147,7 @@ std::vector<Sample> truth_run(const EstimatorParams& p, double dt, double durati
       s.r(ch) = sd * sd;
       s.valid |= 1u << ch;
     };
-    put(kZAx, zt(kZAx) + (t > 5.0 && t < 5.12 ? kOutlier : 0.0), p.sigma_ax);  // an outlier past max_reject_time
+    put(kZAx, zt(kZAx) + (t > kOutlierStart && t < kOutlierEnd ? outlier : 0.0), p.sigma_ax);  // an outlier past max_reject_time
     put(kZAy, zt(kZAy), p.sigma_ay);
     put(kZR, zt(kZR), p.sigma_r);
     put(kZP, zt(kZP), p.sigma_p);
@@ -269,6 +272,60 @@ void check(const Case& c, bool analytic) {
     EXPECT_GT(r.rejections, 0);
     EXPECT_GT(r.held_samples, 100);
     EXPECT_LT(r.vx_rmse, 1.0);
+  }
+}
+
+// The down-weighting filter (Config::downweight) under an accelerometer
+// outlier of 20, 50 and 500 m/s^2 for 0.12 s at 200 Hz (past max_reject_time,
+// so the gate inflates the covariance of the states predicting ax): x and P
+// stay finite on every sample and P positive on its diagonal, the accelerometer
+// is flagged on most samples of the outlier, and 0.5 s after the outlier
+// the filter has recovered: vx within 0.5 m/s of the truth, ax over the gate
+// on at most 1 % of the samples, the whole run's vx RMSE below 1 m/s as in
+// the equivalence runs. (Before the rule change the 20 m/s^2 run ended in NaN.)
+TEST(EkbfDownWeighting, DownWeightingSurvivesAGrossAccelerometerOutlier) {
+  const EstimatorParams p = sedan_params();
+  for (double outlier : {20.0, 50.0, 500.0}) {
+    SCOPED_TRACE(outlier);
+    const std::vector<Sample> samples = truth_run(p, 0.005, 8.0, outlier);
+    Filter f(Model(p), config_of<Filter::Config>(p, true));
+    const Sample& s0 = samples.front();
+    Filter::StateVec x0 = Filter::StateVec::Zero();
+    for (int w = 0; w < kNumWheels; ++w) {
+      x0(Model::kVx) += 0.25 * s0.z(kZOmegaFL + w) * p.wheel_radius;
+      x0(Model::kOmega + w) = s0.z(kZOmegaFL + w);
+    }
+    Filter::StateVec sd;
+    sd << p.p0_v, p.p0_v, p.p0_rate, p.p0_rate, p.p0_phi, p.p0_omega, p.p0_omega, p.p0_omega, p.p0_omega, p.p0_force,
+        p.p0_force, p.p0_force, p.p0_force, p.p0_dforce, p.p0_dforce, p.p0_dforce, p.p0_dforce, p.p0_force, p.p0_force,
+        p.p0_dforce, p.p0_dforce;
+    f.reset(s0.t, x0, sd.cwiseProduct(sd).asDiagonal());
+    double se = 0.0, worst_vx_after = 0.0;
+    int flagged_in = 0, n_in = 0, ax_rejected_after = 0, n_after = 0;
+    const double after = kOutlierEnd + 0.5;
+    for (std::size_t k = 0; k < samples.size(); ++k) {
+      const Sample& s = samples[k];
+      if (k > 0) f.predict(s.t, samples[k - 1].u);
+      const auto& info = f.update(s.z, s.valid, s.u, s.r);
+      ASSERT_TRUE(f.x().allFinite()) << "t " << s.t;
+      ASSERT_TRUE(f.P().allFinite()) << "t " << s.t;
+      ASSERT_GT(f.P().diagonal().minCoeff(), 0.0) << "t " << s.t;
+      const double e = f.x()(Model::kVx) - s.truth(Model::kVx);
+      se += e * e;
+      if (s.t > kOutlierStart && s.t < kOutlierEnd) {
+        ++n_in;
+        flagged_in += (info.rejected & (1u << kZAx)) != 0;
+      }
+      if (s.t >= after) {
+        ++n_after;
+        ax_rejected_after += (info.rejected & (1u << kZAx)) != 0;
+        worst_vx_after = std::max(worst_vx_after, std::abs(e));
+      }
+    }
+    EXPECT_GE(flagged_in, n_in * 3 / 4);
+    EXPECT_LT(worst_vx_after, 0.5);
+    EXPECT_LE(ax_rejected_after, n_after / 100);  // the gate's own false-alarm level, not the outlier
+    EXPECT_LT(std::sqrt(se / samples.size()), 1.0);
   }
 }
 

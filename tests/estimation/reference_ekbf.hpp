@@ -2,7 +2,13 @@
 // before the analytic Jacobian and the faster step): the reference that
 // tests/estimation/ekbf_equivalence_test.cpp compares the current filter
 // with over long runs. Do not optimise or fix this file; it is the "before".
-// Only the class name (reference::Ekbf) and the namespace differ.
+// Only the class name (reference::Ekbf) and the namespace differ, and one
+// later rule change of the down-weighting, copied here so that the equivalence
+// test keeps judging the Jacobian/Riccati rewrite only (2026-12-17, h-sh): the
+// covariance inflation of a group over the gate happens at most once per
+// max_reject_time (inflate_since_), not on every sample after it, and by at
+// most kMaxInflation (which ran P to Inf and the state to NaN on an ax
+// outlier of >= 20 m/s^2).
 // Generic extended Kalman-Bucy filter (EKBF) for a continuous-time model with
 // sampled measurements, templated on the model (its sizes are compile-time).
 //
@@ -53,6 +59,7 @@
 #include <Eigen/Core>
 #include <unsupported/Eigen/AutoDiff>
 
+#include <algorithm>
 #include <array>
 #include <cmath>
 #include <cstdint>
@@ -92,6 +99,9 @@ class Ekbf {
   };
 
   // What the last update did.
+  // The largest covariance inflation factor (times reject_inflation) applied
+  // at once to a group persistently over the gate.
+  static constexpr double kMaxInflation = 100.0;
   struct UpdateInfo {
     std::uint32_t used = 0;      // channels fused (bit c)
     std::uint32_t rejected = 0;  // channels over the gate (fused down-weighted)
@@ -118,6 +128,7 @@ class Ekbf {
     p_symmetric_ = false;  // not known to be exactly symmetric until symmetrised
     reject_since_.fill(-1.0);
     reject_last_.fill(-1.0);
+    inflate_since_.fill(-1.0);
     rejections_.fill(0);
   }
 
@@ -155,7 +166,7 @@ class Ekbf {
       // A group without a sample for longer than max_reject_time no longer
       // counts as over the gate (its disagreement is not persistent).
       for (int g = 0; g < G; ++g)
-        if (reject_since_[g] >= 0.0 && t_ - reject_last_[g] > c_.max_reject_time) reject_since_[g] = -1.0;
+        if (reject_since_[g] >= 0.0 && t_ - reject_last_[g] > c_.max_reject_time) reject_since_[g] = inflate_since_[g] = -1.0;
       // A group over the gate for max_reject_time: the filter, not the
       // sensor, is wrong: inflate what predicts it, then gate again.
       bool inflated = false;
@@ -163,15 +174,26 @@ class Ekbf {
       for_each_group([&](int g, int i, int n, double nis_g) {
         if (nis_g > gate_[n]) {
           if (reject_since_[g] < 0.0) reject_since_[g] = t_;
+          if (inflate_since_[g] < 0.0) inflate_since_[g] = t_;
           reject_last_[g] = t_;
-          if (c_.downweight[g] && t_ - reject_since_[g] >= c_.max_reject_time) {
+          // Inflate once per max_reject_time of disagreement, then restart
+          // this clock (not the health clock reject_since_), and by at most
+          // kMaxInflation: inflating on every sample of a long outlier
+          // compounds the factor, and one factor NIS / gate of a gross
+          // outlier (10^4 for 50 m/s^2 on ax) makes P so ill-conditioned
+          // that it loses its positive diagonal; P ran to Inf and the state
+          // to NaN (an ax outlier of >= 20 m/s^2 for 0.12 s did). A filter
+          // that is really wrong still catches up: its variances grow by up
+          // to kMaxInflation per max_reject_time.
+          if (c_.downweight[g] && t_ - inflate_since_[g] >= c_.max_reject_time) {
             std::uint32_t channels = 0;
             for (int k = 0; k < n; ++k) channels |= 1u << idx_[k + i];
-            inflate_for(channels, c_.reject_inflation * nis_g / gate_[n]);
+            inflate_for(channels, c_.reject_inflation * std::min(nis_g / gate_[n], kMaxInflation));
+            inflate_since_[g] = t_;
             inflated = true;
           }
         } else {
-          reject_since_[g] = -1.0;
+          reject_since_[g] = inflate_since_[g] = -1.0;
         }
       });
       if (inflated) {
@@ -605,6 +627,7 @@ class Ekbf {
   std::array<double, 11> gate_{};
   std::array<double, G> reject_since_{};
   std::array<double, G> reject_last_{};  // the last update at which the group was over the gate
+  std::array<double, G> inflate_since_{};  // over the gate since (restarted at each inflation)
   std::array<long, G> rejections_{};
   UpdateInfo info_{};
 };

@@ -85,10 +85,11 @@ std::uint32_t SensorHealth::screen(const SensorFrame& s, const PerWheel<double>&
     bool clip = !bad && repeat_check(c, imu[c]);
     if (!bad && !clip && (c == kZR || c == kZP) && params_.gyro_range > 0.0)
       clip = std::abs(imu[c]) >= params_.gyro_range * (1.0 - kRangeTolerance);
-    // A non-finite reading is excluded and a fault. A repeating / clipped one
-    // is only reported (clipped()): it neither is excluded nor lowers the
-    // health flag (see the header).
-    if (bad) {
+    // A non-finite reading is excluded and a fault. A repeating / clipped
+    // gyro reading says only |rate| >= the clip level: it is excluded (the
+    // estimator feeds the yaw-rate channel the kinematic yaw rate instead)
+    // and is a fault. A repeating accelerometer is only reported (clipped()).
+    if (bad || (clip && (c == kZR || c == kZP))) {
       out |= 1u << c;
       flag(c, t);
     }

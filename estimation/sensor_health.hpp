@@ -18,16 +18,15 @@
 //     until its reading changes.
 //  2. Gyro range: a yaw or roll rate reading at the gyro's range
 //     (gyro_range, when known) is clipped.
-//     An IMU reading caught by 1 or 2 is only reported (clipped()): still
-//     fused, and the health flag is not lowered. Measured on the gyro
-//     saturation in a turn (brake_in_turn, r clipped at 0.1 rad/s for 0.5 s):
-//     excluding the yaw rate let the yaw-rate / speed cross-covariance build
-//     up, and the gyro's 5-sigma innovation on its return threw vx by about
-//     1.5 m/s (max |vx error| after 1.5-1.9 m/s, 0.5-0.87 m/s fused); and
-//     lowering the flag (96 % of the window) sends the peak-aware ABS to the
-//     baseline law in the turn: 49.46 m against 43.74 m, beyond
-//     PeakAwareAbsClosedLoop's 1.15 x baseline (47.94 m), after main's
-//     normal-load change e567be4.
+//     A gyro reading caught by 1 or 2 is excluded and is a fault (healthy
+//     goes false); the estimator then feeds the yaw-rate channel the
+//     kinematic yaw rate a_y / v_x, bounded by the clip level (see
+//     TireForceEstimator). A repeating accelerometer reading is only
+//     reported (clipped()). (Before 2026-12-17 h-sh a clipped gyro was only
+//     reported: excluding the yaw rate without a substitute let the yaw-rate
+//     / speed cross-covariance build up and threw vx by about 1.5 m/s when
+//     the gyro came back, and the flag sent the peak-aware ABS to the
+//     baseline law in the turn.)
 //  3. Wheel-speed physics:
 //     - rate bound: between two accepted readings a wheel cannot change speed
 //       faster than its torques allow: down by (1.5 T_b + |T_d| + R F_lim) / Iw,
@@ -96,8 +95,8 @@ class SensorHealth {
   // Wheel w has a fault held at t (its own, or the common-mode CUSUM).
   bool wheel_fault(int w, double t) const { return t - wheel_fault_t_[w] < params_.fault_hold || cusum_alarm_; }
   std::uint32_t excluded() const { return excluded_now_; }
-  // The IMU channels flagged (not excluded) in this frame for repeating or
-  // sitting at the gyro range.
+  // The IMU channels that repeated or sat at the gyro range in this frame
+  // (the gyros among them are also excluded).
   std::uint32_t clipped() const { return clipped_now_; }
   bool cusum_alarm() const { return cusum_alarm_; }
   double cusum_plus() const { return g_plus_; }

@@ -74,6 +74,7 @@ constexpr double kFreeSpeedFloor = 0.05;    // m/s added to the free-rolling pse
 constexpr double kFreeSettle = 0.2;         // s a wheel must have been free before it counts as free rolling
 constexpr double kWheelQuiet = 0.1;         // s since a wheel's speed was over the gate before it counts as consistent
 constexpr double kMaxWindow = 0.2;       // s: a wheel-speed window longer than this is taken as this long
+constexpr double kSideslipAccel = 0.5;   // m/s^2: sd of dvy/dt in the kinematic yaw rate a_y / vx (clipped gyro)
 
 }  // namespace
 
@@ -152,10 +153,11 @@ const TireForceEstimate& TireForceEstimator::update(const SensorFrame& s) {
     tb[w] = std::max(u_.brake_torque[w], u_new.brake_torque[w]);
     td[w] = std::max(std::abs(u_.drive_torque[w]), std::abs(u_new.drive_torque[w]));
   }
-  const std::uint32_t used_mask = mask & ~health_.screen(s, tb, td);
+  std::uint32_t used_mask = mask & ~health_.screen(s, tb, td);
   u_ = u_new;
+  Filter::MeasVec r = filter_.config().r;
+  if ((mask & health_.clipped() & (1u << kZR)) && kinematic_yaw_rate(s, &z, &r)) used_mask |= 1u << kZR;
   if (used_mask) {
-    Filter::MeasVec r = filter_.config().r;
     wheel_reading_model(s, &r);
     const std::uint32_t all = used_mask | free_rolling(s, used_mask, &r);
     const auto& info = filter_.update(z, all, u_, r);
@@ -219,6 +221,31 @@ std::uint32_t TireForceEstimator::free_rolling(const SensorFrame& s, std::uint32
     bits |= 1u << (kZFreeFL + w);
   }
   return bits;
+}
+
+// The kinematic yaw rate for a clipped yaw gyro. At the CG a_y = dvy/dt + r vx,
+// so r = a_y / vx, the sideslip acceleration dvy/dt being unknown: it enters
+// as noise of sd kSideslipAccel. a_y is the measured specific force corrected
+// for gravity through roll and the IMU lever arm (as in fill_estimate). The
+// clipped reading still says |r| >= its level L with its sign, so the value
+// fused is sign * max(L, sign * a_y / vx). Wheel-speed kinematics (the rear
+// track's speed difference) are not used: under braking the wheels' slips
+// differ by up to the ABS slip band, which at 20 m/s is metres per second.
+// Only above health_min_speed (a_y / vx grows without bound as vx -> 0).
+bool TireForceEstimator::kinematic_yaw_rate(const SensorFrame& s, Filter::MeasVec* z, Filter::MeasVec* r) const {
+  const EstimatorParams& p = params_;
+  const Filter::StateVec& x = filter_.x();
+  const double vx = x(Model::kVx);
+  if (!s.has(kHasAy) || !std::isfinite(s.ay) || !std::isfinite(s.r) || !(std::abs(vx) > p.health_min_speed)) return false;
+  Filter::StateVec xdot;
+  filter_.model().evaluate(x, u_, &xdot, static_cast<Filter::MeasVec*>(nullptr));
+  const double phi = x(Model::kPhi), rr = x(Model::kR), pr = x(Model::kP);
+  const double ay = (s.ay - kGravity * std::sin(phi)) / std::cos(phi) - xdot(Model::kR) * p.imu_x + xdot(Model::kP) * p.imu_z +
+                    (rr * rr + pr * pr) * p.imu_y;
+  const double sign = s.r >= 0.0 ? 1.0 : -1.0;
+  (*z)(kZR) = sign * std::max(std::abs(s.r), sign * ay / vx);
+  (*r)(kZR) = (p.sigma_ay * p.sigma_ay + kSideslipAccel * kSideslipAccel) / (vx * vx) + p.sigma_r * p.sigma_r;
+  return true;
 }
 
 // The tooth-wheel reading of wheel w is the mean speed over the window from

@@ -61,6 +61,9 @@ class TireForceEstimator {
   void constrain_forces();
   // `wheels`: the measurement mask (a wheel excluded by the sensor checks gets none).
   std::uint32_t free_rolling(const SensorFrame& s, std::uint32_t wheels, Ekbf<EstimationModel>::MeasVec* r);
+  // A clipped yaw gyro: its channel gets the kinematic yaw rate (into *z, *r);
+  // false where that is not available (no ay, too slow).
+  bool kinematic_yaw_rate(const SensorFrame& s, Ekbf<EstimationModel>::MeasVec* z, Ekbf<EstimationModel>::MeasVec* r) const;
   // Sets u_.omega_lag and adds the reading-model variances to *r.
   void wheel_reading_model(const SensorFrame& s, Ekbf<EstimationModel>::MeasVec* r);
 

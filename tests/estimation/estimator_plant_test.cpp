@@ -467,6 +467,56 @@ TEST(EstimatorOnPlant, GateFlagsAnAccelerometerOutlierAndDownWeightsItOnRequest)
   EXPECT_GE(plain.rejections()[kGroupAccel], 1);
 }
 
+// A yaw gyro clipped at L = half the largest |r| of the ramp steer from 1.5 to
+// 3.5 s (the reading held at +-L; the range is not configured, so the sensor
+// checks see it by its exact repeats). While clipped the estimate is
+// unhealthy, and the yaw-rate channel carries the kinematic a_y / vx: the
+// yaw-rate error stays below a quarter of the clipping error max(|r| - L),
+// which a filter fusing the clipped reading (sensor_checks off) makes nearly
+// whole. After the clip the flag is up again within fault_hold and a few
+// samples, and the yaw rate is back within 0.01 rad/s from 0.1 s on.
+TEST(EstimatorOnPlant, AClippedYawGyroIsExcludedFlaggedAndReplacedByTheKinematicYawRate) {
+  const auto& run = steer_ramp();
+  double r_max = 0.0;
+  for (const Sample& s : run) r_max = std::max(r_max, std::abs(s.truth.r));
+  const double L = 0.5 * r_max, t0 = 1.5, t1 = 3.5;
+  auto clip = [&](SensorFrame& f) {
+    if (f.t >= t0 && f.t < t1 && f.has(kHasR)) f.r = std::clamp(f.r, -L, L);
+  };
+  EstimatorParams off = nominal();
+  off.sensor_checks = false;
+  const auto est = replay(run, nominal(), clip);
+  const auto fused = replay(run, off, clip);
+  double clip_err = 0.0, err = 0.0, fused_err = 0.0, err_after = 0.0, vx_err = 0.0;
+  int clipped = 0, flagged = 0, unhealthy_after = 0, run_len = 0;
+  for (std::size_t i = 0; i < run.size(); ++i) {
+    const double t = run[i].truth.t, r = run[i].truth.r;
+    if (!est[i].valid) continue;
+    vx_err = std::max(vx_err, std::abs(est[i].vx - run[i].truth.vx));
+    const bool held = t >= t0 && t < t1 && std::abs(run[i].sensors.r) > L;
+    run_len = held ? run_len + 1 : 0;
+    if (run_len > 6) {  // held long enough for the repeat check
+      ++clipped;
+      flagged += !est[i].healthy;
+      clip_err = std::max(clip_err, std::abs(r) - L);
+      err = std::max(err, std::abs(est[i].r - r));
+      fused_err = std::max(fused_err, std::abs(fused[i].r - r));
+    }
+    if (t >= t1 + nominal().fault_hold + 0.02) unhealthy_after += !est[i].healthy;
+    if (t >= t1 + 0.1) err_after = std::max(err_after, std::abs(est[i].r - r));
+  }
+  std::printf("clipped gyro: L %.3f rad/s, %d clipped samples, flagged %d; max |r - L| %.3f, yaw-rate error %.4f (clipped "
+              "reading fused: %.4f), after %.4f rad/s; vx error %.3f m/s\n",
+              L, clipped, flagged, clip_err, err, fused_err, err_after, vx_err);
+  ASSERT_GT(clipped, 100);
+  EXPECT_EQ(flagged, clipped);
+  EXPECT_GT(fused_err, 0.75 * clip_err);
+  EXPECT_LT(err, 0.25 * clip_err);
+  EXPECT_EQ(unhealthy_after, 0);
+  EXPECT_LT(err_after, 0.01);
+  EXPECT_LT(vx_err, 0.3);
+}
+
 TEST(EstimatorOnPlant, RecoversAfterAWheelSpeedDropout) {
   const auto& run = dry_ramp();
   const double t0 = 0.5, t1 = 0.8;

@@ -1,7 +1,7 @@
 // The sensor-level fault checks (estimation/sensor_health.hpp) on synthetic
 // frames with known answers: a stuck noisy channel is excluded after the run
 // length its learnt repeat rate makes improbable, a noise-free one never; a
-// gyro at its range (flagged, not excluded); a 0 wheel reading sooner than the tooth-wheel sensor can
+// gyro at its range (excluded and a fault); a 0 wheel reading sooner than the tooth-wheel sensor can
 // give one; the wheel rate bound from the torques; the CUSUM's detection and
 // clearing delays in closed form; the scenario keys.
 #include <gtest/gtest.h>
@@ -105,9 +105,11 @@ TEST(SensorHealth, RepeatThresholdFollowsTheLearntRate) {
   EXPECT_NEAR(first, expected, 1);
 }
 
-// A gyro at its range is reported (clipped()), neither excluded nor a health
-// fault (see sensor_health.hpp); a non-finite IMU reading is both.
-TEST(SensorHealth, AGyroAtItsRangeIsReported) {
+// A gyro at its range is clipped: excluded and a health fault (the estimator
+// feeds the yaw-rate channel the kinematic yaw rate instead); the fault is
+// held for fault_hold after the last clipped reading. A non-finite IMU
+// reading is excluded and a fault too.
+TEST(SensorHealth, AGyroAtItsRangeIsExcludedAndAFault) {
   EstimatorParams p = nominal();
   p.gyro_range = 0.1;
   SensorHealth h(p);
@@ -116,18 +118,19 @@ TEST(SensorHealth, AGyroAtItsRangeIsReported) {
   EXPECT_FALSE(h.fault(100 * kDt));
   SensorFrame s = frame(100, 60.0, &rng);
   s.r = 0.1;
-  EXPECT_EQ(h.screen(s, kNoTorque, kNoTorque), 0u);
+  EXPECT_EQ(h.screen(s, kNoTorque, kNoTorque), bit(kZR));
   EXPECT_EQ(h.clipped(), bit(kZR));
-  EXPECT_FALSE(h.fault(s.t));
+  EXPECT_TRUE(h.fault(s.t));
   s = frame(101, 60.0, &rng);
   s.r = -0.1;
-  h.screen(s, kNoTorque, kNoTorque);
+  EXPECT_EQ(h.screen(s, kNoTorque, kNoTorque), bit(kZR));
   EXPECT_EQ(h.clipped(), bit(kZR));
   s = frame(102, 60.0, &rng);
   s.r = 0.0999;
-  h.screen(s, kNoTorque, kNoTorque);
+  EXPECT_EQ(h.screen(s, kNoTorque, kNoTorque), 0u);
   EXPECT_EQ(h.clipped(), 0u);
-  EXPECT_FALSE(h.fault(s.t + p.fault_hold));
+  EXPECT_TRUE(h.fault(101 * kDt + 0.999 * p.fault_hold));
+  EXPECT_FALSE(h.fault(101 * kDt + p.fault_hold));
   // Without a known range the same reading passes (no repeats).
   SensorHealth h0(nominal());
   std::mt19937 r0(4);

@@ -53,10 +53,11 @@
 //     wheels through 0 and the reading model is coarse).
 //
 // The estimator leaves the wheel speeds that checks 1 and 3 reject (and
-// non-finite IMU readings) out of the update (an excluded wheel gets no
+// non-finite or clipped IMU readings, a clipped yaw rate being replaced by
+// its kinematic value) out of the update (an excluded wheel gets no
 // free-rolling pseudo-measurement either), publishes healthy = false while
-// a wheel check, the CUSUM or a non-finite IMU reading holds a fault (and
-// for fault_hold after it), and per wheel
+// a wheel check, the CUSUM, a clipped gyro or a non-finite IMU reading
+// holds a fault (and for fault_hold after it), and per wheel
 // wheel_consistent = false while the wheel is excluded or faulty.
 //
 // Per-step path: no allocation, no I/O, no virtual calls.

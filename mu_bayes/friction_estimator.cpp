@@ -79,6 +79,8 @@ void validate_friction_params(const FrictionParams& p) {
   if (!(p.confident_width > 0.0)) bad("confident_width", "expected a width > 0");
   if (!(p.min_excitation >= 0.0)) bad("min_excitation", "expected nats >= 0");
   if (!(p.lower_bound_loss >= 0.0 && p.lower_bound_loss < 1.0)) bad("lower_bound_loss", "expected a fraction in [0, 1)");
+  if (!(p.track_mismatch_prob > 0.0 && p.track_mismatch_prob <= 1.0))
+    bad("track_mismatch_prob", "expected a probability in (0, 1] (1: rear wheels use only their own evidence)");
 }
 
 void parse_friction_keys(JsonObject& j, FrictionParams* p) {
@@ -98,6 +100,7 @@ void parse_friction_keys(JsonObject& j, FrictionParams* p) {
   p->confident_width = j.positive_or("confident_width", p->confident_width);
   p->min_excitation = j.nonnegative_or("min_excitation", p->min_excitation);
   p->lower_bound_loss = j.nonnegative_or("lower_bound_loss", p->lower_bound_loss);
+  p->track_mismatch_prob = j.positive_or("track_mismatch_prob", p->track_mismatch_prob);
   j.finish();
   try {
     validate_friction_params(*p);
@@ -316,6 +319,7 @@ void FrictionEstimator::reset() {
     }
     excitation_[w] = 0.0;
   }
+  for (int w = 0; w < kNumWheels; ++w) report_posterior(w, 0.0);
   belief_ = FrictionBelief{};
   for (int w = 0; w < kNumWheels; ++w) fill_wheel(w, 0.0);
 }
@@ -447,35 +451,72 @@ const FrictionBelief& FrictionEstimator::update(const TireForceEstimate& est, do
       p[h] *= inv_s2;
       lp[h] = std::max(lp[h] - shift, log_floor) - log_s2;
     }
-    fill_wheel(w, fz);
+  }
+  // Fronts first: the rears' reported posteriors read the fronts' own ones.
+  for (int w = 0; w < kNumWheels; ++w) {
+    report_posterior(w, floor_p);
+    fill_wheel(w, finite_or(est.fz[w], 0.0));
   }
   belief_.t = est.t;
   return belief_;
 }
 
-void FrictionEstimator::fill_wheel(int w, double fz) {
-  const HypothesisBank& bank = *bank_;
-  const int n = bank.size();
+// q = p_own for a front wheel; for a rear wheel
+//   q(h) ~ p_own(h) [(1 - e) p_front_own(h) + e / N]   (header, track_mismatch_prob),
+// floored like the own posterior so that a change of surface is picked up.
+void FrictionEstimator::report_posterior(int w, double floor_p) {
+  const int n = bank_->size();
   const double* p = p_[w].data();
-  const double* lp = lp_[w].data();
-  const double step = bank.mu_step();
-  WheelFriction& o = belief_.wheel[w];
+  double* q = q_[w].data();
+  double* lq = lq_[w].data();
+  const double e = params_.track_mismatch_prob;
+  if (axle_of(w) == kFront || e >= 1.0) {
+    for (int h = 0; h < n; ++h) q[h] = p[h];
+    for (int h = 0; h < n; ++h) lq[h] = lp_[w][h];
+    return;
+  }
+  const double* pf = p_[wheel_of(kFront, is_left(w))].data();
+  const double u = e / n;
+  double s = 0.0;
+  for (int h = 0; h < n; ++h) {
+    q[h] = p[h] * ((1.0 - e) * pf[h] + u);
+    s += q[h];
+  }
+  double s2 = 0.0;
+  for (int h = 0; h < n; ++h) {
+    q[h] = std::max(q[h] / s, floor_p);
+    s2 += q[h];
+  }
+  for (int h = 0; h < n; ++h) {
+    q[h] /= s2;
+    lq[h] = std::log(std::max(q[h], 1e-300));
+  }
+}
 
-  double mean = 0.0;
+namespace {
+
+struct Summary {
+  double mean = 0.0, map = 0.0, lo = 0.0, hi = 0.0;
+};
+
+// Mean, MAP (refined by a parabola through the log posterior at the
+// neighbours) and the 5 % / 95 % quantiles of the piecewise-uniform density
+// (each hypothesis owns a bin of width mu_step centred on it).
+Summary summarize(const HypothesisBank& bank, const double* p, const double* lp) {
+  const int n = bank.size();
+  const double step = bank.mu_step();
+  Summary r;
   int hmax = 0;
   for (int h = 0; h < n; ++h) {
-    mean += p[h] * bank.mu(h);
+    r.mean += p[h] * bank.mu(h);
     if (p[h] > p[hmax]) hmax = h;
   }
-  // MAP refined by a parabola through the log posterior at the neighbours.
-  double mu_map = bank.mu(hmax);
+  r.map = bank.mu(hmax);
   if (hmax > 0 && hmax < n - 1) {
     const double a = lp[hmax - 1], b = lp[hmax], c = lp[hmax + 1];
     const double den = a - 2.0 * b + c;
-    if (den < 0.0) mu_map += std::clamp(0.5 * (a - c) / den, -0.5, 0.5) * step;
+    if (den < 0.0) r.map += std::clamp(0.5 * (a - c) / den, -0.5, 0.5) * step;
   }
-  // Quantiles of the piecewise-uniform density (each hypothesis owns a bin
-  // of width mu_step centred on it).
   auto quantile = [&](double q) {
     double c = 0.0;
     for (int h = 0; h < n; ++h) {
@@ -484,10 +525,21 @@ void FrictionEstimator::fill_wheel(int w, double fz) {
     }
     return bank.mu(n - 1) + 0.5 * step;
   };
-  o.mu_map = mu_map;
-  o.mu_mean = mean;
-  o.mu_lo = quantile(0.05);
-  o.mu_hi = quantile(0.95);
+  r.lo = quantile(0.05);
+  r.hi = quantile(0.95);
+  return r;
+}
+
+}  // namespace
+
+void FrictionEstimator::fill_wheel(int w, double fz) {
+  const HypothesisBank& bank = *bank_;
+  WheelFriction& o = belief_.wheel[w];
+  const Summary rep = summarize(bank, q_[w].data(), lq_[w].data());
+  o.mu_map = rep.map;
+  o.mu_mean = rep.mean;
+  o.mu_lo = rep.lo;
+  o.mu_hi = rep.hi;
   // Confident: enough recent evidence, and either a narrow interval (act on
   // the mean) or an established lower bound (act on mu_lo). The second case
   // is the one-sided belief of a slip that stays below the peaks of the
@@ -496,17 +548,26 @@ void FrictionEstimator::fill_wheel(int w, double fz) {
   // peaks of mu_lo are then the largest the evidence supports (a controller
   // regulating at them moves the operating point up, and with it the
   // evidence, as mu_lo rises).
+  // Both tests are made on the wheel's OWN posterior: a rear wheel's belief
+  // is never actionable on its front wheel's evidence alone (the front may
+  // be on another road, or its agreement with a wrong own estimate - a rear
+  // load error at the onset pitch - may look narrow); the reported values
+  // and the peaks use the same-track posterior.
+  const bool same = axle_of(w) == kFront || params_.track_mismatch_prob >= 1.0;
+  const Summary own = same ? rep : summarize(bank, p_[w].data(), lp_[w].data());
   const bool excited = excitation_[w] >= params_.min_excitation;
-  const bool narrow = (o.mu_hi - o.mu_lo) <= params_.confident_width;
-  const bool bounded = params_.lower_bound_loss > 0.0 && o.mu_lo >= (1.0 - params_.lower_bound_loss) * mean;
-  const double mu_act = !narrow && bounded ? o.mu_lo : mean;
+  const bool own_narrow = (own.hi - own.lo) <= params_.confident_width;
+  const bool own_bounded = params_.lower_bound_loss > 0.0 && own.lo >= (1.0 - params_.lower_bound_loss) * own.mean;
+  const bool narrow = (rep.hi - rep.lo) <= params_.confident_width;
+  const bool bounded = params_.lower_bound_loss > 0.0 && rep.lo >= (1.0 - params_.lower_bound_loss) * rep.mean;
+  const double mu_act = !narrow && bounded ? rep.lo : rep.mean;
   const auto px = bank.peak_fx(mu_act, fz);
   const auto py = bank.peak_fy(mu_act, fz);
   o.fx_peak = px.force;
   o.kappa_peak = px.slip;
   o.fy_peak = py.force;
   o.alpha_peak = py.slip;
-  o.confident = excited && (narrow || bounded);
+  o.confident = excited && (own_narrow || own_bounded) && (narrow || bounded);
 }
 
 }  // namespace griplab

@@ -77,6 +77,18 @@ struct FrictionParams {
   // force of the posterior mean, and the truth is below mu_lo with only 5 %
   // posterior probability. 0: off.
   double lower_bound_loss = 0.15;
+  // Same track: in straight running a rear wheel rolls over the road its
+  // front wheel on the same side has just rolled over, so the front's
+  // evidence is evidence about the rear's road too. The rear's reported
+  // posterior is its own times a mixture: with probability 1 - this the
+  // road is the one the front's own posterior describes, with this
+  // probability another one (uniform prior):
+  //   q_rear(h) ~ p_rear(h) [(1 - e) p_front(h) + e / N].
+  // Where the two agree the rear's belief sharpens; where the rear's own
+  // evidence contradicts the front's (another road under it, a jump the
+  // rear has not reached yet), the e / N term keeps the rear's own. 1: off
+  // (rear wheels use only their own evidence). Fronts never use the rears.
+  double track_mismatch_prob = 0.1;
 };
 
 // Reads the scenario's "friction" object (keys as in docs/mu_bayes.md, e.g.
@@ -176,8 +188,11 @@ class FrictionEstimator {
   // Back to the uniform prior.
   void reset();
 
-  // Posterior probabilities of wheel w over the bank (size() entries).
-  const double* posterior(int wheel) const { return p_[wheel].data(); }
+  // Posterior probabilities of wheel w over the bank (size() entries): the
+  // reported one (the belief's; for a rear wheel with the same-track
+  // evidence of its front wheel) and the one from the wheel's own evidence.
+  const double* posterior(int wheel) const { return q_[wheel].data(); }
+  const double* own_posterior(int wheel) const { return p_[wheel].data(); }
   // Recent evidence of wheel w (nats, forgotten with memory_s).
   double excitation(int wheel) const { return excitation_[wheel]; }
   const HypothesisBank& bank() const { return *bank_; }
@@ -185,11 +200,14 @@ class FrictionEstimator {
 
  private:
   void fill_wheel(int w, double fz);
+  void report_posterior(int w, double floor_p);
 
   std::shared_ptr<const HypothesisBank> bank_;
   FrictionParams params_;
   PerWheel<std::array<double, kMaxFrictionHypotheses>> lp_{};  // log posterior (normalised)
-  PerWheel<std::array<double, kMaxFrictionHypotheses>> p_{};   // posterior
+  PerWheel<std::array<double, kMaxFrictionHypotheses>> p_{};   // posterior from the wheel's own evidence
+  PerWheel<std::array<double, kMaxFrictionHypotheses>> q_{};   // reported posterior (rears: with the front's)
+  PerWheel<std::array<double, kMaxFrictionHypotheses>> lq_{};  // its log
   PerWheel<double> excitation_{};
   FrictionBelief belief_{};
 };

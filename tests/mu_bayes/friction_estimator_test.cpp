@@ -72,6 +72,25 @@ TEST(FrictionParams, ParsesKeysAndRejectsUnknownOnes) {
   Json lb_bad = parse_json_text(R"({"lower_bound_loss": 1.0})", "s.json");
   JsonObject olb_bad(lb_bad, "s.json", "friction");
   EXPECT_THROW(parse_friction_keys(olb_bad, &r), InputError);
+  // track_mismatch_prob: a probability in (0, 1].
+  for (const char* text : {R"({"track_mismatch_prob": 1.0})", R"({"track_mismatch_prob": 0.25})"}) {
+    FrictionParams t;
+    Json jt = parse_json_text(text, "s.json");
+    JsonObject ot(jt, "s.json", "friction");
+    parse_friction_keys(ot, &t);
+    EXPECT_GT(t.track_mismatch_prob, 0.2);
+  }
+  for (const char* text : {R"({"track_mismatch_prob": 0})", R"({"track_mismatch_prob": 1.5})"}) {
+    FrictionParams t;
+    Json jt = parse_json_text(text, "s.json");
+    JsonObject ot(jt, "s.json", "friction");
+    try {
+      parse_friction_keys(ot, &t);
+      ADD_FAILURE() << "accepted " << text;
+    } catch (const InputError& e) {
+      EXPECT_NE(std::string(e.what()).find("track_mismatch_prob"), std::string::npos) << e.what();
+    }
+  }
 }
 
 // ---------------------------------------------------------------------------
@@ -211,6 +230,84 @@ TEST(FrictionEstimator, AWheelTheFilterFailedToPredictGivesNoEvidence) {
   // The consistent wheels learnt from the same evidence.
   EXPECT_LT(est.belief().wheel[kFR].mu_hi - est.belief().wheel[kFR].mu_lo, 0.5);
   EXPECT_NEAR(est.belief().wheel[kFR].mu_mean, 0.5, 0.1);
+}
+
+// Same track (FrictionParams::track_mismatch_prob): a rear wheel's reported
+// posterior is its own times (1 - e) p_front_own + e / N, in closed form; a
+// rear wheel with no evidence of its own reports that mixture but is never
+// confident on its front's evidence alone; a rear whose own evidence
+// contradicts its front keeps its own; e = 1 is off; the fronts never use
+// the rears.
+TEST(FrictionEstimator, RearWheelUsesItsSameSideFrontsEvidence) {
+  FrictionParams p;
+  p.memory_s = 0.0;
+  p.transition_rate_hz = 0.0;
+  p.use_lateral = false;
+  p.correlation_time_s = kDt;  // w = 1: the fronts become confident within the 20 samples
+  const double e_mis = p.track_mismatch_prob;
+  ASSERT_GT(e_mis, 0.0);
+  ASSERT_LT(e_mis, 1.0);
+  auto bank = std::make_shared<const HypothesisBank>(toy_model(0.8, 0.3), p);
+  const int n = bank->size();
+  {
+    // Fronts: mu 0.5 (left) and 0.3 (right); rears: below min_load_n, no
+    // evidence of their own.
+    FrictionEstimator est(bank, p);
+    TireForceEstimate e = base_estimate();
+    e.fz[kRL] = e.fz[kRR] = 0.5 * p.min_load_n;
+    for (int i = 0; i < 20; ++i) {
+      e.fx[kFL] = -0.8 * 0.5 * 4000.0;
+      e.fx[kFR] = -0.8 * 0.3 * 4000.0;
+      for (int w = 0; w < kNumWheels; ++w) e.fx_var[w] = 300.0 * 300.0;
+      est.update(e, kDt);
+    }
+    for (int side = 0; side < 2; ++side) {
+      const int f = side == 0 ? kFL : kFR, r = side == 0 ? kRL : kRR;
+      double s = 0.0;
+      for (int h = 0; h < n; ++h) {
+        EXPECT_NEAR(est.own_posterior(r)[h], 1.0 / n, 1e-12);
+        EXPECT_NEAR(est.posterior(r)[h], (1.0 - e_mis) * est.own_posterior(f)[h] + e_mis / n, 1e-12) << h;
+        EXPECT_EQ(est.posterior(f)[h], est.own_posterior(f)[h]);  // fronts: own only
+        s += est.posterior(r)[h];
+      }
+      EXPECT_NEAR(s, 1.0, 1e-12);
+      EXPECT_TRUE(est.belief().wheel[f].confident);
+      EXPECT_FALSE(est.belief().wheel[r].confident);  // no evidence of its own
+      EXPECT_NEAR(est.belief().wheel[r].mu_mean, (1.0 - e_mis) * est.belief().wheel[f].mu_mean + e_mis * 0.5 * (p.mu_min + p.mu_max), 1e-9);
+    }
+  }
+  {
+    // Rear left's own evidence at mu 1.0 against its front's 0.3: it keeps its own.
+    FrictionEstimator est(bank, p);
+    TireForceEstimate e = base_estimate();
+    for (int i = 0; i < 20; ++i) {
+      for (int w = 0; w < kNumWheels; ++w) e.fx[w] = -0.8 * 0.3 * 4000.0;
+      e.fx[kRL] = -0.8 * 1.0 * 4000.0;
+      for (int w = 0; w < kNumWheels; ++w) e.fx_var[w] = 300.0 * 300.0;
+      est.update(e, kDt);
+    }
+    EXPECT_NEAR(est.belief().wheel[kFL].mu_mean, 0.3, 0.05);
+    EXPECT_NEAR(est.belief().wheel[kRL].mu_mean, 1.0, 0.05);
+    EXPECT_TRUE(est.belief().wheel[kRL].confident);
+    // Where they agree (right side) the rear is at least as sharp as on its own.
+    const WheelFriction& rr = est.belief().wheel[kRR];
+    EXPECT_NEAR(rr.mu_mean, 0.3, 0.05);
+    EXPECT_LE(rr.mu_hi - rr.mu_lo, est.belief().wheel[kFR].mu_hi - est.belief().wheel[kFR].mu_lo + 1e-12);
+  }
+  {
+    // Off: e = 1, the rears report their own posterior.
+    FrictionParams off = p;
+    off.track_mismatch_prob = 1.0;
+    FrictionEstimator est(bank, off);
+    TireForceEstimate e = base_estimate();
+    e.fz[kRL] = 0.5 * p.min_load_n;
+    for (int i = 0; i < 20; ++i) {
+      for (int w = 0; w < kNumWheels; ++w) e.fx[w] = -0.8 * 0.5 * 4000.0;
+      for (int w = 0; w < kNumWheels; ++w) e.fx_var[w] = 300.0 * 300.0;
+      est.update(e, kDt);
+    }
+    for (int h = 0; h < n; ++h) EXPECT_NEAR(est.posterior(kRL)[h], 1.0 / n, 1e-12);
+  }
 }
 
 // ---------------------------------------------------------------------------

@@ -81,6 +81,7 @@ void validate_friction_params(const FrictionParams& p) {
   if (!(p.lower_bound_loss >= 0.0 && p.lower_bound_loss < 1.0)) bad("lower_bound_loss", "expected a fraction in [0, 1)");
   if (!(p.track_mismatch_prob > 0.0 && p.track_mismatch_prob <= 1.0))
     bad("track_mismatch_prob", "expected a probability in (0, 1] (1: rear wheels use only their own evidence)");
+  if (!(p.wheelbase_m >= 0.0 && p.wheelbase_m < 100.0)) bad("wheelbase_m", "expected a length in [0, 100) m (0: no delay)");
 }
 
 void parse_friction_keys(JsonObject& j, FrictionParams* p) {
@@ -101,6 +102,7 @@ void parse_friction_keys(JsonObject& j, FrictionParams* p) {
   p->min_excitation = j.nonnegative_or("min_excitation", p->min_excitation);
   p->lower_bound_loss = j.nonnegative_or("lower_bound_loss", p->lower_bound_loss);
   p->track_mismatch_prob = j.positive_or("track_mismatch_prob", p->track_mismatch_prob);
+  p->wheelbase_m = j.nonnegative_or("wheelbase_m", p->wheelbase_m);
   j.finish();
   try {
     validate_friction_params(*p);
@@ -304,6 +306,7 @@ FrictionEstimator::FrictionEstimator(std::shared_ptr<const HypothesisBank> bank,
   if (!bank_ || bank_->size() != hypothesis_count(p) || std::abs(bank_->mu(0) - p.mu_min) > 1e-12 ||
       std::abs(bank_->mu_step() - p.mu_step) > 1e-12)
     throw InputError("friction: the hypothesis bank was built for another mu grid");
+  hist_p_.assign(static_cast<std::size_t>(kTrackHistory) * 2 * kMaxFrictionHypotheses, 0.0f);
   reset();
 }
 
@@ -319,6 +322,10 @@ void FrictionEstimator::reset() {
     }
     excitation_[w] = 0.0;
   }
+  hist_head_ = 0;
+  hist_count_ = 0;
+  distance_ = 0.0;
+  record_fronts();
   for (int w = 0; w < kNumWheels; ++w) report_posterior(w, 0.0);
   belief_ = FrictionBelief{};
   for (int w = 0; w < kNumWheels; ++w) fill_wheel(w, 0.0);
@@ -452,13 +459,37 @@ const FrictionBelief& FrictionEstimator::update(const TireForceEstimate& est, do
       lp[h] = std::max(lp[h] - shift, log_floor) - log_s2;
     }
   }
-  // Fronts first: the rears' reported posteriors read the fronts' own ones.
+  // The fronts' own posteriors at the spot the rears roll over now.
+  if (step_ok && std::isfinite(est.vx)) distance_ += std::abs(est.vx) * dt;
+  record_fronts();
   for (int w = 0; w < kNumWheels; ++w) {
     report_posterior(w, floor_p);
     fill_wheel(w, finite_or(est.fz[w], 0.0));
   }
   belief_.t = est.t;
   return belief_;
+}
+
+// Pushes the fronts' own posteriors with the distance travelled, and selects
+// the newest kept sample at least wheelbase_m behind (the oldest kept when
+// none is that far back) for the rears.
+void FrictionEstimator::record_fronts() {
+  const int n = bank_->size();
+  const std::size_t slot_len = 2 * static_cast<std::size_t>(kMaxFrictionHypotheses);
+  float* slot = hist_p_.data() + hist_head_ * slot_len;
+  for (int side = 0; side < 2; ++side)
+    for (int h = 0; h < n; ++h) slot[side * kMaxFrictionHypotheses + h] = static_cast<float>(p_[side == 0 ? kFL : kFR][h]);
+  hist_s_[hist_head_] = distance_;
+  const int newest = hist_head_;
+  hist_head_ = (hist_head_ + 1) % kTrackHistory;
+  hist_count_ = std::min(hist_count_ + 1, kTrackHistory);
+  int pick = newest;
+  for (int k = 0; k < hist_count_; ++k) {
+    const int i = (newest - k + kTrackHistory) % kTrackHistory;
+    pick = i;
+    if (distance_ - hist_s_[i] >= params_.wheelbase_m) break;
+  }
+  delayed_slot_ = pick;
 }
 
 // q = p_own for a front wheel; for a rear wheel
@@ -475,7 +506,8 @@ void FrictionEstimator::report_posterior(int w, double floor_p) {
     for (int h = 0; h < n; ++h) lq[h] = lp_[w][h];
     return;
   }
-  const double* pf = p_[wheel_of(kFront, is_left(w))].data();
+  const float* pf = hist_p_.data() + static_cast<std::size_t>(delayed_slot_) * 2 * kMaxFrictionHypotheses +
+                    (is_left(w) ? 0 : kMaxFrictionHypotheses);
   const double u = e / n;
   double s = 0.0;
   for (int h = 0; h < n; ++h) {

@@ -89,7 +89,17 @@ struct FrictionParams {
   // rear has not reached yet), the e / N term keeps the rear's own. 1: off
   // (rear wheels use only their own evidence). Fronts never use the rears.
   double track_mismatch_prob = 0.1;
+  // Wheelbase of the car, m: the rear wheel uses its front's own posterior
+  // from when the car was this far back along its path (the distance
+  // integrated from the estimate's |vx|), i.e. at the spot the rear rolls
+  // over now, so a change of surface reaches the rear's belief when the rear
+  // reaches it. 0: the front's current posterior (no delay). A delay longer
+  // than the history kept (kTrackHistory samples) uses the oldest kept.
+  double wheelbase_m = 0.0;
 };
+
+// Front-wheel posteriors kept for the same-track delay (samples of update()).
+inline constexpr int kTrackHistory = 256;
 
 // Reads the scenario's "friction" object (keys as in docs/mu_bayes.md, e.g.
 // "mu_step", "memory_s"); keys not given keep their defaults; an unknown key
@@ -201,6 +211,7 @@ class FrictionEstimator {
  private:
   void fill_wheel(int w, double fz);
   void report_posterior(int w, double floor_p);
+  void record_fronts();
 
   std::shared_ptr<const HypothesisBank> bank_;
   FrictionParams params_;
@@ -210,6 +221,13 @@ class FrictionEstimator {
   PerWheel<std::array<double, kMaxFrictionHypotheses>> lq_{};  // its log
   PerWheel<double> excitation_{};
   FrictionBelief belief_{};
+  // Same-track history: the fronts' own posteriors (float) and the distance
+  // travelled at each of the last kTrackHistory updates (ring buffer).
+  std::vector<float> hist_p_;            // [slot][side][h], allocated once
+  std::array<double, kTrackHistory> hist_s_{};
+  int hist_head_ = 0, hist_count_ = 0;
+  double distance_ = 0.0;               // m, integral of |vx| dt
+  int delayed_slot_ = 0;                // the slot the rears use (an index: copies stay valid)
 };
 
 }  // namespace griplab

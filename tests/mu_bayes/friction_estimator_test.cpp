@@ -80,7 +80,15 @@ TEST(FrictionParams, ParsesKeysAndRejectsUnknownOnes) {
     parse_friction_keys(ot, &t);
     EXPECT_GT(t.track_mismatch_prob, 0.2);
   }
-  for (const char* text : {R"({"track_mismatch_prob": 0})", R"({"track_mismatch_prob": 1.5})"}) {
+  {
+    FrictionParams t;
+    Json jt = parse_json_text(R"({"wheelbase_m": 2.6})", "s.json");
+    JsonObject ot(jt, "s.json", "friction");
+    parse_friction_keys(ot, &t);
+    EXPECT_DOUBLE_EQ(t.wheelbase_m, 2.6);
+    EXPECT_DOUBLE_EQ(FrictionParams{}.wheelbase_m, 0.0);
+  }
+  for (const char* text : {R"({"track_mismatch_prob": 0})", R"({"track_mismatch_prob": 1.5})", R"({"wheelbase_m": -1})"}) {
     FrictionParams t;
     Json jt = parse_json_text(text, "s.json");
     JsonObject ot(jt, "s.json", "friction");
@@ -88,7 +96,8 @@ TEST(FrictionParams, ParsesKeysAndRejectsUnknownOnes) {
       parse_friction_keys(ot, &t);
       ADD_FAILURE() << "accepted " << text;
     } catch (const InputError& e) {
-      EXPECT_NE(std::string(e.what()).find("track_mismatch_prob"), std::string::npos) << e.what();
+      const std::string what = e.what();
+      EXPECT_TRUE(what.find("track_mismatch_prob") != std::string::npos || what.find("wheelbase_m") != std::string::npos) << what;
     }
   }
 }
@@ -266,14 +275,15 @@ TEST(FrictionEstimator, RearWheelUsesItsSameSideFrontsEvidence) {
       double s = 0.0;
       for (int h = 0; h < n; ++h) {
         EXPECT_NEAR(est.own_posterior(r)[h], 1.0 / n, 1e-12);
-        EXPECT_NEAR(est.posterior(r)[h], (1.0 - e_mis) * est.own_posterior(f)[h] + e_mis / n, 1e-12) << h;
+        // (the fronts' history is kept in float)
+        EXPECT_NEAR(est.posterior(r)[h], (1.0 - e_mis) * est.own_posterior(f)[h] + e_mis / n, 1e-7) << h;
         EXPECT_EQ(est.posterior(f)[h], est.own_posterior(f)[h]);  // fronts: own only
         s += est.posterior(r)[h];
       }
       EXPECT_NEAR(s, 1.0, 1e-12);
       EXPECT_TRUE(est.belief().wheel[f].confident);
       EXPECT_FALSE(est.belief().wheel[r].confident);  // no evidence of its own
-      EXPECT_NEAR(est.belief().wheel[r].mu_mean, (1.0 - e_mis) * est.belief().wheel[f].mu_mean + e_mis * 0.5 * (p.mu_min + p.mu_max), 1e-9);
+      EXPECT_NEAR(est.belief().wheel[r].mu_mean, (1.0 - e_mis) * est.belief().wheel[f].mu_mean + e_mis * 0.5 * (p.mu_min + p.mu_max), 1e-6);
     }
   }
   {
@@ -308,6 +318,52 @@ TEST(FrictionEstimator, RearWheelUsesItsSameSideFrontsEvidence) {
     }
     for (int h = 0; h < n; ++h) EXPECT_NEAR(est.posterior(kRL)[h], 1.0 / n, 1e-12);
   }
+}
+
+// With wheelbase_m the rear uses its front's own posterior from when the car
+// was that far back (distance from |vx| dt): exactly the one recorded
+// round(L / (vx dt)) updates ago; before that much history exists, the
+// oldest one.
+TEST(FrictionEstimator, RearUsesItsFrontsPosteriorFromOneWheelbaseBack) {
+  FrictionParams p;
+  p.memory_s = 0.5;
+  p.use_lateral = false;
+  p.wheelbase_m = 2.45;  // between 24 and 25 updates of 0.1 m: no rounding at the boundary
+  auto bank = std::make_shared<const HypothesisBank>(toy_model(0.8, 0.3), p);
+  const int n = bank->size();
+  FrictionEstimator est(bank, p);
+  TireForceEstimate e = base_estimate();
+  e.vx = -20.0;  // |vx|: reversing counts as distance too
+  e.fz[kRL] = e.fz[kRR] = 0.5 * p.min_load_n;  // rears: no evidence of their own
+  const int lag = 25;                           // 2.45 m at 0.1 m per update: 25 updates back
+  ASSERT_LT(lag, kTrackHistory);
+  std::vector<std::vector<double>> front_hist;  // FL's own posterior after each update
+  for (int i = 0; i < 120; ++i) {
+    const double mu = i < 60 ? 0.3 : 1.0;  // the fronts cross onto another surface
+    for (int w = 0; w < kNumWheels; ++w) {
+      e.fx[w] = -0.8 * mu * 4000.0;
+      e.fx_var[w] = 300.0 * 300.0;
+    }
+    est.update(e, i == 0 ? 0.0 : kDt);
+    front_hist.emplace_back(est.own_posterior(kFL), est.own_posterior(kFL) + n);
+    // Distance after update i: 0.1 m per update from the second on (the first has dt = 0).
+    const int back = i >= lag + 1 ? i - lag : 0;
+    std::vector<double> expect(n);
+    double z = 0.0;
+    for (int h = 0; h < n; ++h) {
+      expect[h] = static_cast<float>(front_hist[back][h]) * (1.0 - p.track_mismatch_prob) + p.track_mismatch_prob / n;
+      z += expect[h];
+    }
+    // Floored like every posterior (the surface may change during dt), renormalised.
+    const double floor_p = i == 0 ? 0.0 : p.transition_rate_hz * kDt / n;
+    double zf = 0.0;
+    for (int h = 0; h < n; ++h) zf += std::max(expect[h] / z, floor_p);
+    for (int h = 0; h < n; ++h)
+      ASSERT_NEAR(est.posterior(kRL)[h], std::max(expect[h] / z, floor_p) / zf, 1e-7) << "update " << i << " h " << h;
+  }
+  // The fronts crossed at update 60; the rear's belief follows one wheelbase later.
+  EXPECT_NEAR(est.belief().wheel[kFL].mu_mean, 1.0, 0.05);
+  EXPECT_NEAR(est.belief().wheel[kRL].mu_mean, (1.0 - p.track_mismatch_prob) * 1.0 + p.track_mismatch_prob * 0.675, 0.05);
 }
 
 // ---------------------------------------------------------------------------

@@ -128,7 +128,9 @@ TEST(FrictionClosedLoop, BeliefInAbsBrakingOfTheDefaultSuite) {
     ASSERT_TRUE(std::isfinite(onset));
     std::vector<double> err;
     long inside = 0, confident = 0;
+    std::string per_wheel;  // within 0.05 per wheel: which wheels miss
     for (const char* w : {"fl", "fr", "rl", "rr"}) {
+      const std::size_t first = err.size();
       const std::string sw(w);
       const auto& est = t.col("mu_" + sw + "_est");
       const auto& lo = t.col("mu_" + sw + "_lo");
@@ -145,6 +147,11 @@ TEST(FrictionClosedLoop, BeliefInAbsBrakingOfTheDefaultSuite) {
         inside += lo[i] <= tru[i] && tru[i] <= hi[i];
         confident += conf[i] > 0.5;
       }
+      const std::size_t m = err.size() - first;
+      const long ok = std::count_if(err.begin() + static_cast<long>(first), err.end(), [](double e) { return e <= 0.05; });
+      char buf[48];
+      std::snprintf(buf, sizeof buf, " %s %5.1f %%", w, m ? 100.0 * ok / m : 0.0);
+      per_wheel += buf;
     }
     ASSERT_GT(err.size(), 400u);
     const double n = static_cast<double>(err.size());
@@ -154,6 +161,7 @@ TEST(FrictionClosedLoop, BeliefInAbsBrakingOfTheDefaultSuite) {
     std::printf("%-20s belief: median %.3f  max %.3f  within 0.05 %5.1f %%  interval holds truth %5.1f %%  confident %5.1f %%  (%zu samples)\n",
                 name, sorted[sorted.size() / 2], sorted.back(), 100.0 * within, 100.0 * inside / n,
                 100.0 * confident / n, err.size());
+    std::printf("%-20s within 0.05 per wheel:%s\n", name, per_wheel.c_str());
     GRIPLAB_TARGET(within >= 0.95, name << ": " << 100.0 * within << " % of the samples within 0.05 of the true friction from 0.5 s after onset, target 95 %");
   }
   GRIPLAB_TARGETS_DONE();

@@ -470,61 +470,6 @@ const FrictionBelief& FrictionEstimator::update(const TireForceEstimate& est, do
   return belief_;
 }
 
-// Pushes the fronts' own posteriors with the distance travelled, and selects
-// the newest kept sample at least wheelbase_m behind (the oldest kept when
-// none is that far back) for the rears.
-void FrictionEstimator::record_fronts() {
-  const int n = bank_->size();
-  const std::size_t slot_len = 2 * static_cast<std::size_t>(kMaxFrictionHypotheses);
-  float* slot = hist_p_.data() + hist_head_ * slot_len;
-  for (int side = 0; side < 2; ++side)
-    for (int h = 0; h < n; ++h) slot[side * kMaxFrictionHypotheses + h] = static_cast<float>(p_[side == 0 ? kFL : kFR][h]);
-  hist_s_[hist_head_] = distance_;
-  const int newest = hist_head_;
-  hist_head_ = (hist_head_ + 1) % kTrackHistory;
-  hist_count_ = std::min(hist_count_ + 1, kTrackHistory);
-  int pick = newest;
-  for (int k = 0; k < hist_count_; ++k) {
-    const int i = (newest - k + kTrackHistory) % kTrackHistory;
-    pick = i;
-    if (distance_ - hist_s_[i] >= params_.wheelbase_m) break;
-  }
-  delayed_slot_ = pick;
-}
-
-// q = p_own for a front wheel; for a rear wheel
-//   q(h) ~ p_own(h) [(1 - e) p_front_own(h) + e / N]   (header, track_mismatch_prob),
-// floored like the own posterior so that a change of surface is picked up.
-void FrictionEstimator::report_posterior(int w, double floor_p) {
-  const int n = bank_->size();
-  const double* p = p_[w].data();
-  double* q = q_[w].data();
-  double* lq = lq_[w].data();
-  const double e = params_.track_mismatch_prob;
-  if (axle_of(w) == kFront || e >= 1.0) {
-    for (int h = 0; h < n; ++h) q[h] = p[h];
-    for (int h = 0; h < n; ++h) lq[h] = lp_[w][h];
-    return;
-  }
-  const float* pf = hist_p_.data() + static_cast<std::size_t>(delayed_slot_) * 2 * kMaxFrictionHypotheses +
-                    (is_left(w) ? 0 : kMaxFrictionHypotheses);
-  const double u = e / n;
-  double s = 0.0;
-  for (int h = 0; h < n; ++h) {
-    q[h] = p[h] * ((1.0 - e) * pf[h] + u);
-    s += q[h];
-  }
-  double s2 = 0.0;
-  for (int h = 0; h < n; ++h) {
-    q[h] = std::max(q[h] / s, floor_p);
-    s2 += q[h];
-  }
-  for (int h = 0; h < n; ++h) {
-    q[h] /= s2;
-    lq[h] = std::log(std::max(q[h], 1e-300));
-  }
-}
-
 namespace {
 
 struct Summary {
@@ -563,6 +508,78 @@ Summary summarize(const HypothesisBank& bank, const double* p, const double* lp)
 }
 
 }  // namespace
+
+// The confidence rule (fill_wheel) on the wheel's own posterior.
+bool FrictionEstimator::own_confident(int w) const {
+  const Summary own = summarize(*bank_, p_[w].data(), lp_[w].data());
+  const bool narrow = (own.hi - own.lo) <= params_.confident_width;
+  const bool bounded = params_.lower_bound_loss > 0.0 && own.lo >= (1.0 - params_.lower_bound_loss) * own.mean;
+  return excitation_[w] >= params_.min_excitation && (narrow || bounded);
+}
+
+// Pushes the fronts' own posteriors with the distance travelled, and selects
+// the newest kept sample at least wheelbase_m behind (the oldest kept when
+// none is that far back) for the rears.
+void FrictionEstimator::record_fronts() {
+  const int n = bank_->size();
+  const std::size_t slot_len = 2 * static_cast<std::size_t>(kMaxFrictionHypotheses);
+  float* slot = hist_p_.data() + hist_head_ * slot_len;
+  for (int side = 0; side < 2; ++side)
+    for (int h = 0; h < n; ++h) slot[side * kMaxFrictionHypotheses + h] = static_cast<float>(p_[side == 0 ? kFL : kFR][h]);
+  hist_s_[hist_head_] = distance_;
+  for (int side = 0; side < 2; ++side) hist_conf_[hist_head_][side] = own_confident(side == 0 ? kFL : kFR);
+  const int newest = hist_head_;
+  hist_head_ = (hist_head_ + 1) % kTrackHistory;
+  hist_count_ = std::min(hist_count_ + 1, kTrackHistory);
+  int pick = newest;
+  for (int k = 0; k < hist_count_; ++k) {
+    const int i = (newest - k + kTrackHistory) % kTrackHistory;
+    pick = i;
+    if (distance_ - hist_s_[i] >= params_.wheelbase_m) break;
+  }
+  delayed_slot_ = pick;
+}
+
+// q = p_own for a front wheel; for a rear wheel
+//   q(h) ~ p_own(h) [(1 - e) p_front_own(h) + e / N]   (header, track_mismatch_prob),
+// floored like the own posterior so that a change of surface is picked up.
+void FrictionEstimator::report_posterior(int w, double floor_p) {
+  const int n = bank_->size();
+  const double* p = p_[w].data();
+  double* q = q_[w].data();
+  double* lq = lq_[w].data();
+  const double e = params_.track_mismatch_prob;
+  if (axle_of(w) == kFront || e >= 1.0) {
+    for (int h = 0; h < n; ++h) q[h] = p[h];
+    for (int h = 0; h < n; ++h) lq[h] = lp_[w][h];
+    return;
+  }
+  // Only evidence the front could act on itself: an unexcited front's
+  // posterior (a free-rolling wheel while the rears drive) may have drifted
+  // in the linear region, and would pull the rear's with it.
+  if (!hist_conf_[delayed_slot_][is_left(w) ? 0 : 1]) {
+    for (int h = 0; h < n; ++h) q[h] = p[h];
+    for (int h = 0; h < n; ++h) lq[h] = lp_[w][h];
+    return;
+  }
+  const float* pf = hist_p_.data() + static_cast<std::size_t>(delayed_slot_) * 2 * kMaxFrictionHypotheses +
+                    (is_left(w) ? 0 : kMaxFrictionHypotheses);
+  const double u = e / n;
+  double s = 0.0;
+  for (int h = 0; h < n; ++h) {
+    q[h] = p[h] * ((1.0 - e) * pf[h] + u);
+    s += q[h];
+  }
+  double s2 = 0.0;
+  for (int h = 0; h < n; ++h) {
+    q[h] = std::max(q[h] / s, floor_p);
+    s2 += q[h];
+  }
+  for (int h = 0; h < n; ++h) {
+    q[h] /= s2;
+    lq[h] = std::log(std::max(q[h], 1e-300));
+  }
+}
 
 void FrictionEstimator::fill_wheel(int w, double fz) {
   const HypothesisBank& bank = *bank_;

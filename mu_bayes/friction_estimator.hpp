@@ -88,7 +88,14 @@ struct FrictionParams {
   // evidence contradicts the front's (another road under it, a jump the
   // rear has not reached yet), the e / N term keeps the rear's own. 1: off
   // (rear wheels use only their own evidence). Fronts never use the rears.
-  double track_mismatch_prob = 0.1;
+  // Only a front that is confident on its own evidence (the rule of
+  // `confident`) lends it: a free-rolling front's posterior may have drifted
+  // in the linear region.
+  // Off by default (1): with 0.1 the belief in ABS braking is much better
+  // (README), but a free-rolling front at launch speed (accel_ice on snow,
+  // vx < 3 m/s) is confident on a wrong low friction and pulls the driven
+  // rears' belief down (estimator-aware TCS 86 % of the oracle, target 90 %).
+  double track_mismatch_prob = 1.0;
   // Wheelbase of the car, m: the rear wheel uses its front's own posterior
   // from when the car was this far back along its path (the distance
   // integrated from the estimate's |vx|), i.e. at the spot the rear rolls
@@ -212,6 +219,7 @@ class FrictionEstimator {
   void fill_wheel(int w, double fz);
   void report_posterior(int w, double floor_p);
   void record_fronts();
+  bool own_confident(int w) const;
 
   std::shared_ptr<const HypothesisBank> bank_;
   FrictionParams params_;
@@ -225,6 +233,7 @@ class FrictionEstimator {
   // travelled at each of the last kTrackHistory updates (ring buffer).
   std::vector<float> hist_p_;            // [slot][side][h], allocated once
   std::array<double, kTrackHistory> hist_s_{};
+  std::array<std::array<bool, 2>, kTrackHistory> hist_conf_{};  // the front was confident on its own
   int hist_head_ = 0, hist_count_ = 0;
   double distance_ = 0.0;               // m, integral of |vx| dt
   int delayed_slot_ = 0;                // the slot the rears use (an index: copies stay valid)

@@ -87,6 +87,7 @@ TEST(FrictionParams, ParsesKeysAndRejectsUnknownOnes) {
     parse_friction_keys(ot, &t);
     EXPECT_DOUBLE_EQ(t.wheelbase_m, 2.6);
     EXPECT_DOUBLE_EQ(FrictionParams{}.wheelbase_m, 0.0);
+    EXPECT_DOUBLE_EQ(FrictionParams{}.track_mismatch_prob, 1.0);  // off by default
   }
   for (const char* text : {R"({"track_mismatch_prob": 0})", R"({"track_mismatch_prob": 1.5})", R"({"wheelbase_m": -1})"}) {
     FrictionParams t;
@@ -253,6 +254,7 @@ TEST(FrictionEstimator, RearWheelUsesItsSameSideFrontsEvidence) {
   p.transition_rate_hz = 0.0;
   p.use_lateral = false;
   p.correlation_time_s = kDt;  // w = 1: the fronts become confident within the 20 samples
+  p.track_mismatch_prob = 0.1;
   const double e_mis = p.track_mismatch_prob;
   ASSERT_GT(e_mis, 0.0);
   ASSERT_LT(e_mis, 1.0);
@@ -328,7 +330,9 @@ TEST(FrictionEstimator, RearUsesItsFrontsPosteriorFromOneWheelbaseBack) {
   FrictionParams p;
   p.memory_s = 0.5;
   p.use_lateral = false;
+  p.track_mismatch_prob = 0.1;
   p.wheelbase_m = 2.45;  // between 24 and 25 updates of 0.1 m: no rounding at the boundary
+  p.correlation_time_s = kDt;  // w = 1: the fronts become confident (only then do they lend their evidence)
   auto bank = std::make_shared<const HypothesisBank>(toy_model(0.8, 0.3), p);
   const int n = bank->size();
   FrictionEstimator est(bank, p);
@@ -338,6 +342,7 @@ TEST(FrictionEstimator, RearUsesItsFrontsPosteriorFromOneWheelbaseBack) {
   const int lag = 25;                           // 2.45 m at 0.1 m per update: 25 updates back
   ASSERT_LT(lag, kTrackHistory);
   std::vector<std::vector<double>> front_hist;  // FL's own posterior after each update
+  std::vector<bool> front_conf;                 // ... and whether FL was confident
   for (int i = 0; i < 120; ++i) {
     const double mu = i < 60 ? 0.3 : 1.0;  // the fronts cross onto another surface
     for (int w = 0; w < kNumWheels; ++w) {
@@ -346,12 +351,15 @@ TEST(FrictionEstimator, RearUsesItsFrontsPosteriorFromOneWheelbaseBack) {
     }
     est.update(e, i == 0 ? 0.0 : kDt);
     front_hist.emplace_back(est.own_posterior(kFL), est.own_posterior(kFL) + n);
+    front_conf.push_back(est.belief().wheel[kFL].confident);
     // Distance after update i: 0.1 m per update from the second on (the first has dt = 0).
     const int back = i >= lag + 1 ? i - lag : 0;
     std::vector<double> expect(n);
     double z = 0.0;
     for (int h = 0; h < n; ++h) {
-      expect[h] = static_cast<float>(front_hist[back][h]) * (1.0 - p.track_mismatch_prob) + p.track_mismatch_prob / n;
+      // A front that was not confident then lends nothing: the rear's own (uniform).
+      expect[h] = front_conf[back] ? static_cast<float>(front_hist[back][h]) * (1.0 - p.track_mismatch_prob) + p.track_mismatch_prob / n
+                                   : 1.0 / n;
       z += expect[h];
     }
     // Floored like every posterior (the surface may change during dt), renormalised.
@@ -361,6 +369,9 @@ TEST(FrictionEstimator, RearUsesItsFrontsPosteriorFromOneWheelbaseBack) {
     for (int h = 0; h < n; ++h)
       ASSERT_NEAR(est.posterior(kRL)[h], std::max(expect[h] / z, floor_p) / zf, 1e-7) << "update " << i << " h " << h;
   }
+  // Both cases occurred: the front was not confident at first, and was later.
+  EXPECT_FALSE(front_conf.front());
+  EXPECT_TRUE(front_conf[119 - lag]);
   // The fronts crossed at update 60; the rear's belief follows one wheelbase later.
   EXPECT_NEAR(est.belief().wheel[kFL].mu_mean, 1.0, 0.05);
   EXPECT_NEAR(est.belief().wheel[kRL].mu_mean, (1.0 - p.track_mismatch_prob) * 1.0 + p.track_mismatch_prob * 0.675, 0.05);

@@ -77,7 +77,36 @@ struct FrictionParams {
   // force of the posterior mean, and the truth is below mu_lo with only 5 %
   // posterior probability. 0: off.
   double lower_bound_loss = 0.15;
+  // Same track: in straight running a rear wheel rolls over the road its
+  // front wheel on the same side has just rolled over, so the front's
+  // evidence is evidence about the rear's road too. The rear's reported
+  // posterior is its own times a mixture: with probability 1 - this the
+  // road is the one the front's own posterior describes, with this
+  // probability another one (uniform prior):
+  //   q_rear(h) ~ p_rear(h) [(1 - e) p_front(h) + e / N].
+  // Where the two agree the rear's belief sharpens; where the rear's own
+  // evidence contradicts the front's (another road under it, a jump the
+  // rear has not reached yet), the e / N term keeps the rear's own. 1: off
+  // (rear wheels use only their own evidence). Fronts never use the rears.
+  // Only a front that is confident on its own evidence (the rule of
+  // `confident`) lends it: a free-rolling front's posterior may have drifted
+  // in the linear region.
+  // Off by default (1): with 0.1 the belief in ABS braking is much better
+  // (README), but a free-rolling front at launch speed (accel_ice on snow,
+  // vx < 3 m/s) is confident on a wrong low friction and pulls the driven
+  // rears' belief down (estimator-aware TCS 86 % of the oracle, target 90 %).
+  double track_mismatch_prob = 1.0;
+  // Wheelbase of the car, m: the rear wheel uses its front's own posterior
+  // from when the car was this far back along its path (the distance
+  // integrated from the estimate's |vx|), i.e. at the spot the rear rolls
+  // over now, so a change of surface reaches the rear's belief when the rear
+  // reaches it. 0: the front's current posterior (no delay). A delay longer
+  // than the history kept (kTrackHistory samples) uses the oldest kept.
+  double wheelbase_m = 0.0;
 };
+
+// Front-wheel posteriors kept for the same-track delay (samples of update()).
+inline constexpr int kTrackHistory = 256;
 
 // Reads the scenario's "friction" object (keys as in docs/mu_bayes.md, e.g.
 // "mu_step", "memory_s"); keys not given keep their defaults; an unknown key
@@ -176,8 +205,11 @@ class FrictionEstimator {
   // Back to the uniform prior.
   void reset();
 
-  // Posterior probabilities of wheel w over the bank (size() entries).
-  const double* posterior(int wheel) const { return p_[wheel].data(); }
+  // Posterior probabilities of wheel w over the bank (size() entries): the
+  // reported one (the belief's; for a rear wheel with the same-track
+  // evidence of its front wheel) and the one from the wheel's own evidence.
+  const double* posterior(int wheel) const { return q_[wheel].data(); }
+  const double* own_posterior(int wheel) const { return p_[wheel].data(); }
   // Recent evidence of wheel w (nats, forgotten with memory_s).
   double excitation(int wheel) const { return excitation_[wheel]; }
   const HypothesisBank& bank() const { return *bank_; }
@@ -185,13 +217,26 @@ class FrictionEstimator {
 
  private:
   void fill_wheel(int w, double fz);
+  void report_posterior(int w, double floor_p);
+  void record_fronts();
+  bool own_confident(int w) const;
 
   std::shared_ptr<const HypothesisBank> bank_;
   FrictionParams params_;
   PerWheel<std::array<double, kMaxFrictionHypotheses>> lp_{};  // log posterior (normalised)
-  PerWheel<std::array<double, kMaxFrictionHypotheses>> p_{};   // posterior
+  PerWheel<std::array<double, kMaxFrictionHypotheses>> p_{};   // posterior from the wheel's own evidence
+  PerWheel<std::array<double, kMaxFrictionHypotheses>> q_{};   // reported posterior (rears: with the front's)
+  PerWheel<std::array<double, kMaxFrictionHypotheses>> lq_{};  // its log
   PerWheel<double> excitation_{};
   FrictionBelief belief_{};
+  // Same-track history: the fronts' own posteriors (float) and the distance
+  // travelled at each of the last kTrackHistory updates (ring buffer).
+  std::vector<float> hist_p_;            // [slot][side][h], allocated once
+  std::array<double, kTrackHistory> hist_s_{};
+  std::array<std::array<bool, 2>, kTrackHistory> hist_conf_{};  // the front was confident on its own
+  int hist_head_ = 0, hist_count_ = 0;
+  double distance_ = 0.0;               // m, integral of |vx| dt
+  int delayed_slot_ = 0;                // the slot the rears use (an index: copies stay valid)
 };
 
 }  // namespace griplab

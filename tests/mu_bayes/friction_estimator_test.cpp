@@ -72,6 +72,35 @@ TEST(FrictionParams, ParsesKeysAndRejectsUnknownOnes) {
   Json lb_bad = parse_json_text(R"({"lower_bound_loss": 1.0})", "s.json");
   JsonObject olb_bad(lb_bad, "s.json", "friction");
   EXPECT_THROW(parse_friction_keys(olb_bad, &r), InputError);
+  // track_mismatch_prob: a probability in (0, 1].
+  for (const char* text : {R"({"track_mismatch_prob": 1.0})", R"({"track_mismatch_prob": 0.25})"}) {
+    FrictionParams t;
+    Json jt = parse_json_text(text, "s.json");
+    JsonObject ot(jt, "s.json", "friction");
+    parse_friction_keys(ot, &t);
+    EXPECT_GT(t.track_mismatch_prob, 0.2);
+  }
+  {
+    FrictionParams t;
+    Json jt = parse_json_text(R"({"wheelbase_m": 2.6})", "s.json");
+    JsonObject ot(jt, "s.json", "friction");
+    parse_friction_keys(ot, &t);
+    EXPECT_DOUBLE_EQ(t.wheelbase_m, 2.6);
+    EXPECT_DOUBLE_EQ(FrictionParams{}.wheelbase_m, 0.0);
+    EXPECT_DOUBLE_EQ(FrictionParams{}.track_mismatch_prob, 1.0);  // off by default
+  }
+  for (const char* text : {R"({"track_mismatch_prob": 0})", R"({"track_mismatch_prob": 1.5})", R"({"wheelbase_m": -1})"}) {
+    FrictionParams t;
+    Json jt = parse_json_text(text, "s.json");
+    JsonObject ot(jt, "s.json", "friction");
+    try {
+      parse_friction_keys(ot, &t);
+      ADD_FAILURE() << "accepted " << text;
+    } catch (const InputError& e) {
+      const std::string what = e.what();
+      EXPECT_TRUE(what.find("track_mismatch_prob") != std::string::npos || what.find("wheelbase_m") != std::string::npos) << what;
+    }
+  }
 }
 
 // ---------------------------------------------------------------------------
@@ -211,6 +240,141 @@ TEST(FrictionEstimator, AWheelTheFilterFailedToPredictGivesNoEvidence) {
   // The consistent wheels learnt from the same evidence.
   EXPECT_LT(est.belief().wheel[kFR].mu_hi - est.belief().wheel[kFR].mu_lo, 0.5);
   EXPECT_NEAR(est.belief().wheel[kFR].mu_mean, 0.5, 0.1);
+}
+
+// Same track (FrictionParams::track_mismatch_prob): a rear wheel's reported
+// posterior is its own times (1 - e) p_front_own + e / N, in closed form; a
+// rear wheel with no evidence of its own reports that mixture but is never
+// confident on its front's evidence alone; a rear whose own evidence
+// contradicts its front keeps its own; e = 1 is off; the fronts never use
+// the rears.
+TEST(FrictionEstimator, RearWheelUsesItsSameSideFrontsEvidence) {
+  FrictionParams p;
+  p.memory_s = 0.0;
+  p.transition_rate_hz = 0.0;
+  p.use_lateral = false;
+  p.correlation_time_s = kDt;  // w = 1: the fronts become confident within the 20 samples
+  p.track_mismatch_prob = 0.1;
+  const double e_mis = p.track_mismatch_prob;
+  ASSERT_GT(e_mis, 0.0);
+  ASSERT_LT(e_mis, 1.0);
+  auto bank = std::make_shared<const HypothesisBank>(toy_model(0.8, 0.3), p);
+  const int n = bank->size();
+  {
+    // Fronts: mu 0.5 (left) and 0.3 (right); rears: below min_load_n, no
+    // evidence of their own.
+    FrictionEstimator est(bank, p);
+    TireForceEstimate e = base_estimate();
+    e.fz[kRL] = e.fz[kRR] = 0.5 * p.min_load_n;
+    for (int i = 0; i < 20; ++i) {
+      e.fx[kFL] = -0.8 * 0.5 * 4000.0;
+      e.fx[kFR] = -0.8 * 0.3 * 4000.0;
+      for (int w = 0; w < kNumWheels; ++w) e.fx_var[w] = 300.0 * 300.0;
+      est.update(e, kDt);
+    }
+    for (int side = 0; side < 2; ++side) {
+      const int f = side == 0 ? kFL : kFR, r = side == 0 ? kRL : kRR;
+      double s = 0.0;
+      for (int h = 0; h < n; ++h) {
+        EXPECT_NEAR(est.own_posterior(r)[h], 1.0 / n, 1e-12);
+        // (the fronts' history is kept in float)
+        EXPECT_NEAR(est.posterior(r)[h], (1.0 - e_mis) * est.own_posterior(f)[h] + e_mis / n, 1e-7) << h;
+        EXPECT_EQ(est.posterior(f)[h], est.own_posterior(f)[h]);  // fronts: own only
+        s += est.posterior(r)[h];
+      }
+      EXPECT_NEAR(s, 1.0, 1e-12);
+      EXPECT_TRUE(est.belief().wheel[f].confident);
+      EXPECT_FALSE(est.belief().wheel[r].confident);  // no evidence of its own
+      EXPECT_NEAR(est.belief().wheel[r].mu_mean, (1.0 - e_mis) * est.belief().wheel[f].mu_mean + e_mis * 0.5 * (p.mu_min + p.mu_max), 1e-6);
+    }
+  }
+  {
+    // Rear left's own evidence at mu 1.0 against its front's 0.3: it keeps its own.
+    FrictionEstimator est(bank, p);
+    TireForceEstimate e = base_estimate();
+    for (int i = 0; i < 20; ++i) {
+      for (int w = 0; w < kNumWheels; ++w) e.fx[w] = -0.8 * 0.3 * 4000.0;
+      e.fx[kRL] = -0.8 * 1.0 * 4000.0;
+      for (int w = 0; w < kNumWheels; ++w) e.fx_var[w] = 300.0 * 300.0;
+      est.update(e, kDt);
+    }
+    EXPECT_NEAR(est.belief().wheel[kFL].mu_mean, 0.3, 0.05);
+    EXPECT_NEAR(est.belief().wheel[kRL].mu_mean, 1.0, 0.05);
+    EXPECT_TRUE(est.belief().wheel[kRL].confident);
+    // Where they agree (right side) the rear is at least as sharp as on its own.
+    const WheelFriction& rr = est.belief().wheel[kRR];
+    EXPECT_NEAR(rr.mu_mean, 0.3, 0.05);
+    EXPECT_LE(rr.mu_hi - rr.mu_lo, est.belief().wheel[kFR].mu_hi - est.belief().wheel[kFR].mu_lo + 1e-12);
+  }
+  {
+    // Off: e = 1, the rears report their own posterior.
+    FrictionParams off = p;
+    off.track_mismatch_prob = 1.0;
+    FrictionEstimator est(bank, off);
+    TireForceEstimate e = base_estimate();
+    e.fz[kRL] = 0.5 * p.min_load_n;
+    for (int i = 0; i < 20; ++i) {
+      for (int w = 0; w < kNumWheels; ++w) e.fx[w] = -0.8 * 0.5 * 4000.0;
+      for (int w = 0; w < kNumWheels; ++w) e.fx_var[w] = 300.0 * 300.0;
+      est.update(e, kDt);
+    }
+    for (int h = 0; h < n; ++h) EXPECT_NEAR(est.posterior(kRL)[h], 1.0 / n, 1e-12);
+  }
+}
+
+// With wheelbase_m the rear uses its front's own posterior from when the car
+// was that far back (distance from |vx| dt): exactly the one recorded
+// round(L / (vx dt)) updates ago; before that much history exists, the
+// oldest one.
+TEST(FrictionEstimator, RearUsesItsFrontsPosteriorFromOneWheelbaseBack) {
+  FrictionParams p;
+  p.memory_s = 0.5;
+  p.use_lateral = false;
+  p.track_mismatch_prob = 0.1;
+  p.wheelbase_m = 2.45;  // between 24 and 25 updates of 0.1 m: no rounding at the boundary
+  p.correlation_time_s = kDt;  // w = 1: the fronts become confident (only then do they lend their evidence)
+  auto bank = std::make_shared<const HypothesisBank>(toy_model(0.8, 0.3), p);
+  const int n = bank->size();
+  FrictionEstimator est(bank, p);
+  TireForceEstimate e = base_estimate();
+  e.vx = -20.0;  // |vx|: reversing counts as distance too
+  e.fz[kRL] = e.fz[kRR] = 0.5 * p.min_load_n;  // rears: no evidence of their own
+  const int lag = 25;                           // 2.45 m at 0.1 m per update: 25 updates back
+  ASSERT_LT(lag, kTrackHistory);
+  std::vector<std::vector<double>> front_hist;  // FL's own posterior after each update
+  std::vector<bool> front_conf;                 // ... and whether FL was confident
+  for (int i = 0; i < 120; ++i) {
+    const double mu = i < 60 ? 0.3 : 1.0;  // the fronts cross onto another surface
+    for (int w = 0; w < kNumWheels; ++w) {
+      e.fx[w] = -0.8 * mu * 4000.0;
+      e.fx_var[w] = 300.0 * 300.0;
+    }
+    est.update(e, i == 0 ? 0.0 : kDt);
+    front_hist.emplace_back(est.own_posterior(kFL), est.own_posterior(kFL) + n);
+    front_conf.push_back(est.belief().wheel[kFL].confident);
+    // Distance after update i: 0.1 m per update from the second on (the first has dt = 0).
+    const int back = i >= lag + 1 ? i - lag : 0;
+    std::vector<double> expect(n);
+    double z = 0.0;
+    for (int h = 0; h < n; ++h) {
+      // A front that was not confident then lends nothing: the rear's own (uniform).
+      expect[h] = front_conf[back] ? static_cast<float>(front_hist[back][h]) * (1.0 - p.track_mismatch_prob) + p.track_mismatch_prob / n
+                                   : 1.0 / n;
+      z += expect[h];
+    }
+    // Floored like every posterior (the surface may change during dt), renormalised.
+    const double floor_p = i == 0 ? 0.0 : p.transition_rate_hz * kDt / n;
+    double zf = 0.0;
+    for (int h = 0; h < n; ++h) zf += std::max(expect[h] / z, floor_p);
+    for (int h = 0; h < n; ++h)
+      ASSERT_NEAR(est.posterior(kRL)[h], std::max(expect[h] / z, floor_p) / zf, 1e-7) << "update " << i << " h " << h;
+  }
+  // Both cases occurred: the front was not confident at first, and was later.
+  EXPECT_FALSE(front_conf.front());
+  EXPECT_TRUE(front_conf[119 - lag]);
+  // The fronts crossed at update 60; the rear's belief follows one wheelbase later.
+  EXPECT_NEAR(est.belief().wheel[kFL].mu_mean, 1.0, 0.05);
+  EXPECT_NEAR(est.belief().wheel[kRL].mu_mean, (1.0 - p.track_mismatch_prob) * 1.0 + p.track_mismatch_prob * 0.675, 0.05);
 }
 
 // ---------------------------------------------------------------------------

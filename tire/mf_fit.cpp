@@ -2,7 +2,10 @@
 #include "tire/mf_fit.hpp"
 
 #include <algorithm>
+#include <array>
 #include <cmath>
+#include <cstdio>
+#include <limits>
 #include <string>
 
 #include <unsupported/Eigen/NonLinearOptimization>
@@ -29,9 +32,14 @@ struct FitFunctor {
   const std::vector<std::string>* keys = nullptr;
   RoadScale road;
   mutable int evaluations = 0;
+  // Plausible box of each key (lo, hi, weight): a residual w * (distance
+  // outside the box) per key keeps the LM out of degenerate curves. Empty:
+  // no box rows (the Jacobian of the data alone).
+  std::vector<std::array<double, 3>> box;
 
   int inputs() const { return static_cast<int>(keys->size()); }
-  int values() const { return static_cast<int>(samples->size()); }
+  int data_values() const { return static_cast<int>(samples->size()); }
+  int values() const { return data_values() + static_cast<int>(box.size()); }
 
   TirFile with(const Eigen::VectorXd& p) const {
     TirFile t = *nominal;
@@ -50,12 +58,20 @@ struct FitFunctor {
 
   int operator()(const Eigen::VectorXd& p, Eigen::VectorXd& r) const {
     residuals(p, r);
+    const int n = data_values();
+    for (std::size_t i = 0; i < box.size(); ++i) {
+      const double v = p[static_cast<Eigen::Index>(i)];
+      const auto& b = box[i];
+      r[n + static_cast<Eigen::Index>(i)] = b[2] * (v > b[1] ? v - b[1] : v < b[0] ? v - b[0] : 0.0);
+    }
     return r.allFinite() ? 0 : -1;
   }
 
   int df(const Eigen::VectorXd& p, Eigen::MatrixXd& jac) const {
-    Eigen::VectorXd rp(values()), rm(values());
+    const int n = data_values();
+    Eigen::VectorXd rp(n), rm(n);
     Eigen::VectorXd q = p;
+    jac.setZero();
     for (int i = 0; i < p.size(); ++i) {
       const double h = fd_step(p[i]);
       q[i] = p[i] + h;
@@ -63,7 +79,11 @@ struct FitFunctor {
       q[i] = p[i] - h;
       residuals(q, rm);
       q[i] = p[i];
-      jac.col(i) = (rp - rm) / (2.0 * h);
+      jac.col(i).head(n) = (rp - rm) / (2.0 * h);
+      if (static_cast<std::size_t>(i) < box.size()) {
+        const auto& b = box[static_cast<std::size_t>(i)];
+        jac(n + i, i) = (p[i] > b[1] || p[i] < b[0]) ? b[2] : 0.0;
+      }
     }
     return jac.allFinite() ? 0 : -1;
   }
@@ -81,73 +101,240 @@ double mf_sample_force(const MagicFormula& mf, MfDirection dir, const MfSample& 
   const double vx = mf.longvl();
   double f = 0.0;
   for (int w = 0; w < s.wheels; ++w) {
-    const TireOutput<double> o = mf.eval_d(s.fz[w], s.kappa[w], s.alpha[w], 0.0, vx, road, s.mirror[w]);
+    const TireOutput<double> o = mf.eval_d(s.fz[w], s.kappa[w], s.alpha[w], s.gamma[w], vx, road, s.mirror[w]);
     f += dir == MfDirection::lateral ? o.fy : o.fx;
   }
   return f;
 }
 
+double mf_prior_sigma(const TirFile& nominal, const std::string& key) {
+  auto rel = [&](const std::string& k, double floor) { return std::max(0.3 * std::abs(nominal.get(k)), floor); };
+  if (key == "PDY1" || key == "PDX1") return rel(key, 0.1);
+  if (key == "PKY1" || key == "PKX1") return rel(key, 3.0);
+  if (key == "PKY2") return rel(key, 0.3);
+  if (key == "PKX2") return std::max(0.3 * std::abs(nominal.get("PKX1")), 3.0);
+  if (key == "PDY2" || key == "PDX2") return 0.1;
+  if (key == "PCY1" || key == "PCX1") return 0.1;
+  if (key == "PEY1" || key == "PEX1") return 0.3;
+  throw InputError("mf_prior_sigma: no prior for " + key);
+}
+
+std::pair<double, double> mf_plausible_range(const TirFile& nominal, const std::string& key) {
+  const double v = nominal.get(key);
+  auto signed_range = [](double nom, double lo, double hi) {
+    return nom < 0.0 ? std::pair{-hi, -lo} : std::pair{lo, hi};
+  };
+  if (key == "PDY1" || key == "PDX1") return signed_range(v, 0.02, 3.0);
+  if (key == "PKY1" || key == "PKX1" || key == "PKY2") return signed_range(v, 0.2 * std::abs(v), 5.0 * std::abs(v));
+  if (key == "PKX2") return {-3.0 * std::abs(nominal.get("PKX1")), 3.0 * std::abs(nominal.get("PKX1"))};
+  if (key == "PDY2" || key == "PDX2") return {-0.6, 0.3};
+  if (key == "PCY1") return {1.05, 2.0};
+  if (key == "PCX1") return {1.05, 2.2};
+  if (key == "PEY1" || key == "PEX1") return {-3.0, 0.95};
+  throw InputError("mf_plausible_range: no range for " + key);
+}
+
+namespace {
+
+bool is_level_key(const std::string& k) { return k == "PDY1" || k == "PDX1"; }
+bool is_load_key(const std::string& k) { return k == "PDY2" || k == "PDX2" || k == "PKY2" || k == "PKX2"; }
+
+// The nominal file with a zero start of a shape or level factor replaced by
+// the book's typical value (a zero would stall the LM's scaling, and a held
+// zero PCY1 or PKY2 would be a degenerate curve).
+TirFile fit_base(const TirFile& nominal, const std::vector<std::string>& keys) {
+  TirFile t = nominal;
+  for (const std::string& k : keys) {
+    if (t.get(k) != 0.0) continue;
+    if (k == "PCY1") t.set(k, 1.3);
+    if (k == "PCX1") t.set(k, 1.65);
+    if (k == "PDY1" || k == "PDX1") t.set(k, 1.0);
+    if (k == "PKY1") t.set(k, -15.0);
+    if (k == "PKY2") t.set(k, 1.7);
+    if (k == "PKX1") t.set(k, 20.0);
+  }
+  return t;
+}
+
+bool lm_converged(Eigen::LevenbergMarquardtSpace::Status st) {
+  using namespace Eigen::LevenbergMarquardtSpace;
+  return st == RelativeReductionTooSmall || st == RelativeErrorTooSmall || st == RelativeErrorAndReductionTooSmall ||
+         st == CosinusTooSmall || st == FtolTooSmall || st == XtolTooSmall || st == GtolTooSmall;
+}
+
+// |corr(Fz, |slip|)| over the samples' wheels (why a load key is not identified).
+double load_slip_correlation(const std::vector<MfSample>& samples, MfDirection dir) {
+  double sx = 0, sy = 0, sxx = 0, syy = 0, sxy = 0;
+  int n = 0;
+  for (const MfSample& s : samples)
+    for (int w = 0; w < s.wheels; ++w) {
+      const double x = s.fz[w];
+      const double y = std::abs(dir == MfDirection::lateral ? s.alpha[w] : s.kappa[w]);
+      sx += x, sy += y, sxx += x * x, syy += y * y, sxy += x * y;
+      ++n;
+    }
+  if (n < 2) return 0.0;
+  const double cx = sxx - sx * sx / n, cy = syy - sy * sy / n, cxy = sxy - sx * sy / n;
+  return cx > 0 && cy > 0 ? std::abs(cxy) / std::sqrt(cx * cy) : 1.0;
+}
+
+}  // namespace
+
 MfFitResult fit_magic_formula(const TirFile& nominal, MfDirection dir, const std::vector<MfSample>& samples,
                               const MfFitOptions& opt) {
-  const std::vector<std::string>& keys = mf_fit_keys(dir);
-  const int p = static_cast<int>(keys.size());
+  const std::vector<std::string>& all = mf_fit_keys(dir);
+  const int pall = static_cast<int>(all.size());
   const int n = static_cast<int>(samples.size());
-  if (n < 3 * p) {
+  if (n < 3 * pall) {
     throw InputError("Magic Formula fit: " + std::to_string(n) + " samples, expected at least " +
-                     std::to_string(3 * p) + " for " + std::to_string(p) + " coefficients");
+                     std::to_string(3 * pall) + " for " + std::to_string(pall) + " coefficients");
   }
-  FitFunctor fun;
-  fun.nominal = &nominal;
-  fun.dir = dir;
-  fun.samples = &samples;
-  fun.keys = &keys;
-  fun.road = opt.road;
+  const TirFile base = fit_base(nominal, all);
+  Eigen::VectorXd prior(pall);
+  for (int i = 0; i < pall; ++i) prior[i] = mf_prior_sigma(base, all[i]);
+
+  double force_rms = 0.0;
+  for (const MfSample& sm : samples) force_rms += sm.force * sm.force;
+  force_rms = std::max(std::sqrt(force_rms / n), 1.0);
 
   MfFitResult res;
-  res.keys = keys;
   res.samples = n;
-  res.start.resize(p);
-  for (int i = 0; i < p; ++i) res.start[i] = nominal.get(keys[i]);
-  // A zero start (a file without the key) would stall the LM's scaling: the
-  // shape and curvature factors need a value, give them the book's typical ones.
-  Eigen::VectorXd x = res.start;
-  for (int i = 0; i < p; ++i) {
-    if (x[i] != 0.0) continue;
-    if (keys[i] == "PCY1") x[i] = 1.3;
-    if (keys[i] == "PCX1") x[i] = 1.65;
-    if (keys[i] == "PDY1" || keys[i] == "PDX1") x[i] = 1.0;
-    if (keys[i] == "PKY1") x[i] = -15.0;
-    if (keys[i] == "PKY2") x[i] = 1.7;
-    if (keys[i] == "PKX1") x[i] = 20.0;
-  }
-
-  Eigen::LevenbergMarquardt<FitFunctor> lm(fun);
-  lm.parameters.maxfev = opt.max_function_evaluations;
-  lm.parameters.xtol = opt.xtol;
-  lm.parameters.ftol = opt.ftol;
-  const Eigen::LevenbergMarquardtSpace::Status st = lm.minimize(x);
-  res.lm_info = static_cast<int>(st);
-  res.converged = st == Eigen::LevenbergMarquardtSpace::RelativeReductionTooSmall ||
-                  st == Eigen::LevenbergMarquardtSpace::RelativeErrorTooSmall ||
-                  st == Eigen::LevenbergMarquardtSpace::RelativeErrorAndReductionTooSmall ||
-                  st == Eigen::LevenbergMarquardtSpace::CosinusTooSmall ||
-                  st == Eigen::LevenbergMarquardtSpace::FtolTooSmall ||
-                  st == Eigen::LevenbergMarquardtSpace::XtolTooSmall ||
-                  st == Eigen::LevenbergMarquardtSpace::GtolTooSmall;
-  res.values = x;
-  res.function_evaluations = fun.evaluations;
-
+  std::vector<int> active(static_cast<std::size_t>(pall));
+  for (int i = 0; i < pall; ++i) active[static_cast<std::size_t>(i)] = i;
   Eigen::VectorXd r(n);
-  fun.residuals(x, r);
-  Eigen::MatrixXd jac(n, p);
-  fun.df(x, jac);
-  const double ss = r.squaredNorm();
-  res.residual_rms_N = std::sqrt(ss / n);
-  res.residual_sigma_N = std::sqrt(ss / std::max(n - p, 1));
-  const Eigen::MatrixXd jtj = jac.transpose() * jac;
-  Eigen::CompleteOrthogonalDecomposition<Eigen::MatrixXd> cod(jtj);
-  res.covariance = res.residual_sigma_N * res.residual_sigma_N * cod.pseudoInverse();
-  res.tir = fun.with(x);
+  for (;;) {
+    std::vector<std::string> keys;
+    for (int i : active) keys.push_back(all[static_cast<std::size_t>(i)]);
+    const int p = static_cast<int>(keys.size());
+    FitFunctor fun;
+    fun.nominal = &base;
+    fun.dir = dir;
+    fun.samples = &samples;
+    fun.keys = &keys;
+    fun.road = opt.road;
+    // Continuation: the level and stiffness first (a well-posed 2-coefficient
+    // fit that moves the curve onto the data from a nominal that may be on
+    // another road), then the shape and curvature, then the load dependence,
+    // each stage from the last one's values: a 6-coefficient step from a far
+    // start wanders into degenerate curves (C < 0) on noisy samples.
+    TirFile cur = base;
+    Eigen::LevenbergMarquardtSpace::Status st = Eigen::LevenbergMarquardtSpace::ImproperInputParameters;
+    std::size_t last_stage_size = 0;
+    for (int stage = 0; stage < 3; ++stage) {
+      std::vector<std::string> sk;
+      for (const std::string& k : keys) {
+        const int level = (k == "PDY1" || k == "PDX1" || k == "PKY1" || k == "PKX1") ? 0 : is_load_key(k) ? 2 : 1;
+        if (level <= stage) sk.push_back(k);
+      }
+      if (sk.empty() || sk.size() == last_stage_size) continue;  // nothing new in this stage
+      last_stage_size = sk.size();
+      FitFunctor sf = fun;
+      sf.nominal = &cur;
+      sf.keys = &sk;
+      sf.evaluations = 0;
+      for (const std::string& k : sk) {
+        const auto [lo, hi] = mf_plausible_range(base, k);
+        sf.box.push_back({lo, hi, 10.0 * std::sqrt(static_cast<double>(n)) * force_rms / (hi - lo)});
+      }
+      Eigen::VectorXd xs(static_cast<Eigen::Index>(sk.size()));
+      for (std::size_t i = 0; i < sk.size(); ++i) xs[static_cast<Eigen::Index>(i)] = cur.get(sk[i]);
+      Eigen::LevenbergMarquardt<FitFunctor> lm(sf);
+      lm.parameters.maxfev = opt.max_function_evaluations;
+      lm.parameters.xtol = opt.xtol;
+      lm.parameters.ftol = opt.ftol;
+      st = lm.minimize(xs);
+      res.function_evaluations += sf.evaluations;
+      cur = sf.with(xs);
+    }
+    Eigen::VectorXd x(p);
+    for (int i = 0; i < p; ++i) x[i] = cur.get(keys[static_cast<std::size_t>(i)]);
+    res.lm_info = static_cast<int>(st);
+    res.converged = lm_converged(st);
+    res.keys = keys;
+    res.values = x;
+    res.start.resize(p);
+    for (int i = 0; i < p; ++i) res.start[i] = nominal.get(keys[static_cast<std::size_t>(i)]);
+    res.tir = fun.with(x);
+
+    // Residuals and the Jacobian of every candidate at the fit.
+    fun.residuals(x, r);
+    const double ss = r.squaredNorm();
+    res.residual_rms_N = std::sqrt(ss / n);
+    res.residual_sigma_N = std::sqrt(ss / std::max(n - p, 1));
+    double r01 = 0.0;
+    for (int k = 0; k + 1 < n; ++k) r01 += r[k] * r[k + 1];
+    const double rho = ss > 0.0 ? std::clamp(r01 / ss, 0.0, 0.98) : 0.0;
+    res.residual_lag1_correlation = rho;
+    res.covariance_inflation = opt.autocorrelation_correction ? (1.0 + rho) / (1.0 - rho) : 1.0;
+    FitFunctor whole = fun;
+    whole.nominal = &res.tir;
+    whole.keys = &all;
+    Eigen::VectorXd xa(pall);
+    for (int i = 0; i < pall; ++i) xa[i] = res.tir.get(all[static_cast<std::size_t>(i)]);
+    Eigen::MatrixXd jall(n, pall);
+    whole.df(xa, jall);
+    Eigen::MatrixXd ja(n, p);
+    for (int i = 0; i < p; ++i) ja.col(i) = jall.col(active[static_cast<std::size_t>(i)]);
+    const Eigen::MatrixXd jtj = ja.transpose() * ja;
+    Eigen::CompleteOrthogonalDecomposition<Eigen::MatrixXd> cod(jtj);
+    const Eigen::MatrixXd jtj_pinv = cod.pseudoInverse();
+    res.covariance = res.covariance_inflation * res.residual_sigma_N * res.residual_sigma_N * jtj_pinv;
+    const int h = static_cast<int>(res.held.size());
+    res.held_sensitivity.resize(p, h);
+    for (int j = 0; j < h; ++j) {
+      const int col = static_cast<int>(std::find(all.begin(), all.end(), res.held[static_cast<std::size_t>(j)].key) - all.begin());
+      res.held_sensitivity.col(j) = -jtj_pinv * (ja.transpose() * jall.col(col));
+    }
+    Eigen::MatrixXd js = jall * prior.asDiagonal();
+    res.scaled_singular_values = Eigen::JacobiSVD<Eigen::MatrixXd>(js).singularValues();
+
+    if (!opt.select_identifiable) break;
+    int worst = -1;
+    bool worst_edge = false;
+    int worst_class = 3;
+    double worst_ratio = opt.max_sigma_over_prior;
+    for (int i = 0; i < p; ++i) {
+      const int k = active[static_cast<std::size_t>(i)];
+      if (is_level_key(all[static_cast<std::size_t>(k)])) continue;
+      double ratio = std::sqrt(std::max(0.0, res.covariance(i, i))) / prior[k];
+      const auto [lo, hi] = mf_plausible_range(base, all[static_cast<std::size_t>(k)]);
+      const bool edge = !(x[i] > lo + 1e-3 * (hi - lo) && x[i] < hi - 1e-3 * (hi - lo));
+      if (edge) ratio = std::numeric_limits<double>::infinity();
+      // Held first: the load dependence (the direction vehicle data excite
+      // least), then the shape and curvature, the stiffness PK*1 last; the
+      // worst ratio within a class.
+      const std::string& key = all[static_cast<std::size_t>(k)];
+      const int cls = is_load_key(key) ? 0 : (key == "PKY1" || key == "PKX1") ? 2 : 1;
+      if (!(ratio <= opt.max_sigma_over_prior) && (cls < worst_class || (cls == worst_class && !(ratio <= worst_ratio)))) {
+        worst = i;
+        worst_ratio = ratio;
+        worst_edge = edge;
+        worst_class = cls;
+      }
+    }
+    if (worst < 0) break;
+    const int k = active[static_cast<std::size_t>(worst)];
+    MfFitResult::Held hd;
+    hd.key = all[static_cast<std::size_t>(k)];
+    hd.value = base.get(hd.key);
+    hd.prior_sigma = prior[k];
+    hd.sigma_over_prior = worst_ratio;
+    char buf[200];
+    if (worst_edge)
+      std::snprintf(buf, sizeof buf, "the fit ran to the edge of its plausible range (%.4g): not identified by these samples",
+                    x[worst]);
+    else
+      std::snprintf(buf, sizeof buf, "sigma from the data %.3g x its prior sigma %.3g (> %.2f): not identified by these samples",
+                    worst_ratio, prior[k], opt.max_sigma_over_prior);
+    hd.why = buf;
+    if (is_load_key(hd.key)) {
+      std::snprintf(buf, sizeof buf, "; load dependence, |corr(Fz, |slip|)| of the samples %.2f",
+                    load_slip_correlation(samples, dir));
+      hd.why += buf;
+    }
+    res.held.push_back(hd);
+    active.erase(active.begin() + worst);
+  }
   return res;
 }
 
@@ -158,32 +345,62 @@ MfPeak mf_pure_peak(const TirFile& tir, MfDirection dir, double fz, const RoadSc
   return MfPeak{pk.force / fz, pk.slip};
 }
 
+namespace {
+
+// Variance of a functional q(tir) of the fit: g' C g over the fitted keys plus
+// the held keys' priors through the refit (mf_fit.hpp).
+template <class Q>
+double functional_variance(const MfFitResult& fit, Q q) {
+  const int p = static_cast<int>(fit.values.size());
+  auto grad = [&](const std::string& key, double v) {
+    // The slip of the peak is found by a search; a step of 1e-4 of the value
+    // keeps the search's resolution (~1e-8) small against the change.
+    const double h = 1e-4 * std::max(std::abs(v), 1e-2);
+    TirFile tp = fit.tir, tm = fit.tir;
+    tp.set(key, v + h);
+    tm.set(key, v - h);
+    return (q(tp) - q(tm)) / (2.0 * h);
+  };
+  Eigen::VectorXd g(p);
+  for (int i = 0; i < p; ++i) g[i] = grad(fit.keys[static_cast<std::size_t>(i)], fit.values[i]);
+  double var = g.dot(fit.covariance * g);
+  for (std::size_t j = 0; j < fit.held.size(); ++j) {
+    double gt = grad(fit.held[j].key, fit.held[j].value);
+    if (fit.held_sensitivity.cols() > static_cast<Eigen::Index>(j) && fit.held_sensitivity.rows() == p)
+      gt += g.dot(fit.held_sensitivity.col(static_cast<Eigen::Index>(j)));
+    var += gt * gt * fit.held[j].prior_sigma * fit.held[j].prior_sigma;
+  }
+  return std::max(0.0, var);
+}
+
+}  // namespace
+
 MfPeakEstimate mf_peak_with_ci(const MfFitResult& fit, MfDirection dir, double fz, const MfFitOptions& opt) {
   MfPeakEstimate e;
   const MfPeak pk = mf_pure_peak(fit.tir, dir, fz, opt.road);
   e.mu = pk.mu;
   e.slip = pk.slip;
-  const int p = static_cast<int>(fit.values.size());
-  Eigen::VectorXd gmu(p), gslip(p);
-  for (int i = 0; i < p; ++i) {
-    // The slip of the peak is found by a search; a step of 1e-4 of the value
-    // keeps the search's resolution (~1e-8) small against the change.
-    const double h = 1e-4 * std::max(std::abs(fit.values[i]), 1e-2);
-    TirFile tp = fit.tir, tm = fit.tir;
-    tp.set(fit.keys[i], fit.values[i] + h);
-    tm.set(fit.keys[i], fit.values[i] - h);
-    const MfPeak a = mf_pure_peak(tp, dir, fz, opt.road);
-    const MfPeak b = mf_pure_peak(tm, dir, fz, opt.road);
-    gmu[i] = (a.mu - b.mu) / (2.0 * h);
-    gslip[i] = (a.slip - b.slip) / (2.0 * h);
-  }
-  e.mu_sigma = std::sqrt(std::max(0.0, gmu.dot(fit.covariance * gmu)));
-  e.slip_sigma = std::sqrt(std::max(0.0, gslip.dot(fit.covariance * gslip)));
+  e.mu_sigma = std::sqrt(functional_variance(fit, [&](const TirFile& t) { return mf_pure_peak(t, dir, fz, opt.road).mu; }));
+  e.slip_sigma =
+      std::sqrt(functional_variance(fit, [&](const TirFile& t) { return mf_pure_peak(t, dir, fz, opt.road).slip; }));
   e.mu_lo = e.mu - opt.ci_level_sigma * e.mu_sigma;
   e.mu_hi = e.mu + opt.ci_level_sigma * e.mu_sigma;
   e.slip_lo = e.slip - opt.ci_level_sigma * e.slip_sigma;
   e.slip_hi = e.slip + opt.ci_level_sigma * e.slip_sigma;
   return e;
+}
+
+MfCurvePoint mf_curve_with_sigma(const MfFitResult& fit, MfDirection dir, double fz, double slip,
+                                 const MfFitOptions& opt) {
+  auto q = [&](const TirFile& t) {
+    if (fz <= 0.0) return 0.0;
+    MagicFormula mf(t);
+    const double k = dir == MfDirection::lateral ? 0.0 : -std::abs(slip);
+    const double a = dir == MfDirection::lateral ? std::abs(slip) : 0.0;
+    const auto o = mf.eval_d(fz, k, a, 0.0, mf.longvl(), opt.road);
+    return std::abs(dir == MfDirection::lateral ? o.fy : o.fx) / fz;
+  };
+  return MfCurvePoint{q(fit.tir), std::sqrt(functional_variance(fit, q))};
 }
 
 }  // namespace griplab

@@ -118,6 +118,69 @@ TEST(MfFit, WrittenTirReadsBackToTheSameCurve) {
   }
 }
 
+// Samples whose load rises with the slip (a ramp steer: load and slip
+// together): the load dependence is not identified and is held at nominal,
+// with the reason; the peak at the samples' mean load is still recovered
+// within 2 % under noise, and its interval covers the truth.
+TEST(MfFit, LoadRisingWithSlipHoldsTheLoadDependence) {
+  const TirFile nominal = load_tir_file(kTire);
+  TirFile truth = nominal;
+  truth.set("PDY1", nominal.get("PDY1") * 0.9);
+  truth.set("PKY1", nominal.get("PKY1") * 1.1);
+  MagicFormula mf(truth);
+  std::mt19937 rng(5);
+  std::normal_distribution<double> nd(0.0, 1.0);
+  std::vector<MfSample> v;
+  double fz_sum = 0.0;
+  for (int i = 1; i <= 300; ++i) {
+    MfSample s;
+    s.alpha[0] = 0.25 * i / 300.0;
+    s.fz[0] = 3500.0 + 4000.0 * s.alpha[0];  // load follows slip exactly
+    s.force = mf_sample_force(mf, MfDirection::lateral, s, {}) + 100.0 * nd(rng);
+    fz_sum += s.fz[0];
+    v.push_back(s);
+  }
+  const auto fit = fit_magic_formula(nominal, MfDirection::lateral, v);
+  bool load_key_held = false;
+  for (const auto& h : fit.held) {
+    EXPECT_NE(h.key, "PDY1");  // the level is never held
+    EXPECT_FALSE(h.why.empty());
+    if (h.key == "PDY2" || h.key == "PKY2") load_key_held = true;
+  }
+  EXPECT_TRUE(load_key_held);
+  const double fz = fz_sum / v.size();
+  const MfPeak want = mf_pure_peak(truth, MfDirection::lateral, fz);
+  const MfPeakEstimate pk = mf_peak_with_ci(fit, MfDirection::lateral, fz);
+  EXPECT_NEAR(pk.mu, want.mu, 0.02 * want.mu);
+  EXPECT_LE(pk.mu_lo, want.mu);
+  EXPECT_GE(pk.mu_hi, want.mu);
+}
+
+// Samples of the linear range only: the curvature is not identified
+// (held), and the fit stays in its plausible box (no C -> 0 degenerate line).
+TEST(MfFit, LinearRangeOnlyStaysInThePlausibleBox) {
+  const TirFile nominal = load_tir_file(kTire);
+  MagicFormula mf(nominal);
+  std::mt19937 rng(9);
+  std::normal_distribution<double> nd(0.0, 1.0);
+  std::vector<MfSample> v;
+  for (double fz = 3000.0; fz <= 5000.0; fz += 1000.0)
+    for (int i = 1; i <= 100; ++i) {
+      MfSample s;
+      s.alpha[0] = 0.03 * i / 100.0;
+      s.fz[0] = fz;
+      s.force = mf_sample_force(mf, MfDirection::lateral, s, {}) + 100.0 * nd(rng);
+      v.push_back(s);
+    }
+  const auto fit = fit_magic_formula(nominal, MfDirection::lateral, v);
+  EXPECT_FALSE(fit.held.empty());
+  for (std::size_t i = 0; i < fit.keys.size(); ++i) {
+    const auto [lo, hi] = mf_plausible_range(nominal, fit.keys[i]);
+    EXPECT_GE(fit.values[static_cast<Eigen::Index>(i)], lo - 1e-6 * std::abs(lo)) << fit.keys[i];
+    EXPECT_LE(fit.values[static_cast<Eigen::Index>(i)], hi + 1e-6 * std::abs(hi)) << fit.keys[i];
+  }
+}
+
 TEST(MfFit, TooFewSamplesIsAnInputError) {
   const TirFile nominal = load_tir_file(kTire);
   std::vector<MfSample> few(5);

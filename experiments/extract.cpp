@@ -66,6 +66,7 @@ ExtractSeries read_extract_series(const std::string& dir, bool use_truth) {
   if (use_truth && !s.has_truth) throw InputError(file + ": --truth needs the *_true columns of a run's signals.csv");
   const std::string sfx = use_truth ? "_true" : "_est";
   s.vx = t.find("vx" + sfx) >= 0 ? t.col("vx" + sfx) : t.col("vx_est");
+  s.phi = column_or_nan(t, "phi" + sfx);
   for (int w = 0; w < 4; ++w) {
     const std::string n = kWheel[w];
     ExtractSeries::Wheel& wh = s.wheel[static_cast<std::size_t>(w)];
@@ -125,9 +126,18 @@ std::vector<ExtractSample> select_samples(const ExtractSeries& s, MfDirection di
       slip_rate[i] = std::abs(window_rate(s.t, slip, i, m));
     }
     const double max_slip_rate = dir == MfDirection::lateral ? opt.max_alpha_rate_radps : opt.max_kappa_rate_per_s;
+    // Near or at wheel lock (longitudinal): no sample within +-lock_guard_s of a locked one.
+    std::vector<char> near_lock(n, 0);
+    if (dir == MfDirection::longitudinal) {
+      const std::size_t g = static_cast<std::size_t>(std::lround(opt.lock_guard_s / dt));
+      for (std::size_t i = 0; i < n; ++i) {
+        if (!(std::abs(slip[i]) >= opt.lock_kappa)) continue;
+        for (std::size_t k = i >= g ? i - g : 0; k <= std::min(n - 1, i + g); ++k) near_lock[k] = 1;
+      }
+    }
     for (std::size_t i = 0; i < n; ++i) {
       if (!(std::abs(s.vx[i]) >= opt.min_speed_mps) || !(fz[i] > 0.0) || !std::isfinite(force[i]) ||
-          !std::isfinite(slip[i]))
+          !std::isfinite(slip[i]) || near_lock[i])
         continue;
       bool steady = true;
       for (std::size_t k = i >= m ? i - m : 0; k <= std::min(n - 1, i + m) && steady; ++k)
@@ -141,6 +151,8 @@ std::vector<ExtractSample> select_samples(const ExtractSeries& s, MfDirection di
       e.force = force[i];
       e.force_true = force_true[i];
       bool ok = true;
+      const double gamma = opt.camber_from_roll && i < s.phi.size() && std::isfinite(s.phi[i]) ? s.phi[i] : 0.0;
+      e.mf.gamma[0] = e.mf.gamma[1] = gamma;
       if (dir == MfDirection::lateral) {
         e.mf.wheels = 2;
         for (int k = 0; k < 2; ++k) {
@@ -203,6 +215,9 @@ void fit_entry(ExtractEntry& e, const std::vector<const ExtractSample*>& v, MfDi
   e.fit = fit_magic_formula(nominal, dir, thin(v, opt.max_samples), fo);
   e.fitted = true;
   e.peak = mf_peak_with_ci(e.fit, dir, e.fz_ref_N, fo);
+  e.peak_reached = e.excited_slip_max >= e.peak.slip;
+  e.mu_at_slip_max = mf_curve_with_sigma(e.fit, dir, e.fz_ref_N, e.excited_slip_max, fo);
+  e.mu_peak_lower_bound = e.mu_at_slip_max.mu - fo.ci_level_sigma * e.mu_at_slip_max.sigma;
   // The rig: the plant's tire on the run's road, swept at three loads.
   MagicFormula fit_mf(e.fit.tir), true_mf(nominal);
   for (double scale : {0.7, 1.0, 1.3}) {
@@ -326,10 +341,21 @@ void write_extract(const std::string& out, const ExtractResult& r, const std::st
       j["samples"] = 0;
       return j;
     }
-    j["mu_peak"] = e.peak.mu;
-    j["mu_peak_ci"] = {e.peak.mu_lo, e.peak.mu_hi};
-    j["slip_at_peak"] = e.peak.slip;
-    j["slip_at_peak_ci"] = {e.peak.slip_lo, e.peak.slip_hi};
+    j["peak_reached"] = e.peak_reached;
+    if (e.peak_reached) {
+      j["mu_peak"] = e.peak.mu;
+      j["mu_peak_ci"] = {e.peak.mu_lo, e.peak.mu_hi};
+      j["slip_at_peak"] = e.peak.slip;
+      j["slip_at_peak_ci"] = {e.peak.slip_lo, e.peak.slip_hi};
+    } else {
+      // An extrapolation is not a measurement: the peak is at least the
+      // fitted curve at the largest excited slip (its lower 90 % bound), at a
+      // slip beyond that; the extrapolated figures go to rig.json.
+      j["mu_peak"] = nullptr;
+      j["mu_peak_ci"] = {e.mu_peak_lower_bound, nullptr};
+      j["slip_at_peak"] = nullptr;
+      j["slip_at_peak_ci"] = {e.excited_slip_max, nullptr};
+    }
     j["samples"] = e.samples;
     MagicFormula mf(e.fit.tir);
     Json sl = Json::array(), mu = Json::array();
@@ -367,6 +393,23 @@ void write_extract(const std::string& out, const ExtractResult& r, const std::st
     j["excited_slip_max"] = e.excited_slip_max;
     j["converged"] = e.fit.converged;
     j["residual_rms_N"] = e.fit.residual_rms_N;
+    j["residual_lag1_correlation"] = e.fit.residual_lag1_correlation;
+    j["covariance_inflation"] = e.fit.covariance_inflation;
+    j["peak_reached"] = e.peak_reached;
+    j["mu_peak_extrapolated"] = e.peak.mu;
+    j["mu_peak_extrapolated_ci"] = {e.peak.mu_lo, e.peak.mu_hi};
+    j["slip_at_peak_extrapolated"] = e.peak.slip;
+    j["mu_at_excited_slip_max"] = e.mu_at_slip_max.mu;
+    j["mu_at_excited_slip_max_sigma"] = e.mu_at_slip_max.sigma;
+    j["mu_peak_lower_bound"] = e.mu_peak_lower_bound;
+    Json held = Json::array();
+    for (const auto& h : e.fit.held)
+      held.push_back({{"key", h.key}, {"value", h.value}, {"prior_sigma", h.prior_sigma},
+                      {"sigma_over_prior", h.sigma_over_prior}, {"why", h.why}});
+    j["held_at_nominal"] = held;
+    Json sv = Json::array();
+    for (Eigen::Index i = 0; i < e.fit.scaled_singular_values.size(); ++i) sv.push_back(e.fit.scaled_singular_values[i]);
+    j["prior_scaled_singular_values"] = sv;
     for (std::size_t i = 0; i < e.fit.keys.size(); ++i) {
       const auto k = static_cast<Eigen::Index>(i);
       j["coefficients"][e.fit.keys[i]] = {{"value", e.fit.values[k]},

@@ -31,11 +31,22 @@ struct ExtractOptions {
   double excited_mu = 0.3;             // |F|/Fz at least this: an excited sample
   int min_excited_samples = 20;        // fewer excited samples: no fit (null entry)
   int max_samples = 1500;              // per fit, evenly thinned beyond this (fit time)
+  // Wheel lock (longitudinal): a wheel with |kappa| >= lock_kappa is locked
+  // or locking; its Fx is not observable there (no wheel acceleration to
+  // read it from). Samples of that wheel within +-lock_guard_s of a locked
+  // sample are dropped.
+  double lock_kappa = 0.5;
+  double lock_guard_s = 0.1;
+  // Camber of every wheel from the roll angle (phi_est / phi_true; the
+  // plant's wheels incline with the body: gamma = phi), so the fit sees the
+  // tire at the camber it ran at and the rig compares at zero camber.
+  bool camber_from_roll = true;
 };
 
 // The columns the extraction reads, per wheel fl fr rl rr (NaN where absent).
 struct ExtractSeries {
   std::vector<double> t, vx;
+  std::vector<double> phi;  // roll angle, rad (empty or NaN: zero camber)
   struct Wheel {
     std::vector<double> kappa, alpha, fz, fx, fx_true, fy_true, mz_true, mz_est, mu_true;
   };
@@ -82,6 +93,12 @@ struct ExtractEntry {
   double fz_ref_N = 0.0;  // per-tire load of the reported peak (mean of the samples)
   double excited_slip_max = 0.0;
   MfPeakEstimate peak;
+  // The data reach the fitted peak: the largest excited |slip| is at least
+  // the fitted slip of the peak. When not, the peak is an extrapolation:
+  // extract.json reports mu_peak null with the lower bound below.
+  bool peak_reached = false;
+  MfCurvePoint mu_at_slip_max;  // fitted curve at excited_slip_max and fz_ref
+  double mu_peak_lower_bound = 0.0;  // mu_at_slip_max.mu - level x sigma
   MfFitResult fit;
   std::vector<RigComparison> rig;  // at 0.7, 1.0, 1.3 x fz_ref
 };

@@ -62,10 +62,18 @@ int cmd_extract(int argc, char** argv) {
   write_extract(out, r, tire, opt);
   write_extract_paths(dir, out, nominal, r.road_mu);
   auto line = [](const char* kind, const ExtractEntry& e) {
-    if (e.fitted)
-      std::printf("%s %s: mu_peak %.4f [%.4f, %.4f] at slip %.4f, %d samples, rig: peak %+.2f %%, slip %+.2f %%, RMSE %.2f %% of peak\n",
+    std::string held;
+    for (const auto& h : e.fit.held) held += (held.empty() ? "" : ",") + h.key;
+    if (held.empty()) held = "none";
+    if (e.fitted && e.peak_reached)
+      std::printf("%s %s: mu_peak %.4f [%.4f, %.4f] at slip %.4f, %d samples, rig: peak %+.2f %%, slip %+.2f %%, RMSE %.2f %% of peak; held at nominal: %s\n",
                   kind, e.name.c_str(), e.peak.mu, e.peak.mu_lo, e.peak.mu_hi, e.peak.slip, e.samples,
-                  e.rig[1].mu_peak_error_percent, e.rig[1].slip_at_peak_error_percent, e.rig[1].rmse_percent_of_peak);
+                  e.rig[1].mu_peak_error_percent, e.rig[1].slip_at_peak_error_percent, e.rig[1].rmse_percent_of_peak,
+                  held.c_str());
+    else if (e.fitted)
+      std::printf("%s %s: peak not reached (largest excited slip %.4f): mu_peak >= %.4f (extrapolated %.4f [%.4f, %.4f] at slip %.4f), %d samples, rig: RMSE %.2f %% of peak over the excited range; held at nominal: %s\n",
+                  kind, e.name.c_str(), e.excited_slip_max, e.mu_peak_lower_bound, e.peak.mu, e.peak.mu_lo, e.peak.mu_hi,
+                  e.peak.slip, e.samples, e.rig[1].rmse_percent_of_peak, held.c_str());
     else
       std::printf("%s %s: no fit (%s)\n", kind, e.name.c_str(), e.why_not.c_str());
   };

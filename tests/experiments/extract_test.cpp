@@ -98,5 +98,50 @@ TEST(Extract, SlowRampGivesTheTirePeakAndNoLongitudinalFit) {
   EXPECT_FALSE(r.mz[0].available);
 }
 
+// A ramp that stops in the linear range (0 .. 0.06 rad, the peak at about
+// 0.17): the peak is not reached, and the reported lower bound is below the
+// tire's peak (not a false number).
+double short_ramp(double t) { return 0.006 * t; }
+
+TEST(Extract, RampBelowThePeakReportsPeakNotReached) {
+  const TirFile tir = load_tir_file(kTire);
+  const ExtractSeries s = synthetic(tir, 10.0, short_ramp);
+  const ExtractResult r = run_extract(s, tir, ExtractOptions{});
+  ASSERT_TRUE(r.axle[0].fitted) << r.axle[0].why_not;
+  EXPECT_FALSE(r.axle[0].peak_reached);
+  const MfPeak want = mf_pure_peak(tir, MfDirection::lateral, r.axle[0].fz_ref_N);
+  EXPECT_LT(r.axle[0].excited_slip_max, want.slip);
+  EXPECT_LE(r.axle[0].mu_peak_lower_bound, want.mu);
+  EXPECT_GT(r.axle[0].mu_peak_lower_bound, 0.0);
+}
+
+// Longitudinal: samples within lock_guard_s of a wheel with |kappa| >=
+// lock_kappa are dropped (Fx of a locked wheel is not observable).
+TEST(Extract, DropsSamplesNearWheelLock) {
+  const TirFile tir = load_tir_file(kTire);
+  ExtractSeries s = synthetic(tir, 10.0, slow_ramp);
+  MagicFormula mf(tir);
+  auto& w = s.wheel[0];
+  for (std::size_t i = 0; i < s.t.size(); ++i) {
+    const double t = s.t[i];
+    const double k = t < 5.0 ? -0.02 * t : -1.0;  // slow braking ramp, then locked from 5 s
+    w.kappa[i] = k;
+    w.alpha[i] = 0.0;
+    w.fx[i] = mf.eval_d(w.fz[i], k, 0.0, 0.0, 20.0).fx;
+    w.fx_true[i] = w.fx[i];
+  }
+  ExtractOptions opt;
+  opt.max_kappa_rate_per_s = 1e9;  // the step into lock would be dropped as a transient anyway: test the lock rule alone
+  opt.max_force_rate_per_s = 1e9;
+  const auto v = select_samples(s, MfDirection::longitudinal, opt, {false, true, false, true});
+  int before = 0;
+  for (const auto& e : v) {
+    if (e.index != 0) continue;
+    EXPECT_LT(e.t, 5.0 - opt.lock_guard_s + 1e-9);
+    if (e.t < 4.8) ++before;
+  }
+  EXPECT_GE(before, 400);  // 0.5 .. 4.8 s at 100 Hz are kept
+}
+
 }  // namespace
 }  // namespace griplab

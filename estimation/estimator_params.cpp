@@ -71,6 +71,14 @@ EstimatorParams estimator_params_from_vehicle(const VehicleParams& v) {
   // K_theta = 2 (k_f a^2 + k_r b^2), theta = -m_s h a_x / K_theta (nose down when braking).
   const double k_theta = 2.0 * (v.spring[kFront] * v.a * v.a + v.spring[kRear] * v.b * v.b);
   p.pitch_gain = -p.sprung_mass * v.cg_height / k_theta;
+  p.pitch_inertia = v.pitch_inertia;
+  p.unsprung_mass = v.unsprung_mass;
+  p.spring = v.spring;
+  p.damper = v.damper;
+  p.suspension_travel = v.suspension_travel;
+  p.bump_stop_stiffness = v.bump_stop_stiffness;
+  p.tire_vertical_stiffness = kt;
+  p.tire_vertical_damping = v.tire_vertical_damping > 0.0 ? v.tire_vertical_damping : 500.0;  // 0 = the VehicleParams default
   p.imu_x = v.imu_x;
   p.imu_y = v.imu_y;
   p.imu_z = v.imu_z;

@@ -71,6 +71,17 @@ struct EstimatorParams {
   PerAxle<double> roll_steer{};        // rad/rad of the estimated roll angle
   PerAxle<double> compliance_steer{};  // rad/N of the estimated axle lateral force
   double pitch_gain = 0.0;       // quasi-static pitch per longitudinal acceleration, -m_s h / K_theta, rad/(m/s^2)
+  // Pitch and heave of the sprung mass on its springs and the tires, for the
+  // longitudinal load transfer (estimation/pitch_model.hpp): the vehicle
+  // file's values.
+  double pitch_inertia = 0.0;               // Iyy of the whole vehicle about its CG, kg m^2
+  PerAxle<double> unsprung_mass{};          // per corner, kg
+  PerAxle<double> spring{};                 // wheel rate of one corner, N/m
+  PerAxle<double> damper{};                 // one corner, N s/m
+  double suspension_travel = 0.08;          // to the bump and rebound stops, m
+  double bump_stop_stiffness = 0.0;         // N/m
+  double tire_vertical_stiffness = 200000.0;  // one tire, N/m
+  double tire_vertical_damping = 500.0;       // one tire, N s/m
   double drag = 0.0;             // 0.5 rho Cd A, N s^2/m^2
   double imu_x = 0.0, imu_y = 0.0, imu_z = 0.0;  // IMU position from the CG, m
   double gss_x = 0.0, gss_y = 0.0;               // ground-speed sensor position from the CG, m

@@ -33,7 +33,8 @@
 //   ax = a_x - dr/dt rho_y - r^2 rho_x + r p rho_z - g sin(theta_q)
 //   ay = (a_y + dr/dt rho_x - dp/dt rho_z - (r^2 + p^2) rho_y) cos phi + g sin phi
 //   with a_x = dvx/dt - r vy, a_y = dvy/dt + r vx, and theta_q = pitch_gain a_x
-//   the quasi-static pitch (springs only), r, p, the wheel-speed readings
+//   + pitch_offset the quasi-static pitch (springs only) moved to the pitch
+//   dynamics' value at the linearisation point (EstInput), r, p, the wheel-speed readings
 //   omega_w - lag_w domega_w/dt (a period measurement is the mean over a
 //   window that ends before the sample; lag_w from the input), and the ground
 //   speed at its sensor: vx - r gss_y, vy + r gss_x; then the pseudo-measurement
@@ -62,6 +63,10 @@ struct EstInput {
   PerWheel<double> brake_torque{};  // brake torque capacity at the constant pad friction, N m (>= 0)
   PerWheel<double> drive_torque{};  // N m
   PerWheel<double> omega_lag{};     // s: the wheel-speed reading is omega - omega_lag domega/dt
+  // Added to the quasi-static pitch theta_q = pitch_gain a_x of the ax
+  // measurement: the pitch dynamics' pitch less theta_q at the state the
+  // update linearises about (TireForceEstimator, pitch_model.hpp), rad.
+  double pitch_offset = 0.0;
 };
 
 class EstimationModel {
@@ -151,7 +156,7 @@ class EstimationModel {
     Eigen::Matrix<double, kM, kN>& J = *H;
     J.setZero();
     const double r = x(kR), pr = x(kP), phi = x(kPhi);
-    const double theta = p_.pitch_gain * c.ax_cg;
+    const double theta = p_.pitch_gain * c.ax_cg + u.pitch_offset;
     const double sin_theta = sin(theta), cos_theta = cos(theta);
     y(kZAx) = c.ax_cg - c.rdot * p_.imu_y - r * r * p_.imu_x + r * pr * p_.imu_z - kGravity * sin_theta;
     const double A = c.ay_cg + c.rdot * p_.imu_x - c.pdot * p_.imu_z - (r * r + pr * pr) * p_.imu_y;
@@ -269,7 +274,7 @@ class EstimationModel {
     if (!z) return;
     MeasT<S>& y = *z;
     const S r = x(kR), pr = x(kP);
-    const S theta = p_.pitch_gain * ax_cg;
+    const S theta = p_.pitch_gain * ax_cg + u.pitch_offset;
     y(kZAx) = ax_cg - rdot * p_.imu_y - r * r * p_.imu_x + r * pr * p_.imu_z - kGravity * sin(theta);
     y(kZAy) = (ay_cg + rdot * p_.imu_x - pdot * p_.imu_z - (r * r + pr * pr) * p_.imu_y) * cos(x(kPhi)) +
               kGravity * sin(x(kPhi));

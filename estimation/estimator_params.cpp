@@ -104,6 +104,7 @@ void parse_estimator_keys(JsonObject& est, EstimatorParams* p) {
   p->brake_gain[kFront] *= pad;
   p->brake_gain[kRear] *= pad;
 
+  p->pitch_dynamics = est.boolean_or("pitch_dynamics", p->pitch_dynamics);
   p->max_substep = est.positive_or("max_substep_s", p->max_substep);
   p->wheel_teeth = est.integer_or("wheel_teeth", p->wheel_teeth);
   if (p->wheel_teeth < 1 || p->wheel_teeth > 1000) est.fail("wheel_teeth", "expected a tooth count from 1 to 1000");

@@ -82,6 +82,13 @@ struct EstimatorParams {
   double bump_stop_stiffness = 0.0;         // N/m
   double tire_vertical_stiffness = 200000.0;  // one tire, N/m
   double tire_vertical_damping = 500.0;       // one tire, N s/m
+  // The normal loads' longitudinal transfer from the pitch model, and its
+  // pitch in the ax measurement (EstInput::pitch_offset), instead of the
+  // static m a_x h / L and the quasi-static pitch. Off by default: the loads
+  // are right at the brake onset with it, but the closed loop downstream
+  // (friction belief, peak-aware ABS) gets worse under sensor faults and
+  // braking in a turn (README, /tmp/docs/dry.md).
+  bool pitch_dynamics = false;  // [pitch_dynamics]
   double drag = 0.0;             // 0.5 rho Cd A, N s^2/m^2
   double imu_x = 0.0, imu_y = 0.0, imu_z = 0.0;  // IMU position from the CG, m
   double gss_x = 0.0, gss_y = 0.0;               // ground-speed sensor position from the CG, m

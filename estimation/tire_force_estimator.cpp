@@ -78,7 +78,7 @@ constexpr double kMaxWindow = 0.2;       // s: a wheel-speed window longer than 
 }  // namespace
 
 TireForceEstimator::TireForceEstimator(const EstimatorParams& params)
-    : params_(params), filter_(EstimationModel(params), filter_config(params)), health_(params) {
+    : params_(params), filter_(EstimationModel(params), filter_config(params)), health_(params), pitch_(params) {
   est_.mz_front = {std::numeric_limits<double>::quiet_NaN(), std::numeric_limits<double>::quiet_NaN()};
 }
 
@@ -154,6 +154,7 @@ const TireForceEstimate& TireForceEstimator::update(const SensorFrame& s) {
   }
   const std::uint32_t used_mask = mask & ~health_.screen(s, tb, td);
   u_ = u_new;
+  pitch_to(s.t);
   if (used_mask) {
     Filter::MeasVec r = filter_.config().r;
     wheel_reading_model(s, &r);
@@ -167,6 +168,41 @@ const TireForceEstimate& TireForceEstimator::update(const SensorFrame& s) {
   }
   fill_estimate(s);
   return est_;
+}
+
+// The pitch model (pitch_model.hpp) to time t with its input held since the
+// last frame, and the ax measurement's pitch at the state the update
+// linearises about moved to the model's (EstInput::pitch_offset). The first
+// frame starts it in fill_estimate.
+void TireForceEstimator::pitch_to(double t) {
+  u_.pitch_offset = 0.0;
+  if (!params_.pitch_dynamics || pitch_t_ < 0.0) return;
+  pitch_.advance(t - pitch_t_, pitch_in_);
+  pitch_t_ = t;
+  const Filter::StateVec& x = filter_.x();
+  Filter::StateVec xdot;
+  filter_.model().evaluate(x, u_, &xdot, static_cast<Filter::MeasVec*>(nullptr));
+  const double ax_cg = xdot(Model::kVx) - x(Model::kR) * x(Model::kVy);
+  const double offset = pitch_.pitch() - params_.pitch_gain * ax_cg;
+  if (std::isfinite(offset)) u_.pitch_offset = offset;
+}
+
+// The pitch model's input for the next interval, from the corrected measured
+// ax alone: the axles' forces split by the model's axle loads and every wheel
+// decelerating with the car (domega/dt = ax / R). The EKBF's per-wheel Fx and
+// domega/dt would be closer in ABS cycling (on the plant's brake_dry onset,
+// rear Fz RMSE 37 against 45-70 N offline), but they carry a faulty wheel
+// sensor's error into every load; measured in the closed loop, this form was
+// better on the default suite and under the sensor faults.
+void TireForceEstimator::set_pitch_input(double ax, double vx) {
+  const EstimatorParams& p = params_;
+  pitch_in_.ax = ax;
+  pitch_in_.vx = vx;
+  const double nf = pitch_.axle_load(kFront), nr = pitch_.axle_load(kRear);
+  const double share = nf + nr > 0.0 ? nf / (nf + nr) : 0.5;
+  pitch_in_.fx = {share * p.mass * ax, (1.0 - share) * p.mass * ax};
+  const double spin = 2.0 * p.wheel_inertia * ax / p.wheel_radius;
+  pitch_in_.spin_torque = {spin, spin};
 }
 
 // Projects the force states onto their physical range (state constraint by
@@ -285,10 +321,27 @@ void TireForceEstimator::fill_estimate(const SensorFrame& s) {
   const double rdot = xdot(Model::kR), pdot = xdot(Model::kP), r = e.r, pr = e.p, phi = e.phi;
   const double ax_m = s.has(kHasAx) ? s.ax : zp(kZAx);
   const double ay_m = s.has(kHasAy) ? s.ay : zp(kZAy);
-  double ax = (ax_m + rdot * p.imu_y + r * r * p.imu_x - r * pr * p.imu_z) / (1.0 - kGravity * p.pitch_gain);
+  const double ax_lever = ax_m + rdot * p.imu_y + r * r * p.imu_x - r * pr * p.imu_z;
+  double ax = ax_lever / (1.0 - kGravity * p.pitch_gain);  // quasi-static pitch
+  if (p.pitch_dynamics) {
+    // The pitch model (pitch_model.hpp), at this frame (pitch_to): its pitch
+    // removes gravity from the measured ax, its pitch acceleration the IMU's
+    // lever arm. At the first frame it starts settled at the quasi-static
+    // pitch's ax (a log may start while braking).
+    if (pitch_t_ < 0.0) {
+      pitch_.reset();
+      set_pitch_input(ax, e.vx);
+      pitch_.settle(pitch_in_);
+      pitch_t_ = s.t;
+    }
+    ax = ax_lever + kGravity * std::sin(pitch_.pitch()) - pitch_.pitch_accel() * p.imu_z;
+    if (std::isfinite(ax)) set_pitch_input(ax, e.vx);
+  }
   double ay = (ay_m - kGravity * std::sin(phi)) / std::cos(phi) - rdot * p.imu_x + pdot * p.imu_z + (r * r + pr * pr) * p.imu_y;
 
-  // Normal loads. Longitudinal: static transfer m a_x h / L. Lateral, per
+  // Normal loads. Longitudinal: static transfer m a_x h / L, or with
+  // pitch_dynamics each axle's load from the pitch model (its dynamic
+  // transfer, the static one plus the pitch's CG shift in the steady state). Lateral, per
   // axle, from the estimated roll (the model's roll balance is the whole
   // vehicle's, estimator_params.cpp): the vertical balance of each wheel
   // along the body's vertical, which it cambers with (spring and bar K_s,
@@ -308,7 +361,8 @@ void TireForceEstimator::fill_estimate(const SensorFrame& s) {
   for (int a = 0; a < kNumAxles; ++a) {
     const double stat = 0.5 * m * g * (a == kFront ? p.b : p.a) / L;
     const double dl = a == kFront ? dlong : -dlong;
-    const double fz_axle = std::max(2.0 * (stat + dl), 1e-3 * m * g);
+    const double half = p.pitch_dynamics ? 0.5 * pitch_.axle_load(a) : stat + dl;  // one wheel's share of the axle's load
+    const double fz_axle = std::max(2.0 * half, 1e-3 * m * g);
     const double ks = p.suspension_roll_stiffness[a], hrc = p.roll_center_height[a], t = p.track[a];
     const double ya = fy_inertial[a];
     // Floor: the bracket is 1 + K_s / K_t - O(0.1) for any car that does not roll over.
@@ -322,8 +376,8 @@ void TireForceEstimator::fill_estimate(const SensorFrame& s) {
     const double var = j_ax * j_ax * var_ax + j_ay * j_ay * var_ay + j_phi * j_phi * P(Model::kPhi, Model::kPhi) +
                        j_p * j_p * P(Model::kP, Model::kP) + 2.0 * j_phi * j_p * P(Model::kPhi, Model::kP);
     const int wl = wheel_of(a, true), wr = wheel_of(a, false);
-    e.fz[wl] = std::max(stat + dl - dlat, 0.0);
-    e.fz[wr] = std::max(stat + dl + dlat, 0.0);
+    e.fz[wl] = std::max(half - dlat, 0.0);
+    e.fz[wr] = std::max(half + dlat, 0.0);
     e.fz_var[wl] = e.fz_var[wr] = var;
     // Per-wheel Fy by normal-load partition.
     const double sum = e.fz[wl] + e.fz[wr];

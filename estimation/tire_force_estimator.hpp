@@ -23,6 +23,7 @@
 #include "estimation/ekbf.hpp"
 #include "estimation/estimation_model.hpp"
 #include "estimation/estimator_params.hpp"
+#include "estimation/pitch_model.hpp"
 #include "estimation/sensor_health.hpp"
 
 namespace griplab {
@@ -54,11 +55,16 @@ class TireForceEstimator {
   const std::array<long, kEstGroups>& rejections() const { return filter_.rejections(); }
   // The sensor-level fault checks (what they excluded, their CUSUM).
   const SensorHealth& sensor_health() const { return health_; }
+  // The pitch and heave model behind the normal loads' longitudinal transfer
+  // (used when EstimatorParams::pitch_dynamics is set).
+  const PitchModel& pitch_model() const { return pitch_; }
 
  private:
   EstInput input_from(const SensorFrame& s) const;
   void fill_estimate(const SensorFrame& s);
   void constrain_forces();
+  void pitch_to(double t);
+  void set_pitch_input(double ax, double vx);
   // `wheels`: the measurement mask (a wheel excluded by the sensor checks gets none).
   std::uint32_t free_rolling(const SensorFrame& s, std::uint32_t wheels, Ekbf<EstimationModel>::MeasVec* r);
   // Sets u_.omega_lag and adds the reading-model variances to *r.
@@ -67,6 +73,9 @@ class TireForceEstimator {
   EstimatorParams params_;
   Ekbf<EstimationModel> filter_;
   SensorHealth health_;
+  PitchModel pitch_;
+  PitchModel::Input pitch_in_{};  // its input, held since the last frame
+  double pitch_t_ = -1.0;         // time it has been integrated to (< 0: not started)
   EstInput u_{};           // inputs held since the last frame
   TireForceEstimate est_{};
   std::uint32_t seen_ = 0;

@@ -437,6 +437,27 @@ TEST(EstimatorOnPlant, NormalLoadsSumToTheWeight) {
   }
 }
 
+// With pitch_dynamics: the lateral transfer moves load within an axle, so the
+// four loads sum to the pitch model's two axle loads exactly; those carry the
+// weight and the heave inertia of the sprung and unsprung masses
+// (pitch_model.hpp), which in a ramp steer at constant speed is a small
+// fraction of the weight.
+TEST(EstimatorOnPlant, WithPitchDynamicsTheLoadsSumToTheAxleLoadsAndCarryTheWeight) {
+  EstimatorParams p = nominal();
+  p.pitch_dynamics = true;
+  TireForceEstimator est(p);
+  double worst = 0.0;
+  for (const Sample& s : steer_ramp()) {
+    const TireForceEstimate& e = est.update(s.sensors);
+    if (!e.valid) continue;
+    const double sum = e.fz[0] + e.fz[1] + e.fz[2] + e.fz[3];
+    EXPECT_NEAR(sum, est.pitch_model().axle_load(kFront) + est.pitch_model().axle_load(kRear), 1e-9 * p.mass * kGravity);
+    worst = std::max(worst, std::abs(sum - p.mass * kGravity));
+  }
+  std::printf("ramp steer: the loads' sum within %.2f %% of the weight\n", 100.0 * worst / (p.mass * kGravity));
+  EXPECT_LE(worst, 0.01 * p.mass * kGravity);
+}
+
 TEST(EstimatorOnPlant, GateFlagsAnAccelerometerOutlierAndDownWeightsItOnRequest) {
   const auto& run = dry_ramp();
   const double t_out = 0.7;  // one accelerometer sample 20 m/s^2 off

@@ -35,11 +35,12 @@ SensorFrame frame_at(double t) {
   return s;
 }
 
-void expect_no_allocation(FilterForm form) {
+void expect_no_allocation(FilterForm form, bool pitch_dynamics = false) {
   const VehicleParams v = load_vehicle_file(std::string(GRIPLAB_SOURCE_DIR) + "/data/vehicles/sedan.json");
   EstimatorParams p = estimator_params_from_vehicle(v);
   p.form = form;
   p.downweight_outliers = true;  // down-weight and inflate past max_reject_time
+  p.pitch_dynamics = pitch_dynamics;
   TireForceEstimator est(p);
   est.update(frame_at(0.0));
   est.update(frame_at(0.001));
@@ -62,6 +63,7 @@ void expect_no_allocation(FilterForm form) {
 
 TEST(TireForceEstimator, UpdateDoesNotAllocateKalmanBucy) { expect_no_allocation(FilterForm::kKalmanBucy); }
 TEST(TireForceEstimator, UpdateDoesNotAllocateContinuousDiscrete) { expect_no_allocation(FilterForm::kContinuousDiscrete); }
+TEST(TireForceEstimator, UpdateDoesNotAllocateWithPitchDynamics) { expect_no_allocation(FilterForm::kKalmanBucy, true); }
 
 }  // namespace
 }  // namespace griplab

@@ -63,6 +63,7 @@ inline std::vector<OperatingPoint> operating_points() {
     o.u.steer0 = {0.06, 0.055, 0.0, 0.0};
     o.u.brake_torque = {1400.0, 1400.0, 700.0, 700.0};
     o.u.drive_torque = {0.0, 0.0, 50.0, 50.0};
+    o.u.pitch_offset = 0.012;  // the pitch dynamics' pitch above the quasi-static one
     ops.push_back(o);
   }
   return ops;

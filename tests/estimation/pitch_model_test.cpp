@@ -11,6 +11,8 @@
 #include <limits>
 #include <string>
 
+#include "common/error.hpp"
+#include "common/json_io.hpp"
 #include "common/units.hpp"
 #include "common/vehicle_params.hpp"
 #include "estimation/estimator_params.hpp"
@@ -165,6 +167,18 @@ TEST(PitchModel, SubStepsDoNotDependOnTheFrameRate) {
   }
   EXPECT_NEAR(a.axle_load(kFront), b.axle_load(kFront), 1e-6 * p.mass * kGravity);
   EXPECT_NEAR(a.axle_load(kRear), b.axle_load(kRear), 1e-6 * p.mass * kGravity);
+}
+
+TEST(PitchModel, EstimatorKeyIsOffByDefaultAndParses) {
+  EstimatorParams p = params("sedan.json");
+  EXPECT_FALSE(p.pitch_dynamics);
+  Json j = {{"pitch_dynamics", true}};
+  JsonObject o(j, "test", "estimator");
+  parse_estimator_keys(o, &p);
+  EXPECT_TRUE(p.pitch_dynamics);
+  Json bad = {{"pitch_dynamics", 1.5}};
+  JsonObject ob(bad, "test", "estimator");
+  EXPECT_THROW(parse_estimator_keys(ob, &p), InputError);
 }
 
 }  // namespace

@@ -11,7 +11,10 @@
 
 #include "tests/target.hpp"
 
+#include <algorithm>
 #include <cmath>
+#include <map>
+#include <sstream>
 #include <string>
 #include <vector>
 
@@ -64,6 +67,76 @@ TEST(EstimatorClosedLoop, PeakAwareAbsAgainstBaselineAndOracle) {
                    c.scenario << ": peak-aware " << peak << " m, oracle " << oracle << " m, margin " << c.oracle_margin);
   }
   GRIPLAB_TARGETS_DONE();
+}
+
+// signals.csv of a run as columns (name -> values).
+std::map<std::string, std::vector<double>> columns(const RunResult& r) {
+  std::map<std::string, std::vector<double>> out;
+  std::istringstream in(r.signals.text());
+  std::string line, cell;
+  std::getline(in, line);
+  std::vector<std::string> names;
+  for (std::istringstream h(line); std::getline(h, cell, ',');) names.push_back(cell);
+  while (std::getline(in, line)) {
+    std::size_t i = 0;
+    for (std::istringstream row(line); std::getline(row, cell, ',') && i < names.size(); ++i)
+      out[names[i]].push_back(cell.empty() || cell == "nan" ? std::nan("") : std::stod(cell));
+  }
+  return out;
+}
+
+// With the estimator's pitch_dynamics: the normal loads through a hard brake onset (brake_dry from 100 km/h, the
+// oracle ABS: the same plant trajectory whatever the estimator does), on three
+// vehicles: per wheel within the normal-load target (RMSE 5 % of the largest
+// load) from the onset while vx > 5 m/s, and where the plant's rear wheels
+// leave the ground at the onset pitch (true Fz 0) the estimate is below the
+// friction estimator's min_load_n, the load under which a wheel gives no
+// evidence (so an airborne wheel's zero force is not read as ice). (A bound
+// of 10 % of the static load was tried first: the Volvo's 284 N is 10.4 %.)
+// Before the pitch model (static transfer m a_x h / L; main e339649, the
+// runs' metrics.json over the whole stop): Fz RMSE 250-370 N per wheel, 5-7 %
+// of the largest load on the sedan's rears and uahl; the estimated rear load
+// stayed at about 1160 N (48 % of static) while the plant's was 0, and the
+// rear friction beliefs collapsed for 0.7 s.
+TEST(EstimatorClosedLoop, NormalLoadsThroughABrakeOnsetOnThreeVehicles) {
+  for (const char* veh : {"sedan.json", "volvo_v40.json", "uahl_vehicle.json"}) {
+    SCOPED_TRACE(veh);
+    std::vector<Override> ov = {parse_override("controller.abs=\"oracle\""), parse_override("estimator.pitch_dynamics=true"),
+                                parse_override(std::string("vehicle=\"") + GRIPLAB_SOURCE_DIR + "/data/vehicles/" + veh + "\"")};
+    const Scenario sc = load_scenario(kScenarios + "brake_dry.json", ov);
+    const RunResult r = run_scenario(sc, RunOptions{});
+    auto c = columns(r);
+    const std::vector<double>& t = c["t"];
+    const std::vector<double>& vx = c["vx_true"];
+    double fz_max = 0.0;
+    PerWheel<double> se{};
+    int n = 0, airborne = 0;
+    double airborne_est = 0.0;
+    for (std::size_t i = 0; i < t.size(); ++i) {
+      if (t[i] < 0.5 || !(vx[i] > 5.0)) continue;
+      ++n;
+      for (int w = 0; w < kNumWheels; ++w) {
+        const double tr = c["fz_" + std::string(kWheelNames[w]) + "_true"][i];
+        const double es = c["fz_" + std::string(kWheelNames[w]) + "_est"][i];
+        ASSERT_TRUE(std::isfinite(es));
+        fz_max = std::max(fz_max, tr);
+        se[w] += (es - tr) * (es - tr);
+        if (axle_of(w) == kRear && tr == 0.0) {
+          ++airborne;
+          airborne_est = std::max(airborne_est, es);
+        }
+      }
+    }
+    ASSERT_GT(n, 100);
+    const double fz_static_rear = sc.plant.vehicle.static_fz(kRear);
+    std::printf("%s brake onset: Fz RMSE %.1f %.1f %.1f %.1f %% of the largest load %.0f N; rear airborne in %d samples, estimate there at most %.0f N (%.1f %% of static)\n",
+                veh, 100.0 * std::sqrt(se[0] / n) / fz_max, 100.0 * std::sqrt(se[1] / n) / fz_max, 100.0 * std::sqrt(se[2] / n) / fz_max,
+                100.0 * std::sqrt(se[3] / n) / fz_max, fz_max, airborne, airborne_est, 100.0 * airborne_est / fz_static_rear);
+    for (int w = 0; w < kNumWheels; ++w) EXPECT_LE(std::sqrt(se[w] / n), 0.05 * fz_max) << kWheelNames[w];
+    if (airborne > 0) {
+      EXPECT_LE(airborne_est, sc.friction.min_load_n);
+    }
+  }
 }
 
 }  // namespace

@@ -25,22 +25,8 @@ using test::all;
 using test::frame;
 using test::inputs;
 
-struct Case {
-  VehicleParams v = test::sedan();
-  ControllerParams p;
-  TireForceEstimate est;
-  FrictionBelief bel;
-  Case() {
-    est.valid = true;
-    est.healthy = true;
-    est.vx = 20.0;
-    for (int w = 0; w < kNumWheels; ++w) {
-      bel.wheel[w].confident = true;
-      bel.wheel[w].fx_peak = axle_of(w) == kFront ? 4200.0 : 2900.0;
-      bel.wheel[w].kappa_peak = 0.11;
-    }
-  }
-};
+// Every wheel at 20 m/s with a confident belief (test::PeakCase).
+using Case = test::PeakCase;
 
 // Straight braking at 150 bar with the car at est.vx decelerating at 9 m/s^2
 // and every wheel near the target slip, each with its own small offset so

@@ -20,6 +20,7 @@ namespace {
 using test::all;
 using test::frame;
 using test::inputs;
+using test::PeakCase;
 
 TEST(ReferenceSpeed, RisesNoFasterThanAllowedWhileBraking) {
   ControllerParams p;
@@ -234,25 +235,6 @@ TEST(Abs, NanDriverInputGivesAFiniteBoundedOutput) {
     EXPECT_TRUE(std::isfinite(a.steer_sw));
   }
 }
-
-// The peak-aware law with every wheel exactly at its target slip.
-struct PeakCase {
-  VehicleParams v = test::sedan();
-  ControllerParams p;
-  TireForceEstimate est;
-  FrictionBelief bel;
-  PeakCase() {
-    est.valid = true;
-    est.healthy = true;
-    est.vx = 20.0;
-    for (int w = 0; w < kNumWheels; ++w) {
-      bel.wheel[w].confident = true;
-      bel.wheel[w].fx_peak = axle_of(w) == kFront ? 4200.0 : 2900.0;
-      bel.wheel[w].kappa_peak = 0.11;
-    }
-  }
-  double target_speed() const { return est.vx * (1.0 - p.abs_target_slip_fraction * 0.11); }
-};
 
 TEST(PeakAwareAbs, AtTheTargetSlipCommandsTheFeedForwardPressure) {
   PeakCase c;

@@ -41,4 +41,25 @@ inline ControlInputs inputs(const SensorFrame* s, double t, double dt, double br
   return in;
 }
 
+// The peak-aware law's inputs: a valid, healthy estimate at 20 m/s and a
+// confident belief on every wheel (peak 4200 N front, 2900 N rear, at slip 0.11).
+struct PeakCase {
+  VehicleParams v = sedan();
+  ControllerParams p;
+  TireForceEstimate est;
+  FrictionBelief bel;
+  PeakCase() {
+    est.valid = true;
+    est.healthy = true;
+    est.vx = 20.0;
+    for (int w = 0; w < kNumWheels; ++w) {
+      bel.wheel[w].confident = true;
+      bel.wheel[w].fx_peak = axle_of(w) == kFront ? 4200.0 : 2900.0;
+      bel.wheel[w].kappa_peak = 0.11;
+    }
+  }
+  // The wheel speed at the law's target slip.
+  double target_speed() const { return est.vx * (1.0 - p.abs_target_slip_fraction * 0.11); }
+};
+
 }  // namespace griplab::test

@@ -153,6 +153,8 @@ void parse_controller_keys(JsonObject& j, ControllerParams* p) {
   read(j, "abs_belief_margin", &p->abs_belief_margin, 1.0, R::kFraction);
   read(j, "abs_accel_hold_decay_mps3", &p->abs_accel_hold_decay, 1.0, R::kNonnegative);
   read(j, "abs_belief_upper_margin", &p->abs_belief_upper_margin, 1.0, R::kNonnegative);
+  read(j, "abs_lower_bound_ratio", &p->abs_lower_bound_ratio, 1.0, R::kNonnegative);
+  if (p->abs_lower_bound_ratio > 1.0) j.fail("abs_lower_bound_ratio", "expected a fraction in [0, 1] (0: off)");
   if (p->abs_belief_upper_margin >= 1.0) j.fail("abs_belief_upper_margin", "expected a fraction in [0, 1) (0: off)");
   p->abs_per_wheel_fallback = j.boolean_or("abs_per_wheel_fallback", p->abs_per_wheel_fallback);
   read(j, "abs_fault_return_s", &p->abs_fault_return, 1.0, R::kNonnegative);
@@ -221,6 +223,7 @@ struct ControlStack::Impl {
   PerWheel<bool> peak_used{};    // the peak-aware law ran on the wheel in the last step
   bool upper_contradicted = false;  // the regulated wheels' peaks promise more than the car's |a|
   PerWheel<bool> upper_wheels{};    // ... those wheels
+  PerWheel<double> peak_scale{1.0, 1.0, 1.0, 1.0};  // the law ran on this fraction of the belief's peaks (1: confident; mu_lo / mu_mean: lower-bound take-over)
   PerWheel<double> rolling_radius{};  // calibrated effective rolling radius, m (0: not yet)
   double torque_model = 0.0;     // engine lag model, N m
   double ax = 0.0;               // last longitudinal specific force, m/s^2
@@ -278,6 +281,21 @@ bool wheel_belief_usable(const FrictionBelief* b, int w) {
   const WheelFriction& f = b->wheel[w];
   return f.confident && std::isfinite(f.fx_peak) && f.fx_peak > 0.0 && std::isfinite(f.kappa_peak) &&
          f.kappa_peak > 0.0 && f.kappa_peak < 1.0;
+}
+
+// The lower-bound take-over of the peak-aware ABS (ControllerParams::
+// abs_lower_bound_ratio): an unconfident belief with finite peaks (those of
+// mu_mean) and an established lower bound, mu_lo >= ratio * mu_mean. Returns
+// mu_lo / mu_mean, or 0 when the belief does not qualify.
+double wheel_lower_bound_ratio(const FrictionBelief* b, int w, double min_ratio) {
+  if (b == nullptr || !(min_ratio > 0.0)) return 0.0;
+  const WheelFriction& f = b->wheel[w];
+  if (f.confident || !std::isfinite(f.fx_peak) || !(f.fx_peak > 0.0) || !std::isfinite(f.kappa_peak) ||
+      !(f.kappa_peak > 0.0) || !(f.kappa_peak < 1.0) || !std::isfinite(f.mu_lo) || !std::isfinite(f.mu_mean) ||
+      !(f.mu_mean > 0.0) || !(f.mu_lo > 0.0) || f.mu_lo > f.mu_mean)
+    return 0.0;
+  const double ratio = f.mu_lo / f.mu_mean;
+  return ratio >= min_ratio ? ratio : 0.0;
 }
 
 // TCS on an unconfident belief: finite peaks and a finite interval whose
@@ -489,7 +507,7 @@ Actuation ControlStack::step(const ControlInputs& in) {
         for (int w = 0; w < kNumWheels; ++w) m.upper_wheels[w] = m.peak_used[w] && m.peak_st.wheel[w].limiting;
       double sum_regulated = 0.0;
       for (int w = 0; w < kNumWheels; ++w)
-        if (m.upper_wheels[w]) sum_regulated += finite_or(b->wheel[w].fx_peak, 0.0);
+        if (m.upper_wheels[w]) sum_regulated += m.peak_scale[w] * finite_or(b->wheel[w].fx_peak, 0.0);
       m.upper_contradicted = braking && p.abs_belief_upper_margin > 0.0 &&
                              v.mass * std::hypot(m.ax, m.ay) < (1.0 - p.abs_belief_upper_margin) * sum_regulated;
       if (m.upper_contradicted) belief_ok = false;
@@ -506,13 +524,30 @@ Actuation ControlStack::step(const ControlInputs& in) {
     for (int w = 0; w < kNumWheels; ++w) {
       if (follows[w] >= 0) continue;  // after its partner, below
       BaselineAbs::WheelState& bws = m.base_st.wheel[w];
-      const bool use_peak = est_ok && !faulty[w] && belief_ok && wheel_belief_usable(b, w) && e->vx > min_speed;
+      const bool law_ok = est_ok && !faulty[w] && belief_ok && e->vx > min_speed;
+      const bool confident = law_ok && wheel_belief_usable(b, w);
+      // An unconfident belief with an established lower bound: the law on
+      // mu_lo's peaks (abs_lower_bound_ratio; never for the oracle), in
+      // place of the baseline's re-build only: after the baseline has
+      // dumped the wheel once (its lock pressure is known, the wheel has
+      // been through its peak) and while it is in its slow build. The
+      // baseline keeps stepping underneath; when it would hold or dump
+      // (the wheel decelerating at -a, or slipping past its threshold: a
+      // wheel whose load falls, as a rear at the onset pitch, which an
+      // estimated load does not show) it runs again itself.
+      const bool rebuilding = bws.lock_known && bws.phase == kAbsSlowBuild;
+      const double lo_ratio = law_ok && !confident && !oracle && rebuilding
+                                  ? wheel_lower_bound_ratio(b, w, p.abs_lower_bound_ratio)
+                                  : 0.0;
+      const bool use_peak = confident || lo_ratio > 0.0;
       if (use_peak) {
+        const double scale = confident ? 1.0 : lo_ratio;
+        m.peak_scale[w] = scale;
         PeakAwareAbs::WheelInput pi;
         pi.v_wx = wheel_heading_speed(v, w, e->vx, e->vy, e->r, delta);
         pi.omega = m.kin_st.omega[w];
-        pi.fx_peak = b->wheel[w].fx_peak;
-        pi.kappa_peak = b->wheel[w].kappa_peak;
+        pi.fx_peak = scale * b->wheel[w].fx_peak;
+        pi.kappa_peak = scale * b->wheel[w].kappa_peak;
         pi.a_dec = std::max(0.0, -m.ax);
         pi.demand = demand[w];
         pi.dt = dt;
@@ -528,6 +563,7 @@ Actuation ControlStack::step(const ControlInputs& in) {
         limit[w] = law;
         m.base.track(pressure[w], limited[w], &bws);
         status_.abs_peak_law[w] = true;
+        status_.abs_lower_bound_law[w] = !confident;
       } else {
         pressure[w] = BaselineAbs::output(bws, demand[w]);
         limited[w] = BaselineAbs::active(bws) && bws.p_cmd < demand[w];

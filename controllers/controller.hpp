@@ -146,6 +146,26 @@ struct ControllerParams {
   // braking in a turn with the gyro saturated, seed 2, then does not stop
   // within 8 s (the belief collapses at low speed afterwards, as before).
   double abs_belief_upper_margin = 0.0;   // [abs_belief_upper_margin]
+  // Lower-bound take-over (peak-aware only; the oracle's belief is always
+  // confident). While a wheel's belief is not confident but its 90 % lower
+  // bound is established, mu_lo >= abs_lower_bound_ratio * mu_mean, the
+  // peak-aware law runs on the peaks of mu_lo's curve instead of the
+  // baseline law cycling: feed-forward F_peak(mu_lo) = (mu_lo / mu_mean)
+  // fx_peak and target slip from kappa_peak(mu_lo) <= (mu_lo / mu_mean)
+  // kappa_peak (the belief reports the peaks of mu_mean when it is not
+  // confident). Why it is safe: the road is below mu_lo with only 5 %
+  // posterior probability, so the law commands no more force than the road
+  // has shown, and its target slip is at most the slip of peak of mu_lo's
+  // curve, below the true curve's peak slip (the slip of peak grows with
+  // friction: sqrt(mu) in the road family of tire/magic_formula.hpp, so the
+  // linear scaling is the more conservative), i.e. on the stable side: the
+  // wheel is regulated, it cannot lock. The same checks as for a confident
+  // belief apply (estimate healthy and plausible, the measured acceleration
+  // explained by the belief's peaks). The ratio excludes a belief without
+  // evidence (the uniform prior's mu_lo / mu_mean is about 0.15), on which
+  // the law would brake far below the road. 0: off (the baseline law runs
+  // on every unconfident belief, as before).
+  double abs_lower_bound_ratio = 0.5;     // [abs_lower_bound_ratio]
   // Per-wheel fallback under sensor faults (peak-aware and oracle ABS; issue
   // 9, item 5). A wheel whose speed the controller cannot trust (the
   // estimate's wheel_consistent[w] is false while the estimate is unhealthy,
@@ -242,6 +262,7 @@ struct ControlInputs {
 struct ControlStatus {
   PerWheel<bool> abs_active{};      // ABS lowered the pressure of the wheel
   PerWheel<bool> abs_peak_law{};    // ... with the peak-aware law (false: baseline law)
+  PerWheel<bool> abs_lower_bound_law{};  // ... the peak-aware law on mu_lo's peaks (an unconfident belief; abs_lower_bound_ratio)
   PerWheel<bool> abs_wheel_faulty{};  // the wheel's speed is not trusted (abs_per_wheel_fallback)
   PerWheel<int> abs_follows{-1, -1, -1, -1};  // ... and it takes this wheel's ABS command (-1: its own law)
   bool abs_belief_contradicted = false;  // the belief's peaks do not explain the measured acceleration (too low or, under ABS, too high)

@@ -600,5 +600,130 @@ TEST(PeakAwareAbs, BeliefUpperMarginKeyParsesAndIsRejectedOutsideZeroToOne) {
   }
 }
 
+
+// Lower-bound take-over (abs_lower_bound_ratio): an unconfident belief whose
+// 90 % lower bound is established runs the law on mu_lo's peaks, i.e. the
+// belief's peaks (those of mu_mean) scaled by mu_lo / mu_mean, in place of
+// the baseline's re-build: not at the onset (the baseline has not dumped the
+// wheel yet), then, after a dump, once the baseline re-builds. While it
+// runs, the command stays within mu_lo's law: at the target slip of mu_lo's
+// curve at most (1 + abs_integral_limit) R F_peak(mu_lo) / gain.
+TEST(PeakAwareAbs, AnUnconfidentBeliefWithAnEstablishedLowerBoundTakesOverTheRebuild) {
+  PeakCase c;
+  const double ratio = 0.7;
+  for (int w = 0; w < kNumWheels; ++w) {
+    c.bel.wheel[w].confident = false;
+    c.bel.wheel[w].mu_mean = 1.0;
+    c.bel.wheel[w].mu_lo = ratio;
+  }
+  const double s_lo = c.p.abs_target_slip_fraction * ratio * 0.11;
+  auto run = [&](const ControllerParams& p, const FrictionBelief& bel, int* first_lo, double* worst_excess) {
+    ControlStack stack(c.v, p, AbsMode::kPeakAware, TcsMode::kOff, EscMode::kOff);
+    *first_lo = -1;
+    *worst_excess = -1e9;
+    for (int k = 0; k < 600; ++k) {
+      const double t = 1e-3 * k;
+      // 0-50 ms at mu_lo's target slip; 50-80 ms a deep slip (the baseline
+      // dumps); then back at the target slip.
+      const double slip = k >= 50 && k < 80 ? 0.4 : s_lo;
+      SensorFrame s = frame(c.v, t, all(c.est.vx * (1.0 - slip)), -8.0);
+      ControlInputs in = inputs(&s, t, 1e-3, bar_to_pa(180.0));
+      in.estimate = &c.est;
+      in.belief = &bel;
+      const Actuation a = stack.step(in);
+      for (int w = 0; w < kNumWheels; ++w) {
+        if (!stack.status().abs_lower_bound_law[w]) continue;
+        EXPECT_TRUE(stack.status().abs_peak_law[w]);
+        if (*first_lo < 0) *first_lo = k;
+        if (k >= 100) {  // at the target slip again, the law settled
+          const double bound = (1.0 + p.abs_integral_limit) *
+                                   (c.v.wheel_radius * ratio * bel.wheel[w].fx_peak +
+                                    c.v.wheel_inertia * (1.0 - s_lo) * 8.0 / c.v.wheel_radius) /
+                               c.v.brake_gain[axle_of(w)];
+          *worst_excess = std::max(*worst_excess, a.pressure_cmd[w] - bound);
+        }
+      }
+    }
+  };
+  int first = -1;
+  double excess = 0.0;
+  run(c.p, c.bel, &first, &excess);
+  EXPECT_GE(first, 50);  // not at the onset: the baseline has not dumped yet
+  EXPECT_GE(first, 0) << "the lower-bound law never took over";
+  EXPECT_LE(excess, 1e-6);
+  // Below the ratio, with the take-over off, or with a lower bound that is
+  // above the mean, not finite or zero, it never runs.
+  for (double min_ratio : {0.75, 0.0}) {
+    ControllerParams p = c.p;
+    p.abs_lower_bound_ratio = min_ratio;
+    run(p, c.bel, &first, &excess);
+    EXPECT_EQ(first, -1) << min_ratio;
+  }
+  for (double lo : {1.2, std::nan(""), 0.0}) {
+    FrictionBelief b = c.bel;
+    for (int w = 0; w < kNumWheels; ++w) b.wheel[w].mu_lo = lo;
+    run(c.p, b, &first, &excess);
+    EXPECT_EQ(first, -1) << lo;
+  }
+}
+
+// Safety of the take-over, on the law the stack runs: at any wheel speed the
+// law on mu_lo's peaks (both scaled by mu_lo / mu_mean) commands no more
+// than the law on the peaks it bounds from below (less feed-forward force
+// and a smaller target slip, i.e. a higher target wheel speed), and below
+// the feed-forward F_peak(mu_lo), which the road has shown it carries, once
+// the wheel slips beyond mu_lo's target: the wheel re-accelerates.
+TEST(PeakAwareAbs, TheLawOnTheLowerBoundNeverCommandsMoreThanOnTheMean) {
+  PeakCase c;
+  PeakAwareAbs law(c.v, c.p);
+  for (double ratio : {0.5, 0.7, 0.9, 1.0}) {
+    for (double slip : {0.0, 0.02, 0.05, 0.08, 0.1, 0.15, 0.3}) {
+      for (int w : {kFL, kRL}) {
+        PeakAwareAbs::WheelInput mean;
+        mean.v_wx = 20.0;
+        mean.omega = 20.0 * (1.0 - slip) / c.v.wheel_radius;
+        mean.fx_peak = c.bel.wheel[w].fx_peak;
+        mean.kappa_peak = 0.11;
+        mean.a_dec = 8.0;
+        mean.demand = bar_to_pa(180.0);
+        mean.dt = 1e-3;
+        PeakAwareAbs::WheelInput lo = mean;
+        lo.fx_peak *= ratio;
+        lo.kappa_peak *= ratio;
+        PeakAwareAbs::WheelState a, b;
+        const double p_lo = law.step(w, lo, &a);
+        const double p_mean = law.step(w, mean, &b);
+        EXPECT_LE(p_lo, p_mean + 1e-9) << ratio << " slip " << slip << " wheel " << w;
+        if (slip > c.p.abs_target_slip_fraction * lo.kappa_peak + 0.01) {
+          EXPECT_LT(p_lo, c.v.wheel_radius * lo.fx_peak / c.v.brake_gain[axle_of(w)]) << ratio << " slip " << slip;
+        }
+      }
+    }
+  }
+}
+
+TEST(PeakAwareAbs, LowerBoundRatioKeyParsesAndIsRejectedOutsideZeroToOne) {
+  auto parse = [](const std::string& text, ControllerParams* p) {
+    const Json j = parse_json_text(text, "s.json");
+    JsonObject o(j, "s.json", "controller");
+    try {
+      parse_controller_keys(o, p);
+    } catch (const InputError& e) {
+      return std::string(e.what());
+    }
+    return std::string();
+  };
+  ControllerParams p;
+  EXPECT_EQ(p.abs_lower_bound_ratio, 0.5);
+  EXPECT_EQ(parse(R"({"abs_lower_bound_ratio": 0})", &p), "");
+  EXPECT_EQ(p.abs_lower_bound_ratio, 0.0);
+  EXPECT_EQ(parse(R"({"abs_lower_bound_ratio": 0.8})", &p), "");
+  EXPECT_EQ(p.abs_lower_bound_ratio, 0.8);
+  for (const char* bad : {R"({"abs_lower_bound_ratio": 1.5})", R"({"abs_lower_bound_ratio": -0.1})"}) {
+    ControllerParams q;
+    EXPECT_NE(parse(bad, &q).find("abs_lower_bound_ratio"), std::string::npos) << bad;
+  }
+}
+
 }  // namespace
 }  // namespace griplab

@@ -223,6 +223,8 @@ struct ControlStack::Impl {
   PerWheel<bool> peak_used{};    // the peak-aware law ran on the wheel in the last step
   bool upper_contradicted = false;  // the regulated wheels' peaks promise more than the car's |a|
   PerWheel<bool> upper_wheels{};    // ... those wheels
+  PerWheel<bool> lo_used{};       // the law ran on mu_lo's peaks on the wheel in the last step
+  PerWheel<bool> lo_struck{};     // ... and the baseline had to hold or dump it since: no more take-over this stop
   PerWheel<double> peak_scale{1.0, 1.0, 1.0, 1.0};  // the law ran on this fraction of the belief's peaks (1: confident; mu_lo / mu_mean: lower-bound take-over)
   PerWheel<double> rolling_radius{};  // calibrated effective rolling radius, m (0: not yet)
   double torque_model = 0.0;     // engine lag model, N m
@@ -535,10 +537,18 @@ Actuation ControlStack::step(const ControlInputs& in) {
       // (the wheel decelerating at -a, or slipping past its threshold: a
       // wheel whose load falls, as a rear at the onset pitch, which an
       // estimated load does not show) it runs again itself.
+      // One take-over per stop: when the baseline has to hold or dump a
+      // wheel the law on mu_lo held (its lower bound or its load did not
+      // hold), the wheel stays with the baseline until its belief is
+      // confident or the driver releases the brake (the two laws would
+      // otherwise alternate, each starting the other's worst cycle).
+      if (m.lo_used[w] && bws.phase != kAbsSlowBuild) m.lo_struck[w] = true;
+      if (!braking) m.lo_struck[w] = false;
       const bool rebuilding = bws.lock_known && bws.phase == kAbsSlowBuild;
-      const double lo_ratio = law_ok && !confident && !oracle && rebuilding
+      const double lo_ratio = law_ok && !confident && !oracle && rebuilding && !m.lo_struck[w]
                                   ? wheel_lower_bound_ratio(b, w, p.abs_lower_bound_ratio)
                                   : 0.0;
+      m.lo_used[w] = lo_ratio > 0.0;
       const bool use_peak = confident || lo_ratio > 0.0;
       if (use_peak) {
         const double scale = confident ? 1.0 : lo_ratio;

@@ -162,10 +162,19 @@ struct ControllerParams {
   // wheel is regulated, it cannot lock. The same checks as for a confident
   // belief apply (estimate healthy and plausible, the measured acceleration
   // explained by the belief's peaks). The ratio excludes a belief without
-  // evidence (the uniform prior's mu_lo / mu_mean is about 0.15), on which
-  // the law would brake far below the road. 0: off (the baseline law runs
-  // on every unconfident belief, as before).
-  double abs_lower_bound_ratio = 0.5;     // [abs_lower_bound_ratio]
+  // evidence (the uniform prior's mu_lo / mu_mean is about 0.15 on dry at
+  // the onset, measured), on which the law would brake far below the road.
+  // 0: off (the baseline law runs on every unconfident belief, as before).
+  // Where it runs: only in place of the baseline's re-build (after the
+  // baseline has dumped the wheel once, while it is in its slow build; its
+  // holds and dumps still act), and once per stop and wheel (after the
+  // baseline had to hold or dump a wheel the law held, that wheel stays
+  // with the baseline until its belief is confident or the brake is
+  // released). Off by default: with 0.5 the sedan's dry stop is 35.82 m
+  // (+3.0 % over the oracle, was 36.70), but on volvo_v40 dry seed 1 it is
+  // 45.03 m against the baseline's 44.75 (was 44.64) and split friction
+  // 91.63 m against 82.63 (README, take).
+  double abs_lower_bound_ratio = 0.0;     // [abs_lower_bound_ratio] (0.5 measured)
   // Per-wheel fallback under sensor faults (peak-aware and oracle ABS; issue
   // 9, item 5). A wheel whose speed the controller cannot trust (the
   // estimate's wheel_consistent[w] is false while the estimate is unhealthy,

@@ -610,6 +610,7 @@ TEST(PeakAwareAbs, BeliefUpperMarginKeyParsesAndIsRejectedOutsideZeroToOne) {
 // curve at most (1 + abs_integral_limit) R F_peak(mu_lo) / gain.
 TEST(PeakAwareAbs, AnUnconfidentBeliefWithAnEstablishedLowerBoundTakesOverTheRebuild) {
   PeakCase c;
+  c.p.abs_lower_bound_ratio = 0.5;  // off by default
   const double ratio = 0.7;
   for (int w = 0; w < kNumWheels; ++w) {
     c.bel.wheel[w].confident = false;
@@ -617,15 +618,19 @@ TEST(PeakAwareAbs, AnUnconfidentBeliefWithAnEstablishedLowerBoundTakesOverTheReb
     c.bel.wheel[w].mu_lo = ratio;
   }
   const double s_lo = c.p.abs_target_slip_fraction * ratio * 0.11;
+  int last_lo = -1;
   auto run = [&](const ControllerParams& p, const FrictionBelief& bel, int* first_lo, double* worst_excess) {
     ControlStack stack(c.v, p, AbsMode::kPeakAware, TcsMode::kOff, EscMode::kOff);
     *first_lo = -1;
+    last_lo = -1;
     *worst_excess = -1e9;
-    for (int k = 0; k < 600; ++k) {
+    for (int k = 0; k < 900; ++k) {
       const double t = 1e-3 * k;
       // 0-50 ms at mu_lo's target slip; 50-80 ms a deep slip (the baseline
-      // dumps); then back at the target slip.
-      const double slip = k >= 50 && k < 80 ? 0.4 : s_lo;
+      // dumps); then back at the target slip; 600-630 ms a deep slip again
+      // under the law (the baseline dumps the wheel the law held: no second
+      // take-over in this stop).
+      const double slip = (k >= 50 && k < 80) || (k >= 600 && k < 630) ? 0.4 : s_lo;
       SensorFrame s = frame(c.v, t, all(c.est.vx * (1.0 - slip)), -8.0);
       ControlInputs in = inputs(&s, t, 1e-3, bar_to_pa(180.0));
       in.estimate = &c.est;
@@ -635,7 +640,8 @@ TEST(PeakAwareAbs, AnUnconfidentBeliefWithAnEstablishedLowerBoundTakesOverTheReb
         if (!stack.status().abs_lower_bound_law[w]) continue;
         EXPECT_TRUE(stack.status().abs_peak_law[w]);
         if (*first_lo < 0) *first_lo = k;
-        if (k >= 100) {  // at the target slip again, the law settled
+        last_lo = k;
+        if (k >= 100 && k < 600) {  // at the target slip again, the law settled
           const double bound = (1.0 + p.abs_integral_limit) *
                                    (c.v.wheel_radius * ratio * bel.wheel[w].fx_peak +
                                     c.v.wheel_inertia * (1.0 - s_lo) * 8.0 / c.v.wheel_radius) /
@@ -651,6 +657,8 @@ TEST(PeakAwareAbs, AnUnconfidentBeliefWithAnEstablishedLowerBoundTakesOverTheReb
   EXPECT_GE(first, 50);  // not at the onset: the baseline has not dumped yet
   EXPECT_GE(first, 0) << "the lower-bound law never took over";
   EXPECT_LE(excess, 1e-6);
+  EXPECT_LT(last_lo, 630);  // struck after the second deep slip
+  EXPECT_GE(last_lo, 590);  // ... and ran until it
   // Below the ratio, with the take-over off, or with a lower bound that is
   // above the mean, not finite or zero, it never runs.
   for (double min_ratio : {0.75, 0.0}) {
@@ -714,7 +722,7 @@ TEST(PeakAwareAbs, LowerBoundRatioKeyParsesAndIsRejectedOutsideZeroToOne) {
     return std::string();
   };
   ControllerParams p;
-  EXPECT_EQ(p.abs_lower_bound_ratio, 0.5);
+  EXPECT_EQ(p.abs_lower_bound_ratio, 0.0);  // off by default
   EXPECT_EQ(parse(R"({"abs_lower_bound_ratio": 0})", &p), "");
   EXPECT_EQ(p.abs_lower_bound_ratio, 0.0);
   EXPECT_EQ(parse(R"({"abs_lower_bound_ratio": 0.8})", &p), "");

@@ -19,6 +19,120 @@ namespace {
 // Relative finite-difference step of the Jacobian (central differences).
 double fd_step(double p) { return 1e-6 * std::max(std::abs(p), 1e-2); }
 
+// y = D sin(C atan(B x - E (B x - atan(B x)))) with B = K / (C D + eps sgn D)
+// (4.E9 / 4.E19 with 4.E16 / 4.E26) and its partial derivatives with respect
+// to D, K, C, E and x, everything else fixed.
+struct CurveGrad {
+  double dD = 0.0, dK = 0.0, dC = 0.0, dE = 0.0, dx = 0.0;
+};
+CurveGrad curve_grad(double D, double K, double C, double E, double x) {
+  using mf_detail::atan;
+  const double den = C * D + mf_detail::kEps * mf_detail::sgn(D);
+  const double B = K / den;
+  const double bx = B * x;
+  const double at_bx = atan(bx);
+  const double inner = bx - E * (bx - at_bx);
+  const double at_in = atan(inner);
+  const double phi = C * at_in;
+  const double s = std::sin(phi), c = std::cos(phi);
+  const double dy_dinner = D * c * C / (1.0 + inner * inner);
+  const double dinner_dbx = 1.0 - E * (bx * bx / (1.0 + bx * bx));  // d(bx - atan bx)/dbx = bx^2 / (1 + bx^2)
+  const double dy_dB = dy_dinner * dinner_dbx * x;
+  CurveGrad g;
+  g.dD = s + dy_dB * (-K * C / (den * den));
+  g.dK = dy_dB / den;
+  g.dC = D * c * at_in + dy_dB * (-K * D / (den * den));
+  g.dE = -dy_dinner * (bx - at_bx);
+  g.dx = dy_dinner * dinner_dbx * B;
+  return g;
+}
+
+// Lateral force of one wheel (eval's fy, mirrored as eval mirrors it) and,
+// if grad, its derivatives w.r.t. PDY1 PDY2 PKY1 PKY2 PCY1 PEY1.
+double wheel_fy(const TirFile& p, const MfOptions& o, const TireInput<double>& in, const RoadScale& road,
+                bool mirror, double* grad) {
+  using namespace mf_detail;
+  if (grad)
+    for (int i = 0; i < kMfFitKeys; ++i) grad[i] = 0.0;
+  if (in.fz <= 0.0) return 0.0;
+  const Common<double> c = common(p, o, in, road, mirror);
+  const double gs = c.gamma_star;
+  const Fy0Out<double> y0 = fy0(p, c, gs);
+  double Gyk = 1.0, SVyk = 0.0;
+  gyk(p, c, y0.muy, &Gyk, &SVyk);
+  const double m = mirror ? -1.0 : 1.0;
+  const double fy = m * (Gyk * y0.fy0 + SVyk);  // 4.E58
+  if (!grad) return fy;
+  const double fz = c.fz, dfz = c.dfz, dpi = c.dpi;
+  // muy = (PDY1 + PDY2 dfz) mfac (4.E23), Dy = muy Fz.
+  const double mfac = (1.0 + p.PPY3 * dpi + p.PPY4 * dpi * dpi) * (1.0 - p.PDY3 * gs * gs) * c.lmuy;
+  // Kya = PKY1 A sin(PKY4 atan(u)), u = (Fz / Fz0') / ((PKY2 + PKY5 gs^2)(1 + PPY2 dpi)) (4.E25).
+  const double A = c.fz0p * (1.0 + p.PPY1 * dpi) * (1.0 - p.PKY3 * std::abs(gs)) * c.lky;
+  const double q = (p.PKY2 + p.PKY5 * gs * gs) * (1.0 + p.PPY2 * dpi);
+  const double u = (fz / c.fz0p) / q;
+  const double au = atan(u);
+  const double dK_dPKY1 = A * std::sin(p.PKY4 * au);
+  const double dK_dPKY2 = p.PKY1 * A * std::cos(p.PKY4 * au) * p.PKY4 / (1.0 + u * u) *
+                          (-u / (p.PKY2 + p.PKY5 * gs * gs));
+  // SHy depends on Kya through the camber term of 4.E27 (MF 6.x).
+  double dSHy_dK = 0.0;
+  if (!p.is_mf52()) {
+    const double Kyg0 = fz * (p.PKY6 + p.PKY7 * dfz) * (1.0 + p.PPY5 * dpi) * p.LKYC;
+    const double SVyg = fz * (p.PVY3 + p.PVY4 * dfz) * gs * p.LKYC * c.lmuy;
+    const double den = y0.kya + kEps * sgn(y0.kya);
+    dSHy_dK = -(Kyg0 * gs - SVyg) / (den * den);
+  }
+  const double ay = c.alpha_star + y0.SHy;
+  const double e_fac = (1.0 + p.PEY5 * gs * gs - (p.PEY3 + p.PEY4 * gs) * sgn(ay)) * p.LEY;
+  const double ey_raw = (p.PEY1 + p.PEY2 * dfz) * e_fac;  // 4.E24 before E <= 1
+  const double Ey = min1(ey_raw);
+  const CurveGrad g = curve_grad(y0.muy * fz, y0.kya, y0.Cy, Ey, ay);
+  // SVyk = muy * sv (4.E66-67).
+  double sv = 0.0;
+  if (!(p.RVY1 == 0.0 && p.RVY2 == 0.0 && p.RVY3 == 0.0))
+    sv = fz * (p.RVY1 + p.RVY2 * dfz + p.RVY3 * gs) * cos_atan(p.RVY4 * c.alpha_star) *
+         std::sin(p.RVY5 * atan(p.RVY6 * c.kappa)) * p.LVYKA;
+  const double d_muy = Gyk * g.dD * fz + sv;  // dfy / dmuy
+  const double d_kya = Gyk * (g.dK + g.dx * dSHy_dK);
+  grad[0] = m * d_muy * mfac;
+  grad[1] = m * d_muy * mfac * dfz;
+  grad[2] = m * d_kya * dK_dPKY1;
+  grad[3] = m * d_kya * dK_dPKY2;
+  grad[4] = m * Gyk * g.dC * p.LCY;
+  grad[5] = ey_raw > 1.0 ? 0.0 : m * Gyk * g.dE * e_fac;
+  return fy;
+}
+
+// Longitudinal force of one wheel (eval's fx) and, if grad, its derivatives
+// w.r.t. PDX1 PDX2 PKX1 PKX2 PCX1 PEX1.
+double wheel_fx(const TirFile& p, const MfOptions& o, const TireInput<double>& in, const RoadScale& road,
+                bool mirror, double* grad) {
+  using namespace mf_detail;
+  if (grad)
+    for (int i = 0; i < kMfFitKeys; ++i) grad[i] = 0.0;
+  if (in.fz <= 0.0) return 0.0;
+  const Common<double> c = common(p, o, in, road, mirror);
+  const Fx0Out<double> x0 = fx0(p, c);
+  const double G = gxa(p, c);
+  const double fx = G * x0.fx0;  // 4.E50
+  if (!grad) return fx;
+  const double fz = c.fz, dfz = c.dfz, dpi = c.dpi;
+  const double gx = c.gamma * p.LGAX;
+  const double mfac = (1.0 + p.PPX3 * dpi + p.PPX4 * dpi * dpi) * (1.0 - p.PDX3 * gx * gx) * c.lmux;  // 4.E13
+  const double kfac = fz * std::exp(p.PKX3 * dfz) * (1.0 + p.PPX1 * dpi + p.PPX2 * dpi * dpi) * c.lkx;  // 4.E15
+  const double kx = c.kappa + (p.PHX1 + p.PHX2 * dfz) * p.LHX;
+  const double e_fac = (1.0 - p.PEX4 * sgn(kx)) * p.LEX;
+  const double ex_raw = (p.PEX1 + p.PEX2 * dfz + p.PEX3 * dfz * dfz) * e_fac;  // 4.E14
+  const CurveGrad g = curve_grad(x0.mux * fz, x0.kxk, p.PCX1 * p.LCX, min1(ex_raw), kx);
+  grad[0] = G * g.dD * fz * mfac;
+  grad[1] = G * g.dD * fz * mfac * dfz;
+  grad[2] = G * g.dK * kfac;
+  grad[3] = G * g.dK * kfac * dfz;
+  grad[4] = G * g.dC * p.LCX;
+  grad[5] = ex_raw > 1.0 ? 0.0 : G * g.dE * e_fac;
+  return fx;
+}
+
 struct FitFunctor {
   using Scalar = double;
   enum { InputsAtCompileTime = Eigen::Dynamic, ValuesAtCompileTime = Eigen::Dynamic };
@@ -31,7 +145,9 @@ struct FitFunctor {
   const std::vector<MfSample>* samples = nullptr;
   const std::vector<std::string>* keys = nullptr;
   RoadScale road;
+  bool analytic = true;  // analytic Jacobian (else central differences)
   mutable int evaluations = 0;
+  mutable int jacobians = 0;
   // Plausible box of each key (lo, hi, weight): a residual w * (distance
   // outside the box) per key keeps the LM out of degenerate curves. Empty:
   // no box rows (the Jacobian of the data alone).
@@ -49,10 +165,10 @@ struct FitFunctor {
 
   void residuals(const Eigen::VectorXd& p, Eigen::VectorXd& r) const {
     ++evaluations;
-    MagicFormula mf(with(p));
+    const TirFile t = with(p);
     for (std::size_t k = 0; k < samples->size(); ++k) {
       const MfSample& s = (*samples)[k];
-      r[static_cast<Eigen::Index>(k)] = mf_sample_force(mf, dir, s, road) - s.force;
+      r[static_cast<Eigen::Index>(k)] = mf_sample_force_gradient(t, dir, s, road, nullptr) - s.force;
     }
   }
 
@@ -68,18 +184,35 @@ struct FitFunctor {
   }
 
   int df(const Eigen::VectorXd& p, Eigen::MatrixXd& jac) const {
+    ++jacobians;
     const int n = data_values();
-    Eigen::VectorXd rp(n), rm(n);
-    Eigen::VectorXd q = p;
     jac.setZero();
+    if (analytic) {
+      // Column of each fitted key among the direction's candidates.
+      const std::vector<std::string>& all = mf_fit_keys(dir);
+      int col[kMfFitKeys];
+      for (int i = 0; i < p.size(); ++i)
+        col[i] = static_cast<int>(std::find(all.begin(), all.end(), (*keys)[static_cast<std::size_t>(i)]) - all.begin());
+      const TirFile t = with(p);
+      double g[kMfFitKeys];
+      for (int k = 0; k < n; ++k) {
+        mf_sample_force_gradient(t, dir, (*samples)[static_cast<std::size_t>(k)], road, g);
+        for (int i = 0; i < p.size(); ++i) jac(k, i) = g[col[i]];
+      }
+    } else {
+      Eigen::VectorXd rp(n), rm(n);
+      Eigen::VectorXd q = p;
+      for (int i = 0; i < p.size(); ++i) {
+        const double h = fd_step(p[i]);
+        q[i] = p[i] + h;
+        residuals(q, rp);
+        q[i] = p[i] - h;
+        residuals(q, rm);
+        q[i] = p[i];
+        jac.col(i).head(n) = (rp - rm) / (2.0 * h);
+      }
+    }
     for (int i = 0; i < p.size(); ++i) {
-      const double h = fd_step(p[i]);
-      q[i] = p[i] + h;
-      residuals(q, rp);
-      q[i] = p[i] - h;
-      residuals(q, rm);
-      q[i] = p[i];
-      jac.col(i).head(n) = (rp - rm) / (2.0 * h);
       if (static_cast<std::size_t>(i) < box.size()) {
         const auto& b = box[static_cast<std::size_t>(i)];
         jac(n + i, i) = (p[i] > b[1] || p[i] < b[0]) ? b[2] : 0.0;
@@ -103,6 +236,28 @@ double mf_sample_force(const MagicFormula& mf, MfDirection dir, const MfSample& 
   for (int w = 0; w < s.wheels; ++w) {
     const TireOutput<double> o = mf.eval_d(s.fz[w], s.kappa[w], s.alpha[w], s.gamma[w], vx, road, s.mirror[w]);
     f += dir == MfDirection::lateral ? o.fy : o.fx;
+  }
+  return f;
+}
+
+double mf_sample_force_gradient(const TirFile& tir, MfDirection dir, const MfSample& s, const RoadScale& road,
+                                double* grad) {
+  const MfOptions o{};  // as MagicFormula's default, which mf_sample_force uses
+  double f = 0.0;
+  double gw[kMfFitKeys];
+  if (grad)
+    for (int i = 0; i < kMfFitKeys; ++i) grad[i] = 0.0;
+  for (int w = 0; w < s.wheels; ++w) {
+    TireInput<double> in;
+    in.fz = s.fz[w];
+    in.kappa = s.kappa[w];
+    in.alpha = s.alpha[w];
+    in.gamma = s.gamma[w];
+    in.vx = tir.LONGVL;
+    f += dir == MfDirection::lateral ? wheel_fy(tir, o, in, road, s.mirror[w], grad ? gw : nullptr)
+                                     : wheel_fx(tir, o, in, road, s.mirror[w], grad ? gw : nullptr);
+    if (grad)
+      for (int i = 0; i < kMfFitKeys; ++i) grad[i] += gw[i];
   }
   return f;
 }
@@ -212,6 +367,7 @@ MfFitResult fit_magic_formula(const TirFile& nominal, MfDirection dir, const std
     fun.samples = &samples;
     fun.keys = &keys;
     fun.road = opt.road;
+    fun.analytic = opt.analytic_jacobian;
     // Continuation: the level and stiffness first (a well-posed 2-coefficient
     // fit that moves the curve onto the data from a nominal that may be on
     // another road), then the shape and curvature, then the load dependence,
@@ -232,6 +388,7 @@ MfFitResult fit_magic_formula(const TirFile& nominal, MfDirection dir, const std
       sf.nominal = &cur;
       sf.keys = &sk;
       sf.evaluations = 0;
+      sf.jacobians = 0;
       for (const std::string& k : sk) {
         const auto [lo, hi] = mf_plausible_range(base, k);
         sf.box.push_back({lo, hi, 10.0 * std::sqrt(static_cast<double>(n)) * force_rms / (hi - lo)});
@@ -244,6 +401,7 @@ MfFitResult fit_magic_formula(const TirFile& nominal, MfDirection dir, const std
       lm.parameters.ftol = opt.ftol;
       st = lm.minimize(xs);
       res.function_evaluations += sf.evaluations;
+      res.jacobian_evaluations += sf.jacobians;
       cur = sf.with(xs);
     }
     Eigen::VectorXd x(p);

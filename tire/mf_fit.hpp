@@ -75,6 +75,9 @@ struct MfFitOptions {
   bool select_identifiable = true;  // hold at nominal what the samples do not identify (above)
   double max_sigma_over_prior = 0.5;
   bool autocorrelation_correction = true;  // covariance x (1 + rho) / (1 - rho)
+  // Jacobian of the residuals: analytic (mf_sample_force_gradient), else
+  // central differences of the residuals (2 evaluations per coefficient).
+  bool analytic_jacobian = true;
 };
 
 // Prior scale of a fitted coefficient around the nominal file's value:
@@ -95,7 +98,8 @@ std::pair<double, double> mf_plausible_range(const TirFile& nominal, const std::
 struct MfFitResult {
   bool converged = false;   // LM ended on a tolerance (not on the evaluation limit or an error)
   int lm_info = 0;          // Eigen's LevenbergMarquardtSpace::Status
-  int function_evaluations = 0;
+  int function_evaluations = 0;  // residual vector evaluations (the finite-difference Jacobian's included)
+  int jacobian_evaluations = 0;  // Jacobian evaluations
   int samples = 0;
   std::vector<std::string> keys;  // fitted coefficients, in the order of `values`
   Eigen::VectorXd values;         // fitted values
@@ -157,5 +161,20 @@ MfCurvePoint mf_curve_with_sigma(const MfFitResult& fit, MfDirection dir, double
 
 // The model the fit uses, for one sample (sum over its wheels), N.
 double mf_sample_force(const MagicFormula& mf, MfDirection dir, const MfSample& s, const RoadScale& road);
+
+// Number of candidate coefficients of a direction (mf_fit_keys(dir).size()).
+constexpr int kMfFitKeys = 6;
+
+// The same force from the coefficients of `tir` (MagicFormula's default
+// options, the file's LONGVL as the speed) and, when grad is not null, its
+// partial derivatives with respect to the candidates of `dir` in
+// mf_fit_keys(dir) order, grad[kMfFitKeys]: the chain rule through
+// 4.E9-4.E18 / 4.E19-4.E30 (with the Kya term of SHy, 4.E27) and the
+// combined-slip factors Gxa, Gyk, SVyk (4.E50-4.E67, of which only SVyk
+// depends on a fitted key, through muy). At a kink of the model (E at its
+// limit 1, a clamp) the derivative of the active side. Only Fx or Fy is
+// computed (not Mz, Mx, My): the fit's residuals use it. No allocation.
+double mf_sample_force_gradient(const TirFile& tir, MfDirection dir, const MfSample& s, const RoadScale& road,
+                                double* grad);
 
 }  // namespace griplab

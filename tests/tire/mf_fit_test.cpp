@@ -181,6 +181,97 @@ TEST(MfFit, LinearRangeOnlyStaysInThePlausibleBox) {
   }
 }
 
+// The analytic Jacobian (mf_sample_force_gradient) against central
+// differences of the MagicFormula force (mf_sample_force), on four files
+// (PAC2002 / MF 5.2, MF 6.1, MF 6.2, the book's 6.1 tire), at coefficients
+// moved off the file's, load-dependent ones included (PD*2, PK*2 nonzero
+// and changed), at loads 1.5-7 kN, slips from the linear range to past the
+// peak on both sides, with camber, combined slip, a mirrored wheel and
+// two-wheel (axle) samples. The force itself equals the full model's.
+TEST(MfFit, AnalyticGradientMatchesCentralDifferences) {
+  const std::string dir = std::string(GRIPLAB_SOURCE_DIR) + "/data/tires/";
+  int checked = 0;
+  for (const char* file : {"Chrono_Sedan_Pac02Tire.tir", "MFevaljl_MagicFormula61_Parameters.tir",
+                           "TNO_car205_60R15.tir", "PacejkaBook_Defaults.tir", "reference_tire_tvd3.tir"}) {
+    const TirFile nominal = load_tir_file(dir + file);
+    for (MfDirection d : {MfDirection::lateral, MfDirection::longitudinal}) {
+      const std::vector<std::string>& keys = mf_fit_keys(d);
+      ASSERT_EQ(static_cast<int>(keys.size()), kMfFitKeys);
+      for (int variant = 0; variant < 2; ++variant) {
+        TirFile t = nominal;
+        if (variant == 1) {  // off the file, the load terms included
+          for (const std::string& k : keys) t.set(k, nominal.get(k) * 1.1 + 0.02);
+          t.set(d == MfDirection::lateral ? "PDY2" : "PDX2", -0.12);
+          t.set(d == MfDirection::lateral ? "PKY2" : "PKX2", d == MfDirection::lateral ? 1.6 : 3.0);
+        }
+        MagicFormula mf(t);
+        for (double fz : {1500.0, 4000.0, 7000.0})
+          for (double slip : {-0.2, -0.03, 0.01, 0.08, 0.15, 0.3})
+            for (double gamma : {0.0, 0.05})
+              for (int kind = 0; kind < 3; ++kind) {  // one wheel, one wheel mirrored with cross slip, an axle
+                MfSample s;
+                s.wheels = kind == 2 ? 2 : 1;
+                for (int w = 0; w < s.wheels; ++w) {
+                  const double sl = slip * (w == 0 ? 1.0 : 0.8);
+                  s.fz[w] = fz * (w == 0 ? 1.0 : 0.6);
+                  s.gamma[w] = gamma;
+                  s.mirror[w] = kind == 1 || w == 1;
+                  const double cross = kind == 0 ? 0.0 : 0.02;
+                  s.alpha[w] = d == MfDirection::lateral ? sl : cross;
+                  s.kappa[w] = d == MfDirection::lateral ? -cross : sl;
+                }
+                double g[kMfFitKeys];
+                const double f = mf_sample_force_gradient(t, d, s, {}, g);
+                const double f_model = mf_sample_force(mf, d, s, {});
+                ASSERT_NEAR(f, f_model, 1e-12 * std::max(1.0, std::abs(f_model))) << file;
+                double gnorm = 0.0;
+                double fd[kMfFitKeys];
+                for (int i = 0; i < kMfFitKeys; ++i) {
+                  const double p = t.get(keys[static_cast<std::size_t>(i)]);
+                  const double h = 1e-5 * std::max(std::abs(p), 1e-2);
+                  TirFile tp = t, tm = t;
+                  tp.set(keys[static_cast<std::size_t>(i)], p + h);
+                  tm.set(keys[static_cast<std::size_t>(i)], p - h);
+                  fd[i] = (mf_sample_force(MagicFormula(tp), d, s, {}) - mf_sample_force(MagicFormula(tm), d, s, {})) /
+                          (2.0 * h);
+                  gnorm = std::max(gnorm, std::abs(fd[i]) * std::max(std::abs(p), 1e-2));
+                }
+                for (int i = 0; i < kMfFitKeys; ++i) {
+                  const double p = t.get(keys[static_cast<std::size_t>(i)]);
+                  // Both sides scaled by the coefficient (dF/dln p): a relative 1e-6 of the largest.
+                  EXPECT_NEAR(g[i] * std::max(std::abs(p), 1e-2), fd[i] * std::max(std::abs(p), 1e-2),
+                              1e-6 * gnorm + 1e-7)
+                      << file << " " << keys[static_cast<std::size_t>(i)] << " fz " << fz << " slip " << slip
+                      << " gamma " << gamma << " kind " << kind << " variant " << variant;
+                }
+                ++checked;
+              }
+      }
+    }
+  }
+  EXPECT_EQ(checked, 5 * 2 * 2 * 3 * 6 * 2 * 3);
+}
+
+// The analytic and the central-difference Jacobian give the same fit (to the
+// LM's tolerance), the analytic one with far fewer residual evaluations.
+TEST(MfFit, AnalyticAndFiniteDifferenceJacobiansGiveTheSameFit) {
+  const TirFile nominal = load_tir_file(kTire);
+  for (MfDirection dir : {MfDirection::lateral, MfDirection::longitudinal}) {
+    const TirFile truth = perturbed(nominal, dir);
+    const auto samples = draw(truth, dir, 150.0, 41);
+    MfFitOptions fd;
+    fd.analytic_jacobian = false;
+    const auto a = fit_magic_formula(nominal, dir, samples);
+    const auto b = fit_magic_formula(nominal, dir, samples, fd);
+    ASSERT_EQ(a.keys, b.keys);
+    for (Eigen::Index i = 0; i < a.values.size(); ++i)
+      EXPECT_NEAR(a.values[i], b.values[i], 1e-5 * std::max(1.0, std::abs(b.values[i]))) << a.keys[static_cast<std::size_t>(i)];
+    EXPECT_NEAR(a.residual_rms_N, b.residual_rms_N, 1e-6 * b.residual_rms_N);
+    EXPECT_GT(a.jacobian_evaluations, 0);
+    EXPECT_LT(a.function_evaluations, b.function_evaluations / 3);
+  }
+}
+
 TEST(MfFit, TooFewSamplesIsAnInputError) {
   const TirFile nominal = load_tir_file(kTire);
   std::vector<MfSample> few(5);

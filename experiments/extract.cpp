@@ -191,7 +191,7 @@ std::vector<MfSample> thin(const std::vector<const ExtractSample*>& v, int max_n
 }
 
 void fit_entry(ExtractEntry& e, const std::vector<const ExtractSample*>& v, MfDirection dir, const TirFile& nominal,
-               const ExtractOptions& opt, const RoadScale& rig_road) {
+               const TirFile& rig, const ExtractOptions& opt, const RoadScale& rig_road) {
   e.samples = static_cast<int>(v.size());
   double fz_sum = 0.0;
   int fz_n = 0;
@@ -219,11 +219,11 @@ void fit_entry(ExtractEntry& e, const std::vector<const ExtractSample*>& v, MfDi
   e.mu_at_slip_max = mf_curve_with_sigma(e.fit, dir, e.fz_ref_N, e.excited_slip_max, fo);
   e.mu_peak_lower_bound = e.mu_at_slip_max.mu - fo.ci_level_sigma * e.mu_at_slip_max.sigma;
   // The rig: the plant's tire on the run's road, swept at three loads.
-  MagicFormula fit_mf(e.fit.tir), true_mf(nominal);
+  MagicFormula fit_mf(e.fit.tir), true_mf(rig);
   for (double scale : {0.7, 1.0, 1.3}) {
     RigComparison rc;
     rc.fz_N = scale * e.fz_ref_N;
-    const MfPeak pt = mf_pure_peak(nominal, dir, rc.fz_N, rig_road);
+    const MfPeak pt = mf_pure_peak(rig, dir, rc.fz_N, rig_road);
     // The fit absorbs the road into PD*: its curve is compared at road mu 1.
     const MfPeak pf = mf_pure_peak(e.fit.tir, dir, rc.fz_N, {});
     rc.mu_peak_true = pt.mu;
@@ -251,6 +251,11 @@ void fit_entry(ExtractEntry& e, const std::vector<const ExtractSample*>& v, MfDi
 }  // namespace
 
 ExtractResult run_extract(const ExtractSeries& s, const TirFile& nominal, const ExtractOptions& opt) {
+  return run_extract(s, nominal, nominal, opt);
+}
+
+ExtractResult run_extract(const ExtractSeries& s, const TirFile& nominal, const TirFile& rig,
+                          const ExtractOptions& opt) {
   ExtractResult r;
   MagicFormula mf(nominal);
   const std::array<bool, 4> mirror = {mf.needs_mirror(true), mf.needs_mirror(false), mf.needs_mirror(true),
@@ -269,7 +274,7 @@ ExtractResult run_extract(const ExtractSeries& s, const TirFile& nominal, const 
     for (const auto& e : r.lateral)
       if (e.index == a) v.push_back(&e);
     r.axle[a].name = kAxle[a];
-    fit_entry(r.axle[a], v, MfDirection::lateral, nominal, opt, rig_road);
+    fit_entry(r.axle[a], v, MfDirection::lateral, nominal, rig, opt, rig_road);
     if (r.axle[a].fitted) all_lat.insert(all_lat.end(), v.begin(), v.end());
   }
   for (int w = 0; w < 4; ++w) {
@@ -277,7 +282,7 @@ ExtractResult run_extract(const ExtractSeries& s, const TirFile& nominal, const 
     for (const auto& e : r.longitudinal)
       if (e.index == w) v.push_back(&e);
     r.wheel[w].name = kWheel[w];
-    fit_entry(r.wheel[w], v, MfDirection::longitudinal, nominal, opt, rig_road);
+    fit_entry(r.wheel[w], v, MfDirection::longitudinal, nominal, rig, opt, rig_road);
     if (r.wheel[w].fitted) all_lon.insert(all_lon.end(), v.begin(), v.end());
   }
   // fitted.tir: one fit per direction over every axle / wheel that had one.

@@ -121,7 +121,12 @@ struct ExtractResult {
   std::vector<std::pair<std::string, double>> fitted_values;
 };
 
+// `nominal`: the fit's start and the values of the coefficients it holds;
+// `rig`: the tire the fit is compared against (the plant's). The first form
+// uses the nominal as the rig (the usual case: the vehicle's own tire).
 ExtractResult run_extract(const ExtractSeries& s, const TirFile& nominal, const ExtractOptions& opt);
+ExtractResult run_extract(const ExtractSeries& s, const TirFile& nominal, const TirFile& rig,
+                          const ExtractOptions& opt);
 
 // Writes extract.json, fitted.tir, samples.csv, rig.json, mz.csv into out.
 void write_extract(const std::string& out, const ExtractResult& r, const std::string& nominal_tir_path,

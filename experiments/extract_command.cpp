@@ -1,4 +1,4 @@
-// griplab extract DIR [--out DIR] [--truth] [--vehicle V.json] [--tire T.tir]
+// griplab extract DIR [--out DIR] [--truth] [--vehicle V.json] [--tire T.tir] [--nominal N.tir]
 //
 // Force-slip data, Magic Formula fit and peak friction from a run's
 // (signals.csv) or an offline estimate's (estimates.csv) output; writes
@@ -29,6 +29,10 @@ int cmd_extract(int argc, char** argv) {
   app.add_flag("--truth", opt.use_truth, "fit the plant's true forces, slips and loads (pipeline check)");
   app.add_option("--vehicle", vehicle, "vehicle file whose tire is the nominal [DIR/scenario.json's]");
   app.add_option("--tire", tire, "nominal .tir (overrides the vehicle's)");
+  std::string nominal_path;
+  app.add_option("--nominal", nominal_path,
+                 "the fit's nominal .tir (start, held coefficients, fitted.tir's base) when it is not the plant's "
+                 "tire; the rig stays the plant's (--tire / the vehicle's) [the plant's]");
   app.add_option("--min-speed", opt.min_speed_mps, "minimum speed, m/s [5]");
   app.add_option("--max-force-rate", opt.max_force_rate_per_s, "max |d(F/Fz)/dt|, 1/s [1]");
   app.add_option("--max-alpha-rate", opt.max_alpha_rate_radps, "max |d alpha/dt|, rad/s [0.05]");
@@ -56,11 +60,12 @@ int cmd_extract(int argc, char** argv) {
     }
     if (tire.empty()) tire = load_vehicle_file(vehicle).tire_file;
   }
-  const TirFile nominal = load_tir_file(tire);
+  const TirFile plant_tire = load_tir_file(tire);
+  const TirFile nominal = nominal_path.empty() ? plant_tire : load_tir_file(nominal_path);
   const ExtractSeries s = read_extract_series(dir, opt.use_truth);
-  const ExtractResult r = run_extract(s, nominal, opt);
-  write_extract(out, r, tire, opt);
-  write_extract_paths(dir, out, nominal, r.road_mu);
+  const ExtractResult r = run_extract(s, nominal, plant_tire, opt);
+  write_extract(out, r, nominal_path.empty() ? tire : nominal_path, opt);
+  write_extract_paths(dir, out, plant_tire, r.road_mu);
   auto line = [](const char* kind, const ExtractEntry& e) {
     std::string held;
     for (const auto& h : e.fit.held) held += (held.empty() ? "" : ",") + h.key;

@@ -115,6 +115,34 @@ TEST(Extract, RampBelowThePeakReportsPeakNotReached) {
   EXPECT_GT(r.axle[0].mu_peak_lower_bound, 0.0);
 }
 
+// A nominal that is not the plant's tire: the fit starts from it and keeps
+// its untouched coefficients, while the rig is the plant's tire (the
+// four-argument run_extract, griplab extract --nominal).
+TEST(Extract, NominalOtherThanThePlantTireIsComparedWithThePlantTire) {
+  const TirFile plant = load_tir_file(kTire);
+  const TirFile nominal = load_tir_file(std::string(GRIPLAB_SOURCE_DIR) + "/data/tires/PacejkaBook_Defaults.tir");
+  const ExtractSeries s = synthetic(plant, 10.0, slow_ramp);
+  ExtractOptions opt;
+  opt.max_samples = 300;  // the fit time (the test is about which tire is which)
+  const ExtractResult r = run_extract(s, nominal, plant, opt);
+  ASSERT_TRUE(r.axle[0].fitted) << r.axle[0].why_not;
+  const ExtractEntry& e = r.axle[0];
+  ASSERT_EQ(e.rig.size(), 3u);
+  for (const RigComparison& c : e.rig) {
+    const MfPeak want = mf_pure_peak(plant, MfDirection::lateral, c.fz_N);
+    EXPECT_DOUBLE_EQ(c.mu_peak_true, want.mu);
+    EXPECT_DOUBLE_EQ(c.slip_at_peak_true, want.slip);
+    EXPECT_DOUBLE_EQ(c.mu_peak_fit, mf_pure_peak(e.fit.tir, MfDirection::lateral, c.fz_N).mu);
+  }
+  // The fit's coefficients outside the fitted subset are the nominal's, not the plant's.
+  EXPECT_EQ(e.fit.tir.PEY3, nominal.PEY3);
+  EXPECT_NE(e.fit.tir.PEY3, plant.PEY3);
+  EXPECT_EQ(r.fitted.PKY4, nominal.PKY4);
+  // The three-argument form is the plant's tire as its own nominal.
+  const ExtractResult same = run_extract(s, plant, ExtractOptions{});
+  EXPECT_DOUBLE_EQ(same.axle[0].rig[1].mu_peak_true, e.rig[1].mu_peak_true);
+}
+
 // Longitudinal: samples within lock_guard_s of a wheel with |kappa| >=
 // lock_kappa are dropped (Fx of a locked wheel is not observable).
 TEST(Extract, DropsSamplesNearWheelLock) {

@@ -159,7 +159,9 @@ struct ControllerParams {
   // curve, below the true curve's peak slip (the slip of peak grows with
   // friction: sqrt(mu) in the road family of tire/magic_formula.hpp, so the
   // linear scaling is the more conservative), i.e. on the stable side: the
-  // wheel is regulated, it cannot lock. The same checks as for a confident
+  // wheel is regulated, it does not lock - as long as its normal load holds
+  // (not at the onset pitch, see below) and it carries no lateral force
+  // (not in a turn, measured below). The same checks as for a confident
   // belief apply (estimate healthy and plausible, the measured acceleration
   // explained by the belief's peaks). The ratio excludes a belief without
   // evidence (the uniform prior's mu_lo / mu_mean is about 0.15 on dry at
@@ -170,9 +172,14 @@ struct ControllerParams {
   // holds and dumps still act), and once per stop and wheel (after the
   // baseline had to hold or dump a wheel the law held, that wheel stays
   // with the baseline until its belief is confident or the brake is
-  // released). Measured over seeds 1-6 on dry (README, take): sedan mean
-  // 36.13 -> 35.80 m, volvo_v40 45.92 -> 44.48, uahl_vehicle 39.85 -> 38.43.
-  double abs_lower_bound_ratio = 0.5;     // [abs_lower_bound_ratio]
+  // released). Measured with 0.5 (README, take): dry over seeds 1-6, mean
+  // sedan 36.13 -> 35.80 m (seed 1 36.70 -> 35.82, +3.0 % over the oracle),
+  // volvo_v40 45.92 -> 44.48, uahl_vehicle 39.85 -> 38.43; but braking in a
+  // turn (4 seeds) 35.58 -> 40.37 m and, under sensor faults, dropout +5 ->
+  // +27 % and delayed wheel speeds +22 -> +43 %: off by default. (In a turn
+  // the tire also carries lateral force, and F_peak(mu_lo) is a pure
+  // longitudinal peak: the bound above does not hold in combined slip.)
+  double abs_lower_bound_ratio = 0.0;     // [abs_lower_bound_ratio] (0.5 measured)
   // Per-wheel fallback under sensor faults (peak-aware and oracle ABS; issue
   // 9, item 5). A wheel whose speed the controller cannot trust (the
   // estimate's wheel_consistent[w] is false while the estimate is unhealthy,

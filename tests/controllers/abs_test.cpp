@@ -610,7 +610,7 @@ TEST(PeakAwareAbs, BeliefUpperMarginKeyParsesAndIsRejectedOutsideZeroToOne) {
 // curve at most (1 + abs_integral_limit) R F_peak(mu_lo) / gain.
 TEST(PeakAwareAbs, AnUnconfidentBeliefWithAnEstablishedLowerBoundTakesOverTheRebuild) {
   PeakCase c;
-  c.p.abs_lower_bound_ratio = 0.5;
+  c.p.abs_lower_bound_ratio = 0.5;  // off by default
   const double ratio = 0.7;
   for (int w = 0; w < kNumWheels; ++w) {
     c.bel.wheel[w].confident = false;
@@ -722,7 +722,7 @@ TEST(PeakAwareAbs, LowerBoundRatioKeyParsesAndIsRejectedOutsideZeroToOne) {
     return std::string();
   };
   ControllerParams p;
-  EXPECT_EQ(p.abs_lower_bound_ratio, 0.5);
+  EXPECT_EQ(p.abs_lower_bound_ratio, 0.0);  // off by default
   EXPECT_EQ(parse(R"({"abs_lower_bound_ratio": 0})", &p), "");
   EXPECT_EQ(p.abs_lower_bound_ratio, 0.0);
   EXPECT_EQ(parse(R"({"abs_lower_bound_ratio": 0.8})", &p), "");

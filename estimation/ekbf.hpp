@@ -64,6 +64,10 @@
 #include <limits>
 #include <type_traits>
 
+#if defined(__SSE2__)
+#include <emmintrin.h>
+#endif
+
 #include "estimation/estimator_params.hpp"
 
 namespace griplab {
@@ -308,20 +312,6 @@ class Ekbf {
  private:
   static constexpr int D = Model::kDenseRows;
 
-  // Calls fn(integral_constant start, integral_constant length) for the
-  // consecutive chunks of kChunk rows (the last one shorter) of an N-vector:
-  // a chunk fits in the SSE registers, so that an accumulation over many
-  // terms does not go through memory.
-  static constexpr int kChunk = 8;
-  template <int Start = 0, class Fn>
-  static void for_chunks(Fn&& fn) {
-    if constexpr (Start < N) {
-      constexpr int len = N - Start < kChunk ? N - Start : kChunk;
-      fn(std::integral_constant<int, Start>{}, std::integral_constant<int, len>{});
-      for_chunks<Start + len>(fn);
-    }
-  }
-
   bool analytic() const {
     if constexpr (kModelHasAnalyticJacobian) return c_.analytic_jacobian;
     else return false;
@@ -356,22 +346,6 @@ class Ekbf {
       }
     jacobians_autodiff(x_, u, &F_, nullptr, f, nullptr);
   }
-  using DenseT = Eigen::Matrix<double, N, D>;  // the dense rows of F, transposed
-
-  // T(:, r) = X A(r, :)' for r < rows, skipping the structural zeros of A
-  // (the Jacobians are sparse): T = X A' with X (N x N), A (rows x N).
-  template <class AType, class TType>
-  static void mul_sparse_t(const StateMat& X, const AType& A, int rows, TType* T) {
-    for (int r = 0; r < rows; ++r) {
-      auto t = T->col(r);
-      t.setZero();
-      for (int k = 0; k < N; ++k) {
-        const double a = A(r, k);
-        if (a != 0.0) t += a * X.col(k);
-      }
-    }
-  }
-
   // The nonzeros of the dense rows of F (row by row, columns ascending), so
   // that the four Riccati/Lyapunov products of a sub-step do not scan F.
   struct SparseRows {
@@ -394,8 +368,8 @@ class Ekbf {
     }
     S->start[D] = n;
   }
-  // Y = X F' for the structured F (as mul_sparse_t and the chain columns;
-  // the same operations in the same order).
+  // Y = X F' for the structured F: column r < kDenseRows is the combination
+  // of X's columns at row r's nonzeros (ascending), a chain column a copy.
   static void mul_xft(const SparseRows& F, const StateMat& X, StateMat* Y) {
     for (int r = 0; r < D; ++r) {
       StateVec t = StateVec::Zero();  // a local accumulator, not Y's column
@@ -408,44 +382,101 @@ class Ekbf {
       else Y->col(i).setZero();
     }
   }
-  // out = Y + Y' (each element one addition: exactly symmetric).
-  static void sym_sum(const StateMat& Y, StateMat* out) {
+  // Lanes of the symmetric passes: one double, or an SSE2 pair (baseline
+  // x86-64; the vector extension's + and * on __m128d are addpd / mulpd).
+  struct Lane1 {
+    using V = double;
+    static V load(const double* p) { return *p; }
+    static V splat(double c) { return c; }
+  };
+#if defined(__SSE2__)
+  struct Lane2 {
+    using V = __m128d;
+    static V load(const double* p) { return _mm_loadu_pd(p); }
+    static V splat(double c) { return _mm_set1_pd(c); }
+  };
+#endif
+
+  // For every element of the lower triangle (i >= j) with v = Y(i, j) + Y(j, i):
+  // out(i, j) = out(j, i) = fn(lane, v, i + N j), fn computing from v (and
+  // from matrices it reads at that column-major offset, lower triangle) the
+  // element, with the lane's type (Lane1: doubles; Lane2: pairs of rows).
+  // Each element is computed once and stored twice: out is exactly
+  // symmetric, and the operations per element are those of the scalar loop
+  // whichever lanes compute it (bitwise the same results). With SSE2 in
+  // 2 x 2 blocks (two column pairs; the transposed block by unpacking).
+  // out may be Y or a matrix fn reads (each block is read before it is
+  // written; a matrix fn reads must be exactly symmetric).
+  template <class Fn>
+  static void sym_pass(const StateMat& Y, StateMat* out, Fn&& fn) {
+    const double* y = Y.data();
+    double* o = out->data();
+    int j0 = 0;
+#if defined(__SSE2__)
+    constexpr int E = N & ~1;  // rows / columns in 2 x 2 blocks
+    for (int j = 0; j < E; j += 2)
+      for (int i = j; i < E; i += 2) {
+        const int o0 = i + N * j, o1 = o0 + N;  // (i, j), (i, j + 1)
+        const int t0 = j + N * i, t1 = t0 + N;  // (j, i), (j, i + 1)
+        const __m128d b0 = _mm_loadu_pd(y + t0), b1 = _mm_loadu_pd(y + t1);
+        const __m128d v0 = _mm_add_pd(_mm_loadu_pd(y + o0), _mm_unpacklo_pd(b0, b1));
+        const __m128d v1 = _mm_add_pd(_mm_loadu_pd(y + o1), _mm_unpackhi_pd(b0, b1));
+        const __m128d s0 = fn(Lane2{}, v0, o0), s1 = fn(Lane2{}, v1, o1);
+        _mm_storeu_pd(o + o0, s0);
+        _mm_storeu_pd(o + o1, s1);
+        _mm_storeu_pd(o + t0, _mm_unpacklo_pd(s0, s1));
+        _mm_storeu_pd(o + t1, _mm_unpackhi_pd(s0, s1));
+      }
+    j0 = E;
+#endif
     for (int j = 0; j < N; ++j)
-      for (int i = j; i < N; ++i) {
-        const double v = Y(i, j) + Y(j, i);
-        (*out)(i, j) = v;
-        (*out)(j, i) = v;
+      for (int i = std::max(j, j0); i < N; ++i) {
+        const double v = y[i + N * j] + y[j + N * i];
+        const double s = fn(Lane1{}, v, i + N * j);
+        o[i + N * j] = s;
+        o[j + N * i] = s;
       }
   }
-
-  // out = F X for the structured Jacobian: dense rows, then the integrator chains.
-  static void mul_F(const DenseT& Ft, const StateMat& X, StateMat* out) {
-    DenseT T;
-    const StateMat Xt = X.transpose();
-    mul_sparse_t(Xt, Ft.transpose(), D, &T);  // (F_top X)' = X' F_top'
-    out->template topRows<D>() = T.transpose();
-    for (int i = D; i < N; ++i) {
-      const int src = Model::chain_source(i);
-      if (src >= 0) out->row(i) = X.row(src);
-      else out->row(i).setZero();
+  // out = Y + Y' (each element one addition: exactly symmetric).
+  static void sym_sum(const StateMat& Y, StateMat* out) {
+    sym_pass(Y, out, [](auto, auto v, int) { return v; });
+  }
+  // P(j, i) = P(i, j) for i > j (the lower triangle mirrored).
+  static void mirror_lower(StateMat* P) {
+    double* p = P->data();
+    int j0 = 0;
+#if defined(__SSE2__)
+    constexpr int E = N & ~1;
+    for (int j = 0; j < E; j += 2) {
+      p[j + N * (j + 1)] = p[j + 1 + N * j];
+      for (int i = j + 2; i < E; i += 2) {
+        const __m128d a0 = _mm_loadu_pd(p + i + N * j), a1 = _mm_loadu_pd(p + i + N * (j + 1));
+        _mm_storeu_pd(p + j + N * i, _mm_unpacklo_pd(a0, a1));
+        _mm_storeu_pd(p + j + N * (i + 1), _mm_unpackhi_pd(a0, a1));
+      }
     }
+    j0 = E;
+#endif
+    for (int j = 0; j < N; ++j)
+      for (int i = std::max(j + 1, j0); i < N; ++i) p[j + N * i] = p[i + N * j];
   }
-
-  // Riccati right-hand side F P + P F' + Q for symmetric P: with
-  // Y = P F' (its first D columns P F_top', the chains copies of P's
-  // columns), dP = Y + Y' + Q.
-  void riccati(const SparseRows& F, const StateMat& P, StateMat* dP) const {
-    StateMat Y;
-    mul_xft(F, P, &Y);
-    sym_sum(Y, dP);
-    dP->diagonal() += c_.q;
-  }
-
-  // F X + X F' for symmetric X (the linear part of the Riccati operator).
-  static void lyapunov(const SparseRows& F, const StateMat& X, StateMat* out) {
-    StateMat Y;
-    mul_xft(F, X, &Y);
-    sym_sum(Y, out);
+  // out = A' (out not A), in 2 x 2 blocks with SSE2.
+  static void transpose(const StateMat& A, StateMat* out) {
+    const double* a = A.data();
+    double* o = out->data();
+    int j0 = 0;
+#if defined(__SSE2__)
+    constexpr int E = N & ~1;
+    for (int j = 0; j < E; j += 2)
+      for (int i = 0; i < E; i += 2) {
+        const __m128d a0 = _mm_loadu_pd(a + i + N * j), a1 = _mm_loadu_pd(a + i + N * (j + 1));
+        _mm_storeu_pd(o + j + N * i, _mm_unpacklo_pd(a0, a1));
+        _mm_storeu_pd(o + j + N * (i + 1), _mm_unpackhi_pd(a0, a1));
+      }
+    j0 = E;
+#endif
+    for (int j = 0; j < N; ++j)
+      for (int i = j < j0 ? j0 : 0; i < N; ++i) o[j + N * i] = a[i + N * j];
   }
 
   void substep(double h, const Input& u) {
@@ -453,40 +484,63 @@ class Ekbf {
     propagation_jacobian(u, &k1);
     if (c_.form == FilterForm::kKalmanBucy) {
       // RK4 on dP/dt = L(P) = F P + P F' + Q with F, Q held over the step.
-      // For this linear ODE RK4 is exactly the 4th-order Taylor polynomial,
-      // evaluated here in Horner form: D1 = L(P), D_k+1 = F D_k + D_k F',
-      // P += h (D1 + h/2 (D2 + h/3 (D3 + h/4 D4))).
-      // Every D_k is exactly symmetric (sym_sum), so P stays exactly
-      // symmetric if it was: the symmetrisation is then the identity.
+      // For this linear ODE RK4 is exactly the 4th-order Taylor polynomial
+      // P + h D1 + h^2/2 L0(D1) + h^3/6 L0^2(D1) + h^4/24 L0^3(D1)
+      // (D1 = L(P), L0(X) = F X + X F'), evaluated nested on the operator:
+      //   A = D1 + h/4 L0(D1),  B = D1 + h/3 L0(A),  P += h (D1 + h/2 L0(B)),
+      // each L0 one product Y = X F' over F's nonzeros and one symmetric pass
+      // over the lower triangle that forms Y + Y' and the combination at
+      // once (no separate Horner pass over four matrices). Every matrix is
+      // exactly symmetric, so P stays exactly symmetric.
+      if (!p_symmetric_) symmetrise();
       SparseRows Fs;
       sparse_rows(F_, &Fs);
-      StateMat D1, D2, D3, D4;
-      riccati(Fs, P_, &D1);
-      lyapunov(Fs, D1, &D2);
-      lyapunov(Fs, D2, &D3);
-      lyapunov(Fs, D3, &D4);
-      // One pass, per element the same operations as
-      // D3 += h/4 D4; D2 += h/3 D3; D1 += h/2 D2; P += h D1.
-      P_ += h * (D1 + (0.5 * h) * (D2 + (h / 3.0) * (D3 + (0.25 * h) * D4)));
-      if (!p_symmetric_) symmetrise();
+      StateMat Y, D1, A;
+      mul_xft(Fs, P_, &Y);
+      sym_sum(Y, &D1);
+      D1.diagonal() += c_.q;
+      const double* d1 = D1.data();
+      auto nest = [d1](double c) {
+        return [d1, c](auto lane, auto v, int off) {
+          using L = decltype(lane);
+          return L::load(d1 + off) + L::splat(c) * v;
+        };
+      };
+      mul_xft(Fs, D1, &Y);
+      sym_pass(Y, &A, nest(0.25 * h));
+      mul_xft(Fs, A, &Y);
+      sym_pass(Y, &A, nest(h / 3.0));
+      mul_xft(Fs, A, &Y);
+      const double* p = P_.data();
+      const double half_h = 0.5 * h;
+      sym_pass(Y, &P_, [d1, p, h, half_h](auto lane, auto v, int off) {
+        using L = decltype(lane);
+        return L::load(p + off) + L::splat(h) * (L::load(d1 + off) + L::splat(half_h) * v);
+      });
     } else {
-      // Phi P Phi' = Phi Y' with Y = Phi P, Phi = I + h F + h^2/2 F^2,
-      // each Phi-product as X + h F X + h^2/2 F (F X) (structured F).
-      const DenseT Ft = F_.template topRows<D>().transpose();
-      StateMat A, B, Y;
-      mul_F(Ft, P_, &A);
-      mul_F(Ft, A, &B);
-      Y = P_ + h * A + (0.5 * h * h) * B;
-      const StateMat Yt = Y.transpose();
-      mul_F(Ft, Yt, &A);
-      mul_F(Ft, A, &B);
-      P_ = Yt + h * A + (0.5 * h * h) * B;
-      // Q_d = Q h + (F Q + Q F') h^2/2 + F Q F' h^3/3 (Van Loan, to O(h^3)).
-      StateMat FQ;
-      FQ = F_ * c_.q.asDiagonal();
+      // Phi P Phi' with Phi = I + h F + h^2/2 F^2, by products X F' over F's
+      // nonzeros only: Z = P Phi' = P + h U + h^2/2 U F' (U = P F'), then
+      // Phi P Phi' = (Z' Phi')' with Z' Phi' = Z' + h V + h^2/2 V F' (V = Z' F').
+      // (The same operations as Phi (Phi P)' formed row-wise, transposed.)
+      if (!p_symmetric_) symmetrise();
+      SparseRows Fs;
+      sparse_rows(F_, &Fs);
+      const double h2 = 0.5 * h * h;
+      StateMat U, V, Z;
+      mul_xft(Fs, P_, &U);
+      mul_xft(Fs, U, &V);
+      Z = P_ + h * U + h2 * V;
+      transpose(Z, &P_);
+      mul_xft(Fs, P_, &U);
+      mul_xft(Fs, U, &V);
+      P_ = P_ + h * U + h2 * V;
+      // Q_d = Q h + (F Q + Q F') h^2/2 + F Q F' h^3/3 (Van Loan, to O(h^3)),
+      // F Q F' = (F Q) F' again over F's nonzeros.
+      Z = F_ * c_.q.asDiagonal();
+      mul_xft(Fs, Z, &U);
       P_.diagonal() += h * c_.q;
-      P_ += (0.5 * h * h) * (FQ + FQ.transpose());
-      P_.noalias() += (h * h * h / 3.0) * (FQ * F_.transpose());
+      P_ += (0.5 * h * h) * (Z + Z.transpose());
+      P_ += (h * h * h / 3.0) * U;
       symmetrise();
     }
     StateVec xt;
@@ -506,43 +560,41 @@ class Ekbf {
       if (use & (1u << c)) idx_[m_++] = c;
     nu_.resize(m_);
     for (int i = 0; i < m_; ++i) nu_(i) = innovation(idx_[i]);
-    // P H' over the nonzeros of H (columns of P), then S = H (P H') likewise.
-    Eigen::Matrix<double, N, M> PHt;
+    // H P row by row over the nonzeros of H (H P's row i is the combination
+    // of P's columns k, as P H' was formed), then S = H (H P)' likewise.
     std::array<std::array<int, N>, M> nz;
     std::array<int, M> nnz;
     for (int i = 0; i < m_; ++i) {
       const int c = idx_[i];
-      auto t = PHt.col(i);
+      auto t = HP_.row(i);
       t.setZero();
       nnz[i] = 0;
       for (int k = 0; k < N; ++k) {
         const double a = H_(c, k);
         if (a != 0.0) {
-          t += a * P_.col(k);
+          t += a * P_.col(k).transpose();
           nz[i][nnz[i]++] = k;
         }
       }
-      HP_.row(i) = t.transpose();
     }
     S_.resize(m_, m_);
     for (int i = 0; i < m_; ++i) {
       const int c = idx_[i];
       for (int j = 0; j < m_; ++j) {
         double sij = 0.0;
-        for (int e = 0; e < nnz[i]; ++e) sij += H_(c, nz[i][e]) * PHt(nz[i][e], j);
+        for (int e = 0; e < nnz[i]; ++e) sij += H_(c, nz[i][e]) * HP_(j, nz[i][e]);
         S_(i, j) = sij;
       }
       S_(i, i) += r_(idx_[i]);
     }
   }
 
+  // P = (P + P') / 2 (the diagonal unchanged: 0.5 (2 a) = a exactly).
   void symmetrise() {
-    for (int j = 0; j < N; ++j)
-      for (int i = j + 1; i < N; ++i) {
-        const double v = 0.5 * (P_(i, j) + P_(j, i));
-        P_(i, j) = v;
-        P_(j, i) = v;
-      }
+    sym_pass(P_, &P_, [](auto lane, auto v, int) {
+      using L = decltype(lane);
+      return L::splat(0.5) * v;
+    });
     p_symmetric_ = true;
   }
 
@@ -587,21 +639,34 @@ class Ekbf {
     }
     *nis = q;
     if (!p_symmetric_) symmetrise();
-    // P -= W' D^-1 W: element (r, j) gets (W(i, r) W(i, j)) / d_i subtracted
-    // for i = 0..m-1 in this order (as before this was blocked); each column
-    // in row chunks held in registers over the m terms; the chunks wholly
-    // above the diagonal are skipped and the lower triangle is mirrored at the
-    // end (P stays exactly symmetric).
-    for (int j = 0; j < N; ++j)
-      for_chunks([&](auto start, auto len) {
-        constexpr int S = decltype(start)::value, L = decltype(len)::value;
-        if (S + L <= j) return;
-        Eigen::Matrix<double, L, 1> acc = P_.col(j).template segment<L>(S);
-        for (int i = 0; i < m; ++i) acc -= (W_.row(i).transpose().template segment<L>(S) * W_(i, j)) * inv_d[i];
-        P_.col(j).template segment<L>(S) = acc;
-      });
-    for (int j = 0; j < N; ++j)
-      for (int r = j + 1; r < N; ++r) P_(j, r) = P_(r, j);
+    // P -= W' D^-1 W on the lower triangle, then mirrored (P stays exactly
+    // symmetric): column j gets, for i = 0..m-1 in this order,
+    // W(i, r) c_ij subtracted in row r >= j, with c_ij = W(i, j) / d_i
+    // (as W(i, j) inv_d_i, formed once per column); rows in pairs from j
+    // rounded down to even (the pair's upper element is overwritten by the
+    // mirror), each pair held in a register over the m terms.
+    const double* w = W_.data();  // row-major: W(i, r) at i N + r
+    for (int j = 0; j < N; ++j) {
+      std::array<double, M> cj;
+      for (int i = 0; i < m; ++i) cj[i] = W_(i, j) * inv_d[i];
+      double* pj = P_.col(j).data();
+      int r = j;
+#if defined(__SSE2__)
+      __m128d cb[M];
+      for (int i = 0; i < m; ++i) cb[i] = _mm_set1_pd(cj[i]);
+      for (r = j & ~1; r + 1 < N; r += 2) {
+        __m128d acc = _mm_loadu_pd(pj + r);
+        for (int i = 0; i < m; ++i) acc = _mm_sub_pd(acc, _mm_mul_pd(_mm_loadu_pd(w + i * N + r), cb[i]));
+        _mm_storeu_pd(pj + r, acc);
+      }
+#endif
+      for (; r < N; ++r) {
+        double acc = pj[r];
+        for (int i = 0; i < m; ++i) acc -= w[i * N + r] * cj[i];
+        pj[r] = acc;
+      }
+    }
+    mirror_lower(&P_);
     return true;
   }
 

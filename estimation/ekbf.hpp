@@ -372,8 +372,13 @@ class Ekbf {
   // of X's columns at row r's nonzeros (ascending), a chain column a copy.
   static void mul_xft(const SparseRows& F, const StateMat& X, StateMat* Y) {
     for (int r = 0; r < D; ++r) {
-      StateVec t = StateVec::Zero();  // a local accumulator, not Y's column
-      for (int e = F.start[r]; e < F.start[r + 1]; ++e) t += F.val[e] * X.col(F.col[e]);
+      const int e0 = F.start[r], e1 = F.start[r + 1];
+      if (e0 == e1) {
+        Y->col(r).setZero();
+        continue;
+      }
+      StateVec t = F.val[e0] * X.col(F.col[e0]);  // a local accumulator, not Y's column
+      for (int e = e0 + 1; e < e1; ++e) t += F.val[e] * X.col(F.col[e]);
       Y->col(r) = t;
     }
     for (int i = D; i < N; ++i) {
@@ -577,13 +582,15 @@ class Ekbf {
         }
       }
     }
+    // S on its lower triangle, mirrored (exactly symmetric).
     S_.resize(m_, m_);
     for (int i = 0; i < m_; ++i) {
       const int c = idx_[i];
-      for (int j = 0; j < m_; ++j) {
+      for (int j = 0; j <= i; ++j) {
         double sij = 0.0;
         for (int e = 0; e < nnz[i]; ++e) sij += H_(c, nz[i][e]) * HP_(j, nz[i][e]);
         S_(i, j) = sij;
+        S_(j, i) = sij;
       }
       S_(i, i) += r_(idx_[i]);
     }
@@ -641,31 +648,47 @@ class Ekbf {
     if (!p_symmetric_) symmetrise();
     // P -= W' D^-1 W on the lower triangle, then mirrored (P stays exactly
     // symmetric): column j gets, for i = 0..m-1 in this order,
-    // W(i, r) c_ij subtracted in row r >= j, with c_ij = W(i, j) / d_i
-    // (as W(i, j) inv_d_i, formed once per column); rows in pairs from j
-    // rounded down to even (the pair's upper element is overwritten by the
-    // mirror), each pair held in a register over the m terms.
+    // W(i, r) c_ij subtracted in row r, with c_ij = W(i, j) / d_i (as
+    // W(i, j) inv_d_i, formed once per column), for the rows r >= j rounded
+    // down to even, in pairs (two pairs at a time) held in registers over
+    // the m terms; a pair's element above the diagonal is overwritten by the
+    // mirror. With N odd the last row is not formed column by column: the
+    // last column is formed whole and mirrored into it.
+    constexpr int R = N & ~1;  // rows formed in pairs (all but the last of an odd N)
     const double* w = W_.data();  // row-major: W(i, r) at i N + r
     for (int j = 0; j < N; ++j) {
       std::array<double, M> cj;
       for (int i = 0; i < m; ++i) cj[i] = W_(i, j) * inv_d[i];
       double* pj = P_.col(j).data();
-      int r = j;
+      int r = (R < N && j == N - 1) ? 0 : j & ~1;
 #if defined(__SSE2__)
       __m128d cb[M];
       for (int i = 0; i < m; ++i) cb[i] = _mm_set1_pd(cj[i]);
-      for (r = j & ~1; r + 1 < N; r += 2) {
+      for (; r + 3 < R; r += 4) {
+        __m128d a0 = _mm_loadu_pd(pj + r), a1 = _mm_loadu_pd(pj + r + 2);
+        for (int i = 0; i < m; ++i) {
+          const double* wi = w + i * N + r;
+          a0 = _mm_sub_pd(a0, _mm_mul_pd(_mm_loadu_pd(wi), cb[i]));
+          a1 = _mm_sub_pd(a1, _mm_mul_pd(_mm_loadu_pd(wi + 2), cb[i]));
+        }
+        _mm_storeu_pd(pj + r, a0);
+        _mm_storeu_pd(pj + r + 2, a1);
+      }
+      for (; r + 1 < R; r += 2) {
         __m128d acc = _mm_loadu_pd(pj + r);
         for (int i = 0; i < m; ++i) acc = _mm_sub_pd(acc, _mm_mul_pd(_mm_loadu_pd(w + i * N + r), cb[i]));
         _mm_storeu_pd(pj + r, acc);
       }
 #endif
-      for (; r < N; ++r) {
+      const int last = j == N - 1 ? N : R;
+      for (; r < last; ++r) {
         double acc = pj[r];
         for (int i = 0; i < m; ++i) acc -= w[i * N + r] * cj[i];
         pj[r] = acc;
       }
     }
+    if constexpr (R < N)
+      for (int j = 0; j < N - 1; ++j) P_(N - 1, j) = P_(j, N - 1);
     mirror_lower(&P_);
     return true;
   }
@@ -703,7 +726,7 @@ class Ekbf {
         // What the LDLT below gives for one channel (pseudo-inverse of a 0 pivot).
         const double s = S_(i, i), e = nu_(i);
         nis_g = std::abs(s) > std::numeric_limits<double>::min() ? e * (e / s) : 0.0;
-      } else {
+      } else if (!ldl_nis(i, n, &nis_g)) {
         const auto Sg = S_.block(i, i, n, n);
         const auto ng = nu_.segment(i, n);
         nis_g = ng.dot(Sg.ldlt().solve(ng));
@@ -711,6 +734,33 @@ class Ekbf {
       group_[groups_++] = {g, i, n, nis_g};
       i += n;
     }
+  }
+
+  // nu_g' S_gg^-1 nu_g for the block of n channels from compact index i0 by
+  // S_gg = L D L' without pivoting (sum of v_k^2 / d_k, v = L^-1 nu_g);
+  // false when a pivot is not positive (the caller then uses Eigen's LDLT).
+  bool ldl_nis(int i0, int n, double* nis) const {
+    Eigen::Matrix<double, M, M> l;
+    std::array<double, M> d{}, v{};
+    double q = 0.0;
+    for (int j = 0; j < n; ++j) {
+      double dj = S_(i0 + j, i0 + j), vj = nu_(i0 + j);
+      for (int k = 0; k < j; ++k) {
+        dj -= l(j, k) * l(j, k) * d[k];
+        vj -= l(j, k) * v[k];
+      }
+      if (!(dj > 0.0) || !std::isfinite(dj)) return false;
+      d[j] = dj;
+      v[j] = vj;
+      q += vj * (vj / dj);
+      for (int r = j + 1; r < n; ++r) {
+        double a = S_(i0 + r, i0 + j);
+        for (int k = 0; k < j; ++k) a -= l(r, k) * l(j, k) * d[k];
+        l(r, j) = a / dj;
+      }
+    }
+    *nis = q;
+    return true;
   }
 
   // Calls fn(group, first compact index, channels, NIS of the group) for each

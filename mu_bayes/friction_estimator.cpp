@@ -76,6 +76,7 @@ void validate_friction_params(const FrictionParams& p) {
   if (!(p.force_sigma_floor_n > 0.0)) bad("force_sigma_floor_n", "expected a force > 0");
   if (!(p.offset_error_rel >= 0.0)) bad("offset_error_rel", "expected a fraction >= 0");
   if (!(p.min_load_n >= 0.0)) bad("min_load_n", "expected a force >= 0");
+  if (!(p.min_speed_mps >= 0.0 && p.min_speed_mps < 100.0)) bad("min_speed_mps", "expected a speed in [0, 100) m/s (0: no gate)");
   if (!(p.confident_width > 0.0)) bad("confident_width", "expected a width > 0");
   if (!(p.min_excitation >= 0.0)) bad("min_excitation", "expected nats >= 0");
   if (!(p.lower_bound_loss >= 0.0 && p.lower_bound_loss < 1.0)) bad("lower_bound_loss", "expected a fraction in [0, 1)");
@@ -96,6 +97,7 @@ void parse_friction_keys(JsonObject& j, FrictionParams* p) {
   p->force_sigma_floor_n = j.positive_or("force_sigma_floor_n", p->force_sigma_floor_n);
   p->offset_error_rel = j.nonnegative_or("offset_error_rel", p->offset_error_rel);
   p->min_load_n = j.nonnegative_or("min_load_n", p->min_load_n);
+  p->min_speed_mps = j.nonnegative_or("min_speed_mps", p->min_speed_mps);
   p->use_longitudinal = j.boolean_or("use_longitudinal", p->use_longitudinal);
   p->use_lateral = j.boolean_or("use_lateral", p->use_lateral);
   p->confident_width = j.positive_or("confident_width", p->confident_width);
@@ -324,6 +326,7 @@ void FrictionEstimator::reset() {
   }
   hist_head_ = 0;
   hist_count_ = 0;
+  observable_ = false;
   distance_ = 0.0;
   record_fronts();
   for (int w = 0; w < kNumWheels; ++w) report_posterior(w, 0.0);
@@ -387,7 +390,10 @@ const FrictionBelief& FrictionEstimator::update(const TireForceEstimate& est, do
   const double w_eff = step_ok ? std::min(1.0, dt / params_.correlation_time_s) : 0.0;
   const double floor_p = step_ok ? params_.transition_rate_hz * dt / n : 0.0;
   const double log_floor = floor_p > 0.0 ? std::log(floor_p) : -1e300;
-  const bool evidence = step_ok && est.valid && est.healthy;
+  // Low-speed gate (FrictionParams::min_speed_mps): below it the slip is not
+  // observable, so no wheel gives evidence and no belief is confident.
+  observable_ = std::isfinite(est.vx) && std::abs(est.vx) >= params_.min_speed_mps;
+  const bool evidence = step_ok && est.valid && est.healthy && observable_;
 
   alignas(32) std::array<float, kMaxFrictionHypotheses> f, dfds, ll;
   for (int w = 0; w < kNumWheels; ++w) {
@@ -514,7 +520,7 @@ bool FrictionEstimator::own_confident(int w) const {
   const Summary own = summarize(*bank_, p_[w].data(), lp_[w].data());
   const bool narrow = (own.hi - own.lo) <= params_.confident_width;
   const bool bounded = params_.lower_bound_loss > 0.0 && own.lo >= (1.0 - params_.lower_bound_loss) * own.mean;
-  return excitation_[w] >= params_.min_excitation && (narrow || bounded);
+  return observable_ && excitation_[w] >= params_.min_excitation && (narrow || bounded);
 }
 
 // Pushes the fronts' own posteriors with the distance travelled, and selects
@@ -604,7 +610,7 @@ void FrictionEstimator::fill_wheel(int w, double fz) {
   // and the peaks use the same-track posterior.
   const bool same = axle_of(w) == kFront || params_.track_mismatch_prob >= 1.0;
   const Summary own = same ? rep : summarize(bank, p_[w].data(), lp_[w].data());
-  const bool excited = excitation_[w] >= params_.min_excitation;
+  const bool excited = observable_ && excitation_[w] >= params_.min_excitation;
   const bool own_narrow = (own.hi - own.lo) <= params_.confident_width;
   const bool own_bounded = params_.lower_bound_loss > 0.0 && own.lo >= (1.0 - params_.lower_bound_loss) * own.mean;
   const bool narrow = (rep.hi - rep.lo) <= params_.confident_width;

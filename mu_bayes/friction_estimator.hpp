@@ -64,6 +64,23 @@ struct FrictionParams {
                                      // (rolling resistance, SHx/SVx, conicity, ply-steer), / Fz;
                                      // persistent: counted once per memory
   double min_load_n = 300.0;         // below this normal load a wheel gives no evidence, N
+  // Below this |vx| (the estimate's), m/s, the slip is not observable: no
+  // wheel gives evidence (flat likelihood: the posterior only forgets) and
+  // no belief is confident (nor lent to a rear wheel). The EKBF's slip is
+  // (omega R - v) / max(|v|, v_floor), v_floor = 0.5 m/s; its error is the
+  // wheel-speed error over |v|. The wheel speed is read once per tooth edge
+  // (48 teeth: 4.4 cm of travel, 22 ms at 2 m/s) and reads 0 below 2 rad/s,
+  // so at launch speed the filter predicts omega for several samples between
+  // edges: measured at launch, the error of omega R - v is 0.2-0.5 m/s
+  // (rms) below 2 m/s, a slip error of 0.1-0.5, beyond the peak slips of
+  // every low-friction hypothesis; there the likelihood's first-order
+  // slip-noise term (slope times slip sd) does not hold, and a free-rolling
+  // wheel's near-zero force at a wrongly large slip reads as ice. Default
+  // 4 v_floor = 2 m/s: a wheel braked or driven to |kappa| = 0.5 (past every
+  // peak of the grid) still turns above the sensor's 2 rad/s, and the EKBF's
+  // own slip sd has halved from its value at 1.5 m/s (README, "The low-speed
+  // gate", with the effect of 1.5 to 3 m/s). 0: off.
+  double min_speed_mps = 2.0;
   bool use_longitudinal = true;
   bool use_lateral = true;
   // Output.
@@ -237,6 +254,7 @@ class FrictionEstimator {
   int hist_head_ = 0, hist_count_ = 0;
   double distance_ = 0.0;               // m, integral of |vx| dt
   int delayed_slot_ = 0;                // the slot the rears use (an index: copies stay valid)
+  bool observable_ = false;             // the last update's |vx| was at least min_speed_mps
 };
 
 }  // namespace griplab

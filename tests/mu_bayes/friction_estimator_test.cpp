@@ -17,6 +17,7 @@
 #include <map>
 #include <random>
 #include <string>
+#include <vector>
 
 #include "common/error.hpp"
 #include "common/json_io.hpp"
@@ -89,7 +90,16 @@ TEST(FrictionParams, ParsesKeysAndRejectsUnknownOnes) {
     EXPECT_DOUBLE_EQ(FrictionParams{}.wheelbase_m, 0.0);
     EXPECT_DOUBLE_EQ(FrictionParams{}.track_mismatch_prob, 1.0);  // off by default
   }
-  for (const char* text : {R"({"track_mismatch_prob": 0})", R"({"track_mismatch_prob": 1.5})", R"({"wheelbase_m": -1})"}) {
+  {
+    FrictionParams t;
+    Json jt = parse_json_text(R"({"min_speed_mps": 0})", "s.json");
+    JsonObject ot(jt, "s.json", "friction");
+    parse_friction_keys(ot, &t);
+    EXPECT_DOUBLE_EQ(t.min_speed_mps, 0.0);  // 0: no gate
+    EXPECT_DOUBLE_EQ(FrictionParams{}.min_speed_mps, 2.0);
+  }
+  for (const char* text : {R"({"track_mismatch_prob": 0})", R"({"track_mismatch_prob": 1.5})", R"({"wheelbase_m": -1})",
+                           R"({"min_speed_mps": -1})", R"({"min_speed_mps": 100})"}) {
     FrictionParams t;
     Json jt = parse_json_text(text, "s.json");
     JsonObject ot(jt, "s.json", "friction");
@@ -98,7 +108,9 @@ TEST(FrictionParams, ParsesKeysAndRejectsUnknownOnes) {
       ADD_FAILURE() << "accepted " << text;
     } catch (const InputError& e) {
       const std::string what = e.what();
-      EXPECT_TRUE(what.find("track_mismatch_prob") != std::string::npos || what.find("wheelbase_m") != std::string::npos) << what;
+      EXPECT_TRUE(what.find("track_mismatch_prob") != std::string::npos || what.find("wheelbase_m") != std::string::npos ||
+                  what.find("min_speed_mps") != std::string::npos)
+          << what;
     }
   }
 }
@@ -240,6 +252,75 @@ TEST(FrictionEstimator, AWheelTheFilterFailedToPredictGivesNoEvidence) {
   // The consistent wheels learnt from the same evidence.
   EXPECT_LT(est.belief().wheel[kFR].mu_hi - est.belief().wheel[kFR].mu_lo, 0.5);
   EXPECT_NEAR(est.belief().wheel[kFR].mu_mean, 0.5, 0.1);
+}
+
+// Low-speed gate (FrictionParams::min_speed_mps): below it no wheel gives
+// evidence, whatever the force and slip say, so the log posterior only
+// forgets (closed form: log p <- g log p, renormalised, with no floor), the
+// recent evidence decays by g per update, and no belief is confident (nor
+// lent to a rear wheel). |vx| counts (reversing), a non-finite vx is below.
+// At and above the gate the same estimates are evidence again; with the
+// gate at 0 the slow samples are evidence.
+TEST(FrictionEstimator, BelowTheObservableSpeedNoEvidenceAndNoConfidence) {
+  FrictionParams p;
+  p.memory_s = 1.0;
+  p.transition_rate_hz = 0.0;
+  p.use_lateral = false;
+  p.correlation_time_s = kDt;  // w = 1
+  p.track_mismatch_prob = 0.1;
+  p.model_error_rel = 0.0;  // the force noise alone: sharp after a few samples
+  p.offset_error_rel = 0.0;
+  ASSERT_GT(p.min_speed_mps, 0.0);
+  auto bank = std::make_shared<const HypothesisBank>(toy_model(0.8, 0.3), p);
+  const int n = bank->size();
+  const double g = std::exp(-kDt / p.memory_s);
+  auto braking_at = [](TireForceEstimate* e, double mu) {
+    for (int w = 0; w < kNumWheels; ++w) {
+      e->fx[w] = -0.8 * mu * 4000.0;
+      e->fx_var[w] = 300.0 * 300.0;
+      e->kappa_var[w] = 1e-4;
+    }
+  };
+  FrictionEstimator est(bank, p);
+  TireForceEstimate e = base_estimate();
+  braking_at(&e, 0.5);
+  for (int i = 0; i < 40; ++i) est.update(e, kDt);
+  for (int w = 0; w < kNumWheels; ++w) {
+    ASSERT_TRUE(est.belief().wheel[w].confident) << w;  // above the gate: sharp and confident
+    ASSERT_NEAR(est.belief().wheel[w].mu_mean, 0.5, 0.05) << w;
+  }
+  // Strong evidence for mu 0.2, below the gate (forward, reversing, NaN).
+  braking_at(&e, 0.2);
+  for (double vx : {0.9 * p.min_speed_mps, -0.9 * p.min_speed_mps, std::nan("")}) {
+    e.vx = vx;
+    for (int i = 0; i < 10; ++i) {
+      std::vector<double> before(est.own_posterior(kFL), est.own_posterior(kFL) + n);
+      const double exc_before = est.excitation(kFL);
+      est.update(e, kDt);
+      double z = 0.0;
+      for (int h = 0; h < n; ++h) z += std::pow(before[h], g);
+      for (int h = 0; h < n; ++h) EXPECT_NEAR(est.own_posterior(kFL)[h], std::pow(before[h], g) / z, 1e-6 * (1.0 / n + before[h])) << vx << " " << h;
+      EXPECT_NEAR(est.excitation(kFL), g * exc_before, 1e-9 * exc_before);
+      for (int w = 0; w < kNumWheels; ++w) EXPECT_FALSE(est.belief().wheel[w].confident) << vx << " " << w;
+      // The rears do not take their fronts' evidence (the fronts are not confident).
+      for (int h = 0; h < n; ++h) EXPECT_EQ(est.posterior(kRL)[h], est.own_posterior(kRL)[h]);
+      EXPECT_NEAR(sum_posterior(est, kFL), 1.0, 1e-12);
+    }
+    EXPECT_NEAR(est.belief().wheel[kFL].mu_mean, 0.5, 0.05) << vx;  // still where the evidence left it
+  }
+  // At the gate the same estimates are evidence again.
+  e.vx = p.min_speed_mps;
+  for (int i = 0; i < 200; ++i) est.update(e, kDt);
+  EXPECT_NEAR(est.belief().wheel[kFL].mu_mean, 0.2, 0.05);
+  EXPECT_TRUE(est.belief().wheel[kFL].confident);
+  // Gate off: the slow samples are evidence.
+  FrictionParams off = p;
+  off.min_speed_mps = 0.0;
+  FrictionEstimator slow(bank, off);
+  e.vx = 0.9 * p.min_speed_mps;
+  for (int i = 0; i < 40; ++i) slow.update(e, kDt);
+  EXPECT_NEAR(slow.belief().wheel[kFL].mu_mean, 0.2, 0.05);
+  EXPECT_TRUE(slow.belief().wheel[kFL].confident);
 }
 
 // Same track (FrictionParams::track_mismatch_prob): a rear wheel's reported
@@ -728,6 +809,7 @@ TEST_F(SyntheticTire, InvalidEstimateGivesNoEvidence) {
   FrictionEstimator est = make();
   TireForceEstimate e;
   e.valid = false;
+  e.vx = 25.0;  // above the low-speed gate: only `valid` withholds the evidence
   for (int w = 0; w < kNumWheels; ++w) {
     e.fz[w] = 4000;
     e.fx[w] = -3000;
@@ -778,6 +860,7 @@ TEST_F(SyntheticTire, OneSidedBeliefActsOnItsLowerBound) {
     // stays): the peaks are the bank's at mu_lo and that load, exactly.
     TireForceEstimate e;
     e.valid = false;
+    e.vx = 20.0;  // above the low-speed gate (a standing car is never confident)
     for (int w = 0; w < kNumWheels; ++w) e.fz[w] = kFz[w];
     est.update(e, 1e-12);
     const WheelFriction& f = est.belief().wheel[kFL];

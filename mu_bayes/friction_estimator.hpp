@@ -108,11 +108,11 @@ struct FrictionParams {
   // Only a front that is confident on its own evidence (the rule of
   // `confident`) lends it: a free-rolling front's posterior may have drifted
   // in the linear region.
-  // Off by default (1): with 0.1 the belief in ABS braking is much better
-  // (README), but a free-rolling front at launch speed (accel_ice on snow,
-  // vx < 3 m/s) is confident on a wrong low friction and pulls the driven
-  // rears' belief down (estimator-aware TCS 86 % of the oracle, target 90 %).
-  double track_mismatch_prob = 1.0;
+  // Default 0.1 (on) since the low-speed gate (min_speed_mps): without it a
+  // free-rolling front at launch speed (accel_ice on snow, vx < 2 m/s) was
+  // confident on a wrong low friction and pulled the driven rears' belief
+  // down (estimator-aware TCS 86 % of the oracle, target 90 %).
+  double track_mismatch_prob = 0.1;
   // Wheelbase of the car, m: the rear wheel uses its front's own posterior
   // from when the car was this far back along its path (the distance
   // integrated from the estimate's |vx|), i.e. at the spot the rear rolls

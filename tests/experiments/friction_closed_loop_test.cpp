@@ -98,8 +98,8 @@ TEST(FrictionClosedLoop, PressureRampThroughThePeak) {
   GRIPLAB_TARGETS_DONE();
 }
 
-// The belief in ABS braking (issue 6): the six runs of the default suite
-// (100 km/h, full pedal) with the peak-aware ABS, ODE plant, default sensors
+// The belief in ABS braking (issue 6): the six runs of the default suite and
+// the low-to-high jump (100 km/h, full pedal) with the peak-aware ABS, ODE plant, default sensors
 // (no ground speed), EKBF and this estimator in the loop. Samples: from 0.5 s
 // after brake onset while the true vx > 5 m/s, all four wheels. Printed per
 // run: median and largest |mu_mean - mu_true|, the fraction within 0.05 (the
@@ -109,7 +109,8 @@ TEST(FrictionClosedLoop, PressureRampThroughThePeak) {
 // mu_max + step/2, FrictionParams defaults).
 TEST(FrictionClosedLoop, BeliefInAbsBrakingOfTheDefaultSuite) {
   const FrictionParams fp;
-  const char* names[] = {"brake_dry", "brake_wet", "brake_snow", "brake_ice", "brake_split", "brake_jump_high_low"};
+  const char* names[] = {"brake_dry",   "brake_wet",           "brake_snow",         "brake_ice",
+                         "brake_split", "brake_jump_high_low", "brake_jump_low_high"};
   for (const char* name : names) {
     SCOPED_TRACE(name);
     const RunResult r = run_scenario(
@@ -163,6 +164,7 @@ TEST(FrictionClosedLoop, BeliefInAbsBrakingOfTheDefaultSuite) {
                 100.0 * confident / n, err.size());
     std::printf("%-20s within 0.05 per wheel:%s\n", name, per_wheel.c_str());
     GRIPLAB_TARGET(within >= 0.95, name << ": " << 100.0 * within << " % of the samples within 0.05 of the true friction from 0.5 s after onset, target 95 %");
+    GRIPLAB_TARGET(inside >= 0.85 * n, name << ": the 90 % interval holds the truth in " << 100.0 * inside / n << " % of the samples, target 85 %");
   }
   GRIPLAB_TARGETS_DONE();
 }

@@ -88,7 +88,7 @@ TEST(FrictionParams, ParsesKeysAndRejectsUnknownOnes) {
     parse_friction_keys(ot, &t);
     EXPECT_DOUBLE_EQ(t.wheelbase_m, 2.6);
     EXPECT_DOUBLE_EQ(FrictionParams{}.wheelbase_m, 0.0);
-    EXPECT_DOUBLE_EQ(FrictionParams{}.track_mismatch_prob, 1.0);  // off by default
+    EXPECT_DOUBLE_EQ(FrictionParams{}.track_mismatch_prob, 0.1);  // on by default (since the low-speed gate)
   }
   {
     FrictionParams t;

@@ -482,8 +482,8 @@ struct Summary {
   double mean = 0.0, map = 0.0, lo = 0.0, hi = 0.0;
 };
 
-// Mean, MAP (refined by a parabola through the log posterior at the
-// neighbours) and the 5 % / 95 % quantiles of the piecewise-uniform density
+// Mean, MAP (refined by a parabola through the log posterior lp, or log p
+// when lp is null, at the neighbours) and the 5 % / 95 % quantiles of the piecewise-uniform density
 // (each hypothesis owns a bin of width mu_step centred on it).
 Summary summarize(const HypothesisBank& bank, const double* p, const double* lp) {
   const int n = bank.size();
@@ -496,7 +496,9 @@ Summary summarize(const HypothesisBank& bank, const double* p, const double* lp)
   }
   r.map = bank.mu(hmax);
   if (hmax > 0 && hmax < n - 1) {
-    const double a = lp[hmax - 1], b = lp[hmax], c = lp[hmax + 1];
+    // lp == nullptr: the log posterior is taken here, at the three points only.
+    auto lg = [&](int h) { return lp ? lp[h] : std::log(std::max(p[h], 1e-300)); };
+    const double a = lg(hmax - 1), b = lg(hmax), c = lg(hmax + 1);
     const double den = a - 2.0 * b + c;
     if (den < 0.0) r.map += std::clamp(0.5 * (a - c) / den, -0.5, 0.5) * step;
   }
@@ -558,6 +560,7 @@ void FrictionEstimator::report_posterior(int w, double floor_p) {
   if (axle_of(w) == kFront || e >= 1.0) {
     for (int h = 0; h < n; ++h) q[h] = p[h];
     for (int h = 0; h < n; ++h) lq[h] = lp_[w][h];
+    lq_valid_[w] = true;
     return;
   }
   // Only evidence the front could act on itself: an unexcited front's
@@ -566,6 +569,7 @@ void FrictionEstimator::report_posterior(int w, double floor_p) {
   if (!hist_conf_[delayed_slot_][is_left(w) ? 0 : 1]) {
     for (int h = 0; h < n; ++h) q[h] = p[h];
     for (int h = 0; h < n; ++h) lq[h] = lp_[w][h];
+    lq_valid_[w] = true;
     return;
   }
   const float* pf = hist_p_.data() + static_cast<std::size_t>(delayed_slot_) * 2 * kMaxFrictionHypotheses +
@@ -581,16 +585,14 @@ void FrictionEstimator::report_posterior(int w, double floor_p) {
     q[h] = std::max(q[h] / s, floor_p);
     s2 += q[h];
   }
-  for (int h = 0; h < n; ++h) {
-    q[h] /= s2;
-    lq[h] = std::log(std::max(q[h], 1e-300));
-  }
+  for (int h = 0; h < n; ++h) q[h] /= s2;
+  lq_valid_[w] = false;  // summarize() takes the log where it needs it
 }
 
 void FrictionEstimator::fill_wheel(int w, double fz) {
   const HypothesisBank& bank = *bank_;
   WheelFriction& o = belief_.wheel[w];
-  const Summary rep = summarize(bank, q_[w].data(), lq_[w].data());
+  const Summary rep = summarize(bank, q_[w].data(), lq_valid_[w] ? lq_[w].data() : nullptr);
   o.mu_map = rep.map;
   o.mu_mean = rep.mean;
   o.mu_lo = rep.lo;

@@ -244,6 +244,7 @@ class FrictionEstimator {
   PerWheel<std::array<double, kMaxFrictionHypotheses>> p_{};   // posterior from the wheel's own evidence
   PerWheel<std::array<double, kMaxFrictionHypotheses>> q_{};   // reported posterior (rears: with the front's)
   PerWheel<std::array<double, kMaxFrictionHypotheses>> lq_{};  // its log
+  PerWheel<bool> lq_valid_{};  // lq_ holds the log (else summarize takes log q where needed)
   PerWheel<double> excitation_{};
   FrictionBelief belief_{};
   // Same-track history: the fronts' own posteriors (float) and the distance

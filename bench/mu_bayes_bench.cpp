@@ -26,6 +26,7 @@ void BM_FrictionUpdate(benchmark::State& state) {
     TireForceEstimate& e = frames[i];
     e.valid = true;
     e.t = i * 0.005;
+    e.vx = 25.0;  // the speed of the tire evaluation below (above friction.min_speed_mps: evidence)
     for (int w = 0; w < kNumWheels; ++w) {
       const double fz = w < 2 ? 4600.0 : 2700.0;
       const double kappa = -0.08 * (1.0 + 0.5 * std::sin(0.3 * i + w));

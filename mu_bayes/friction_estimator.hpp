@@ -64,6 +64,23 @@ struct FrictionParams {
                                      // (rolling resistance, SHx/SVx, conicity, ply-steer), / Fz;
                                      // persistent: counted once per memory
   double min_load_n = 300.0;         // below this normal load a wheel gives no evidence, N
+  // Below this |vx| (the estimate's), m/s, the slip is not observable: no
+  // wheel gives evidence (flat likelihood: the posterior only forgets) and
+  // no belief is confident (nor lent to a rear wheel). The EKBF's slip is
+  // (omega R - v) / max(|v|, v_floor), v_floor = 0.5 m/s; its error is the
+  // wheel-speed error over |v|. The wheel speed is read once per tooth edge
+  // (48 teeth: 4.4 cm of travel, 22 ms at 2 m/s) and reads 0 below 2 rad/s,
+  // so at launch speed the filter predicts omega for several samples between
+  // edges: measured at launch, the error of omega R - v is 0.2-0.5 m/s
+  // (rms) below 2 m/s, a slip error of 0.1-0.5, beyond the peak slips of
+  // every low-friction hypothesis; there the likelihood's first-order
+  // slip-noise term (slope times slip sd) does not hold, and a free-rolling
+  // wheel's near-zero force at a wrongly large slip reads as ice. Default
+  // 4 v_floor = 2 m/s: a wheel braked or driven to |kappa| = 0.5 (past every
+  // peak of the grid) still turns above the sensor's 2 rad/s, and the EKBF's
+  // own slip sd has halved from its value at 1.5 m/s (README, "The low-speed
+  // gate", with the effect of 1.5 to 3 m/s). 0: off.
+  double min_speed_mps = 2.0;
   bool use_longitudinal = true;
   bool use_lateral = true;
   // Output.
@@ -91,11 +108,11 @@ struct FrictionParams {
   // Only a front that is confident on its own evidence (the rule of
   // `confident`) lends it: a free-rolling front's posterior may have drifted
   // in the linear region.
-  // Off by default (1): with 0.1 the belief in ABS braking is much better
-  // (README), but a free-rolling front at launch speed (accel_ice on snow,
-  // vx < 3 m/s) is confident on a wrong low friction and pulls the driven
-  // rears' belief down (estimator-aware TCS 86 % of the oracle, target 90 %).
-  double track_mismatch_prob = 1.0;
+  // Default 0.1 (on) since the low-speed gate (min_speed_mps): without it a
+  // free-rolling front at launch speed (accel_ice on snow, vx < 2 m/s) was
+  // confident on a wrong low friction and pulled the driven rears' belief
+  // down (estimator-aware TCS 86 % of the oracle, target 90 %).
+  double track_mismatch_prob = 0.1;
   // Wheelbase of the car, m: the rear wheel uses its front's own posterior
   // from when the car was this far back along its path (the distance
   // integrated from the estimate's |vx|), i.e. at the spot the rear rolls
@@ -227,6 +244,7 @@ class FrictionEstimator {
   PerWheel<std::array<double, kMaxFrictionHypotheses>> p_{};   // posterior from the wheel's own evidence
   PerWheel<std::array<double, kMaxFrictionHypotheses>> q_{};   // reported posterior (rears: with the front's)
   PerWheel<std::array<double, kMaxFrictionHypotheses>> lq_{};  // its log
+  PerWheel<bool> lq_valid_{};  // lq_ holds the log (else summarize takes log q where needed)
   PerWheel<double> excitation_{};
   FrictionBelief belief_{};
   // Same-track history: the fronts' own posteriors (float) and the distance
@@ -237,6 +255,7 @@ class FrictionEstimator {
   int hist_head_ = 0, hist_count_ = 0;
   double distance_ = 0.0;               // m, integral of |vx| dt
   int delayed_slot_ = 0;                // the slot the rears use (an index: copies stay valid)
+  bool observable_ = false;             // the last update's |vx| was at least min_speed_mps
 };
 
 }  // namespace griplab

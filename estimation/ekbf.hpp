@@ -740,6 +740,7 @@ class Ekbf {
   // S_gg = L D L' without pivoting (sum of v_k^2 / d_k, v = L^-1 nu_g);
   // false when a pivot is not positive (the caller then uses Eigen's LDLT).
   bool ldl_nis(int i0, int n, double* nis) const {
+    if (n > M) return false;  // never (a group has at most M channels); tells the compiler so
     Eigen::Matrix<double, M, M> l;
     std::array<double, M> d{}, v{};
     double q = 0.0;

@@ -216,16 +216,7 @@ TEST(AbsPerWheelFallback, WithoutAFaultTheStackIsBitwiseTheFormerOne) {
 }
 
 TEST(AbsPerWheelFallback, KeysParseAndBadValuesAreRejected) {
-  auto parse = [](const std::string& text, ControllerParams* p) {
-    const Json j = parse_json_text(text, "s.json");
-    JsonObject o(j, "s.json", "controller");
-    try {
-      parse_controller_keys(o, p);
-    } catch (const InputError& e) {
-      return std::string(e.what());
-    }
-    return std::string();
-  };
+  const auto parse = test::parse_controller;
   ControllerParams p;
   EXPECT_TRUE(p.abs_per_wheel_fallback);
   EXPECT_EQ(p.abs_fault_return, 0.0);

@@ -578,16 +578,7 @@ TEST(PeakAwareAbs, ABeliefAboveWhatTheCarAchievesIsNotUsed) {
 }
 
 TEST(PeakAwareAbs, BeliefUpperMarginKeyParsesAndIsRejectedOutsideZeroToOne) {
-  auto parse = [](const std::string& text, ControllerParams* p) {
-    const Json j = parse_json_text(text, "s.json");
-    JsonObject o(j, "s.json", "controller");
-    try {
-      parse_controller_keys(o, p);
-    } catch (const InputError& e) {
-      return std::string(e.what());
-    }
-    return std::string();
-  };
+  const auto parse = test::parse_controller;
   ControllerParams p;
   EXPECT_EQ(p.abs_belief_upper_margin, 0.0);  // off by default
   EXPECT_EQ(parse(R"({"abs_belief_upper_margin": 0.5})", &p), "");
@@ -711,16 +702,7 @@ TEST(PeakAwareAbs, TheLawOnTheLowerBoundNeverCommandsMoreThanOnTheMean) {
 }
 
 TEST(PeakAwareAbs, LowerBoundRatioKeyParsesAndIsRejectedOutsideZeroToOne) {
-  auto parse = [](const std::string& text, ControllerParams* p) {
-    const Json j = parse_json_text(text, "s.json");
-    JsonObject o(j, "s.json", "controller");
-    try {
-      parse_controller_keys(o, p);
-    } catch (const InputError& e) {
-      return std::string(e.what());
-    }
-    return std::string();
-  };
+  const auto parse = test::parse_controller;
   ControllerParams p;
   EXPECT_EQ(p.abs_lower_bound_ratio, 0.0);  // off by default
   EXPECT_EQ(parse(R"({"abs_lower_bound_ratio": 0})", &p), "");

@@ -4,7 +4,9 @@
 
 #include <string>
 
+#include "common/error.hpp"
 #include "common/frames.hpp"
+#include "common/json_io.hpp"
 #include "common/vehicle_params.hpp"
 #include "controllers/controller.hpp"
 
@@ -28,6 +30,19 @@ inline SensorFrame frame(const VehicleParams& v, double t, const PerWheel<double
 }
 
 inline PerWheel<double> all(double x) { return {x, x, x, x}; }
+
+// Parses a `controller` object's text into *p; returns the InputError's
+// message, or "" when the keys are accepted.
+inline std::string parse_controller(const std::string& text, ControllerParams* p) {
+  const Json j = parse_json_text(text, "s.json");
+  JsonObject o(j, "s.json", "controller");
+  try {
+    parse_controller_keys(o, p);
+  } catch (const InputError& e) {
+    return std::string(e.what());
+  }
+  return std::string();
+}
 
 inline ControlInputs inputs(const SensorFrame* s, double t, double dt, double brake_pa, double throttle = 0.0,
                             double steer_sw = 0.0) {

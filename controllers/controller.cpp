@@ -278,11 +278,15 @@ bool estimate_finite(const TireForceEstimate* e) {
 
 bool estimate_usable(const TireForceEstimate* e) { return estimate_finite(e) && e->healthy; }
 
+// The wheel's peaks are a usable operating point: a finite positive peak
+// force at a slip in (0, 1).
+bool wheel_peaks_usable(const WheelFriction& f) {
+  return std::isfinite(f.fx_peak) && f.fx_peak > 0.0 && std::isfinite(f.kappa_peak) && f.kappa_peak > 0.0 &&
+         f.kappa_peak < 1.0;
+}
+
 bool wheel_belief_usable(const FrictionBelief* b, int w) {
-  if (b == nullptr) return false;
-  const WheelFriction& f = b->wheel[w];
-  return f.confident && std::isfinite(f.fx_peak) && f.fx_peak > 0.0 && std::isfinite(f.kappa_peak) &&
-         f.kappa_peak > 0.0 && f.kappa_peak < 1.0;
+  return b != nullptr && b->wheel[w].confident && wheel_peaks_usable(b->wheel[w]);
 }
 
 // The lower-bound take-over of the peak-aware ABS (ControllerParams::
@@ -292,8 +296,7 @@ bool wheel_belief_usable(const FrictionBelief* b, int w) {
 double wheel_lower_bound_ratio(const FrictionBelief* b, int w, double min_ratio) {
   if (b == nullptr || !(min_ratio > 0.0)) return 0.0;
   const WheelFriction& f = b->wheel[w];
-  if (f.confident || !std::isfinite(f.fx_peak) || !(f.fx_peak > 0.0) || !std::isfinite(f.kappa_peak) ||
-      !(f.kappa_peak > 0.0) || !(f.kappa_peak < 1.0) || !std::isfinite(f.mu_lo) || !std::isfinite(f.mu_mean) ||
+  if (f.confident || !wheel_peaks_usable(f) || !std::isfinite(f.mu_lo) || !std::isfinite(f.mu_mean) ||
       !(f.mu_mean > 0.0) || !(f.mu_lo > 0.0) || f.mu_lo > f.mu_mean)
     return 0.0;
   const double ratio = f.mu_lo / f.mu_mean;

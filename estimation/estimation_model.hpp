@@ -15,7 +15,9 @@
 //   capacity and drive torque per wheel.
 //
 // Steer of wheel w (axle a): delta_w = delta0_w + rs_a phi + cs_a Fy_a.
-// Wheel w carries Fy_w = Fy_a / 2 inside the model (per-axle states); its
+// Wheel w carries Fy_w = s_w Fy_a inside the model (per-axle states), s_w =
+// Fz_w / (Fz_l + Fz_r) its share of the axle's normal load (the input loads,
+// the estimator's own estimate; 1/2 without fy_load_split or loads); its
 // force in the vehicle frame: X_w = Fx_w cos d - Fy_w sin d, Y_w = Fx_w sin d + Fy_w cos d.
 // Chassis (yaw plane + roll about the roll axis, h' = roll_arm):
 //   m (dvx/dt - r vy)                  = sum X_w - c_d vx |vx|
@@ -24,8 +26,10 @@
 //   (Ixx + m_s h'^2) dp/dt - m_s h' (dvy/dt + r vx) = m_s g h' sin phi - K_phi phi - C_phi p
 //   dphi/dt = p
 // (the two roll-coupled equations are solved for dp/dt and dvy/dt exactly).
-// Wheels: Iw domega_w/dt = -R Fx_w + T_d,w - B_w, the brake torque as dry
-//   friction: B_w = clamp(-R Fx_w + T_d,w + Iw omega_w / tau_lock, -T_b,w, T_b,w)
+// Wheels: Iw domega_w/dt = -R Fx_w + T_d,w - M_rr,w - B_w, the rolling
+//   resistance as the plant's, M_rr,w = c_rr Fz_w R tanh(omega_w R / v_rr)
+//   (Fz_w the input load), the brake torque as dry
+//   friction: B_w = clamp(-R Fx_w + T_d,w - M_rr,w + Iw omega_w / tau_lock, -T_b,w, T_b,w)
 //   (T_b,w against a spinning wheel; a locked wheel held while T_b,w suffices).
 // Forces (second-order random walks): dF/dt = dF, d(dF)/dt = w (white noise).
 //
@@ -67,6 +71,10 @@ struct EstInput {
   // measurement: the pitch dynamics' pitch less theta_q at the state the
   // update linearises about (TireForceEstimator, pitch_model.hpp), rad.
   double pitch_offset = 0.0;
+  // Normal load of each wheel, N (the estimator's own estimate from the last
+  // frame): the axle Fy's split between its wheels and the rolling
+  // resistance. 0 on both wheels of an axle: equal split, no rolling resistance.
+  PerWheel<double> fz{};
 };
 
 class EstimationModel {
@@ -218,6 +226,39 @@ class EstimationModel {
     }
   }
 
+  // Wheel w's share of its axle's Fy: Fz_w / (Fz_l + Fz_r) of the input
+  // loads, 1/2 without fy_load_split or without loads.
+  double fy_share(const Input& u, int w) const {
+    if (!p_.fy_load_split) return 0.5;
+    const int a = axle_of(w);
+    const double sum = u.fz[wheel_of(a, true)] + u.fz[wheel_of(a, false)];
+    return sum > 0.0 ? u.fz[w] / sum : 0.5;
+  }
+  // tanh(z), constant +-1 for |z| >= kSignSat (where tanh is 1 to 5e-16):
+  // the rolling resistance's sign of the wheel speed, with an exact zero
+  // derivative where it is saturated (the hand-written Jacobian has the same zeros).
+  static constexpr double kSignSat = 18.0;
+  template <class S>
+  static S smooth_sign(const S& z) {
+    using std::tanh;
+    const double v = value_of(z);
+    if (v >= kSignSat) return S(1.0);
+    if (v <= -kSignSat) return S(-1.0);
+    return tanh(z);
+  }
+  // Rolling-resistance torque against wheel w's spin at omega, N m.
+  template <class S>
+  S rolling_torque(const S& omega, const Input& u, int w) const {
+    const double g = rolling_gain(u, w);
+    if (g == 0.0) return S(0.0);
+    const S z = omega * rolling_speed_gain();
+    return g * smooth_sign(z);
+  }
+  double rolling_gain(const Input& u, int w) const {  // c_rr Fz_w R (0 without wheel_rolling_resistance)
+    return p_.wheel_rolling_resistance ? p_.rolling_resistance * u.fz[w] * p_.wheel_radius : 0.0;
+  }
+  double rolling_speed_gain() const { return p_.wheel_radius / p_.rolling_resistance_speed; }                    // R / v_rr
+
   // xdot = f(x, u); z = h(x, u) (z may be null).
   template <class S>
   void evaluate(const StateT<S>& x, const Input& u, StateT<S>* xdot, MeasT<S>* z) const {
@@ -237,7 +278,7 @@ class EstimationModel {
     for (int w = 0; w < kNumWheels; ++w) {
       const int a = axle_of(w);
       const S c = cos(delta[w]), s = sin(delta[w]);
-      const S fx = x(kFx + w), fy = 0.5 * x(kFy + a);
+      const S fx = x(kFx + w), fy = fy_share(u, w) * x(kFy + a);
       const S Xw = fx * c - fy * s, Yw = fx * s + fy * c;
       const double xw = a == kFront ? p_.a : -p_.b;
       const double yw = side_sign(w) * 0.5 * p_.track[a];
@@ -260,7 +301,7 @@ class EstimationModel {
     for (int w = 0; w < kNumWheels; ++w) {
       // Brake as dry friction (as the plant's): the torque B that would stop
       // the wheel within brake_lock_time, limited to the capacity T_b.
-      const S net = -p_.wheel_radius * x(kFx + w) + u.drive_torque[w];
+      const S net = -p_.wheel_radius * x(kFx + w) + u.drive_torque[w] - rolling_torque(x(kOmega + w), u, w);
       const double tb = u.brake_torque[w];
       S B = net + (p_.wheel_inertia / p_.brake_lock_time) * x(kOmega + w);
       if (B > tb) B = S(tb);
@@ -323,7 +364,8 @@ class EstimationModel {
       const double cw = cos(delta[w]), sw = sin(delta[w]);
       c.cos_delta[w] = cw;
       c.sin_delta[w] = sw;
-      const double fx = x(kFx + w), fy = 0.5 * x(kFy + a);
+      const double share = fy_share(u, w);
+      const double fx = x(kFx + w), fy = share * x(kFy + a);
       const double Xw = fx * cw - fy * sw, Yw = fx * sw + fy * cw;
       const double xw = a == kFront ? p_.a : -p_.b;
       const double yw = side_sign(w) * 0.5 * p_.track[a];
@@ -332,7 +374,7 @@ class EstimationModel {
       N += xw * Yw - yw * Xw;
       // dXw/d delta = -Yw, dYw/d delta = Xw; delta = delta0 + rs phi + cs Fy_a.
       const double Xphi = -Yw * p_.roll_steer[a], Yphi = Xw * p_.roll_steer[a];
-      const double Xfy = -0.5 * sw - Yw * p_.compliance_steer[a], Yfy = 0.5 * cw + Xw * p_.compliance_steer[a];
+      const double Xfy = -share * sw - Yw * p_.compliance_steer[a], Yfy = share * cw + Xw * p_.compliance_steer[a];
       Xg[0] += Xphi;
       Yg[0] += Yphi;
       Ng[0] += xw * Yphi - yw * Xphi;
@@ -361,7 +403,9 @@ class EstimationModel {
     c.ay_p = ms * h * c.pdot_p / m;
     for (int w = 0; w < kNumWheels; ++w) {
       // As evaluate: B = net + Iw omega / tau_lock, clamped to +-T_b.
-      const double net = -p_.wheel_radius * x(kFx + w) + u.drive_torque[w];
+      const double g_rr = rolling_gain(u, w), k_rr = rolling_speed_gain(), z_rr = x(kOmega + w) * k_rr;
+      const double t_rr = g_rr == 0.0 ? 0.0 : smooth_sign(z_rr), mrr = g_rr == 0.0 ? 0.0 : g_rr * t_rr;  // rolling_torque()
+      const double net = -p_.wheel_radius * x(kFx + w) + u.drive_torque[w] - mrr;
       const double tb = u.brake_torque[w];
       double B = net + (p_.wheel_inertia / p_.brake_lock_time) * x(kOmega + w);
       bool held = true;  // B inside the capacity: the wheel is being stopped
@@ -369,7 +413,9 @@ class EstimationModel {
       else if (B < -tb) B = -tb, held = false;
       c.omega_dot[w] = (net - B) / p_.wheel_inertia;
       c.omega_fx[w] = held ? 0.0 : -p_.wheel_radius / p_.wheel_inertia;
-      c.omega_om[w] = held ? -(p_.wheel_inertia / p_.brake_lock_time) / p_.wheel_inertia : 0.0;
+      // Sliding: -dM_rr/domega / Iw, dM_rr/domega = c_rr Fz R (R / v_rr) (1 - tanh^2) (0 where saturated).
+      const double d_rr = g_rr != 0.0 && std::abs(z_rr) < kSignSat ? g_rr * k_rr * (1.0 - t_rr * t_rr) : 0.0;
+      c.omega_om[w] = held ? -(p_.wheel_inertia / p_.brake_lock_time) / p_.wheel_inertia : d_rr != 0.0 ? -d_rr / p_.wheel_inertia : 0.0;
     }
   }
 

@@ -67,6 +67,7 @@ EstimatorParams estimator_params_from_vehicle(const VehicleParams& v) {
   p.roll_steer = v.roll_steer;
   p.compliance_steer = v.compliance_steer;
   p.drag = 0.5 * v.air_density * v.drag_area;
+  p.rolling_resistance = v.rolling_resistance;
   // Quasi-static pitch on the springs, pitch centre at the ground:
   // K_theta = 2 (k_f a^2 + k_r b^2), theta = -m_s h a_x / K_theta (nose down when braking).
   const double k_theta = 2.0 * (v.spring[kFront] * v.a * v.a + v.spring[kRear] * v.b * v.b);
@@ -104,6 +105,8 @@ void parse_estimator_keys(JsonObject& est, EstimatorParams* p) {
   p->brake_gain[kFront] *= pad;
   p->brake_gain[kRear] *= pad;
 
+  p->wheel_rolling_resistance = est.boolean_or("rolling_resistance", p->wheel_rolling_resistance);
+  p->fy_load_split = est.boolean_or("fy_load_split", p->fy_load_split);
   p->pitch_dynamics = est.boolean_or("pitch_dynamics", p->pitch_dynamics);
   p->max_substep = est.positive_or("max_substep_s", p->max_substep);
   p->wheel_teeth = est.integer_or("wheel_teeth", p->wheel_teeth);
@@ -119,6 +122,7 @@ void parse_estimator_keys(JsonObject& est, EstimatorParams* p) {
   p->q_f = est.nonnegative_or("q_f_N2_per_s", p->q_f);
   p->sigma_ax = est.positive_or("sigma_ax_mps2", p->sigma_ax);
   p->sigma_ay = est.positive_or("sigma_ay_mps2", p->sigma_ay);
+  p->ax_model_error = est.nonnegative_or("ax_model_error_mps2", p->ax_model_error);
   p->sigma_r = est.positive_or("sigma_r_radps", p->sigma_r);
   p->sigma_p = est.positive_or("sigma_p_radps", p->sigma_p);
   p->sigma_omega = est.positive_or("sigma_omega_radps", p->sigma_omega);

@@ -90,6 +90,22 @@ struct EstimatorParams {
   // braking in a turn (README, /tmp/docs/dry.md).
   bool pitch_dynamics = false;  // [pitch_dynamics]
   double drag = 0.0;             // 0.5 rho Cd A, N s^2/m^2
+  // Rolling resistance in the wheel equation (wheel_rolling_resistance), the
+  // plant's form c_rr Fz_w R tanh(omega_w R / v_rr) with the estimated loads.
+  // Without it the wheels' Fx sum is about c_rr m g high (107 N on the
+  // sedan), and through ax and -Fy_f sin(delta) that moved the front axle's
+  // Fy by +3.5 % in a steady turn (README, EKBF front-axle Fy bias). Off by
+  // default, as are fy_load_split and ax_model_error: on their own the two
+  // model terms overshoot the bias (front -4 to -9 %), and the ax model
+  // error that the three need together costs the wrong-model and
+  // locked-wheel cases their vx (README).
+  double rolling_resistance = 0.0;         // c_rr, the vehicle file's rolling_resistance
+  double rolling_resistance_speed = 0.05;  // v_rr, m/s (the plant's)
+  bool wheel_rolling_resistance = false;   // [rolling_resistance]
+  // Split each axle's Fy between its wheels by the estimated normal loads
+  // (as fill_estimate reports them) instead of 1/2 each, in the model's X,
+  // Y and yaw moment.
+  bool fy_load_split = false;  // [fy_load_split]
   double imu_x = 0.0, imu_y = 0.0, imu_z = 0.0;  // IMU position from the CG, m
   double gss_x = 0.0, gss_y = 0.0;               // ground-speed sensor position from the CG, m
   double tierod_cz = 0.02, tierod_cy = 0.08, tierod_cm = 7.0;  // seed eq. (1, 2): F_tierod = cz Fz + cy Fy + cm Mz
@@ -119,6 +135,16 @@ struct EstimatorParams {
   double q_f = 1.0e4;            // small direct noise on the forces themselves, N^2/s  [1e4]
   // Measurement noise standard deviations (converted to variances in the filter).
   double sigma_ax = 0.05, sigma_ay = 0.05;  // m/s^2
+  // Model error of the ax channel, added to sigma_ax in the filter's ax
+  // variance (not in the normal loads' variance, which takes the sensor's):
+  // the model's sum of X forces is uncertain by tens of N (drag, pitch,
+  // loaded radius, sensor bias: bias_sd 0.02 m/s^2 is 22 N on the sedan),
+  // and at steer delta the filter puts an X error eps into the front axle's
+  // Fy as about eps / sin(delta) (7.5 eps at 0.13 rad). Measured on
+  // characterise_lateral, sedan / volvo_v40 / uahl_vehicle, seeds 1-2
+  // (README, EKBF front-axle Fy bias). 0.5 with the two model terms above
+  // removes the bias on the sedan and the volvo_v40.
+  double ax_model_error = 0.0;  // m/s^2 [0]
   double sigma_r = 0.002, sigma_p = 0.002;  // rad/s
   double sigma_omega = 0.1;                 // rad/s
   double sigma_vx = 0.05, sigma_vy = 0.05;  // m/s
@@ -170,11 +196,13 @@ EstimatorParams estimator_params_from_vehicle(const VehicleParams& v);
 // Applies the scenario's "estimator" object to *p. Keys (all optional):
 //   form: "kalman_bucy" | "continuous_discrete"            ["kalman_bucy"]
 //   mass_scale, yaw_inertia_scale, roll_inertia_scale, pad_friction_scale  [1]
+//   rolling_resistance (bool) [false], fy_load_split (bool) [false]
 //   max_substep_s [0.002]
 //   q_v_m2_per_s3, q_r_rad2_per_s3, q_phi_rad2_per_s, q_omega_rad2_per_s3,
 //   q_dfx_N2_per_s3, q_dfy_N2_per_s3, q_f_N2_per_s         (defaults above)
 //   sigma_ax_mps2, sigma_ay_mps2, sigma_r_radps, sigma_p_radps,
 //   sigma_omega_radps, sigma_vx_mps, sigma_vy_mps          (defaults above)
+//   ax_model_error_mps2 [0]
 //   gss_x_m, gss_y_m                                       [0, 0]
 //   wheel_teeth [48], wheel_speed_min_radps [2]
 //   gating (bool) [true], gate_probability [0.9999], max_reject_time_s [0.05],

@@ -52,7 +52,7 @@ double slip(const Model& m, const Vec& x, const EstInput& u, int w, int kind) {
 
 Filter::Config config_of(const EstimatorParams& p) {
   Filter::Config c;
-  c.r(kZAx) = p.sigma_ax * p.sigma_ax;
+  c.r(kZAx) = p.sigma_ax * p.sigma_ax + p.ax_model_error * p.ax_model_error;
   c.r(kZAy) = p.sigma_ay * p.sigma_ay;
   c.r(kZR) = p.sigma_r * p.sigma_r;
   c.r(kZP) = p.sigma_p * p.sigma_p;

@@ -30,7 +30,7 @@ Filter::Config filter_config(const EstimatorParams& p) {
     c.q(Model::kFy + a) = p.q_f;
     c.q(Model::kDFy + a) = p.q_dfy;
   }
-  c.r(kZAx) = p.sigma_ax * p.sigma_ax;
+  c.r(kZAx) = p.sigma_ax * p.sigma_ax + p.ax_model_error * p.ax_model_error;
   c.r(kZAy) = p.sigma_ay * p.sigma_ay;
   c.r(kZR) = p.sigma_r * p.sigma_r;
   c.r(kZP) = p.sigma_p * p.sigma_p;
@@ -96,6 +96,14 @@ EstInput TireForceEstimator::input_from(const SensorFrame& s) const {
   if (s.has(kHasPressure))
     for (int w = 0; w < kNumWheels; ++w) u.brake_torque[w] = params_.brake_gain[axle_of(w)] * std::max(s.pbrake[w], 0.0);
   if (s.has(kHasDriveTorque)) u.drive_torque = s.drive_torque;
+  // The loads of the last estimate (before the first: the static loads) for
+  // the model's Fy split and rolling resistance.
+  if (est_.valid) {
+    u.fz = est_.fz;
+  } else {
+    const double L = params_.a + params_.b;
+    for (int w = 0; w < kNumWheels; ++w) u.fz[w] = 0.5 * params_.mass * kGravity * (axle_of(w) == kFront ? params_.b : params_.a) / L;
+  }
   return u;
 }
 

@@ -37,6 +37,8 @@ EstimatorParams offset_params() {
   p.gss_y = 0.1;
   p.roll_steer = {0.08, -0.04};
   p.compliance_steer = {2e-6, 1e-6};
+  p.wheel_rolling_resistance = true;  // the rolling resistance and the load split (the points' loads)
+  p.fy_load_split = true;
   return p;
 }
 
@@ -85,7 +87,10 @@ std::vector<Point> random_points(int n) {
       o.u.brake_torque[w] = k % 3 == 0 ? 0.0 : 1500.0 * (1.0 + U(rng));
       o.u.drive_torque[w] = k % 2 == 0 ? 0.0 : 300.0 * U(rng);
       o.u.omega_lag[w] = 0.005 * (1.0 + U(rng));
+      o.u.fz[w] = k % 4 == 0 ? 0.0 : 3500.0 * (1.0 + 0.8 * U(rng));  // loads: the Fy split, the rolling resistance
     }
+    if (k % 5 == 1)  // slow wheels, the rolling resistance's tanh in its linear part
+      for (int w = 0; w < 4; ++w) o.x(Model::kOmega + w) = 0.4 * U(rng);
     for (int a = 0; a < 2; ++a) {
       o.x(Model::kFy + a) = 8000.0 * U(rng);
       o.x(Model::kDFy + a) = 1e5 * U(rng);

@@ -135,5 +135,98 @@ TEST(EstimationModel, SteadyCorneringBalancesForcesAndMoments) {
   EXPECT_NEAR(xdot(Model::kVx), 0.0, 1e-12);
 }
 
+// Rolling resistance (the plant's form c_rr Fz R tanh(omega R / v_rr)): a
+// wheel with no brake or drive torque is in equilibrium at Fx = -c_rr Fz
+// (rolling forward, tanh saturated), +c_rr Fz rolling backwards, and its
+// torque is linear in omega near 0; none without loads or with c_rr = 0.
+TEST(EstimationModel, RollingResistanceTorqueInTheWheelEquation) {
+  EstimatorParams p = sedan_params();
+  ASSERT_GT(p.rolling_resistance, 0.0);  // from the vehicle file
+  EXPECT_FALSE(p.wheel_rolling_resistance);  // off by default
+  p.wheel_rolling_resistance = true;
+  const Model model(p);
+  EstInput u;
+  u.fz = {4100.0, 3900.0, 2900.0, 3100.0};
+  Filter::StateVec x = Filter::StateVec::Zero(), xdot;
+  x(Model::kVx) = 20.0;
+  const double om[4] = {58.0, -58.0, 0.02, -0.01};
+  for (int w = 0; w < 4; ++w) {
+    x(Model::kOmega + w) = om[w];
+    x(Model::kFx + w) = w < 2 ? -(w == 0 ? 1.0 : -1.0) * p.rolling_resistance * u.fz[w] : 0.0;
+  }
+  model.evaluate(x, u, &xdot, static_cast<Filter::MeasVec*>(nullptr));
+  EXPECT_NEAR(xdot(Model::kOmega + 0), 0.0, 1e-12);  // -R Fx = c_rr Fz R
+  EXPECT_NEAR(xdot(Model::kOmega + 1), 0.0, 1e-12);
+  for (int w = 2; w < 4; ++w) {
+    // Near omega = 0: tanh(z) = z - z^3 / 3 + ..., z = omega R / v_rr.
+    const double z = om[w] * p.wheel_radius / p.rolling_resistance_speed;
+    const double expect = -p.rolling_resistance * u.fz[w] * p.wheel_radius * (z - z * z * z / 3.0) / p.wheel_inertia;
+    EXPECT_NEAR(xdot(Model::kOmega + w), expect, 1e-3 * std::abs(expect)) << w;
+    EXPECT_LT(xdot(Model::kOmega + w) * om[w], 0.0) << w;  // against the spin
+  }
+  // No loads, no coefficient, or off: no rolling resistance (free wheel at Fx = 0).
+  Filter::StateVec x0 = x;
+  for (int w = 0; w < 4; ++w) x0(Model::kFx + w) = 0.0;
+  model.evaluate(x0, EstInput{}, &xdot, static_cast<Filter::MeasVec*>(nullptr));
+  for (int w = 0; w < 4; ++w) EXPECT_EQ(xdot(Model::kOmega + w), 0.0) << w;
+  EstimatorParams q = p;
+  q.rolling_resistance = 0.0;
+  Model(q).evaluate(x0, u, &xdot, static_cast<Filter::MeasVec*>(nullptr));
+  for (int w = 0; w < 4; ++w) EXPECT_EQ(xdot(Model::kOmega + w), 0.0) << w;
+  q = p;
+  q.wheel_rolling_resistance = false;
+  Model(q).evaluate(x0, u, &xdot, static_cast<Filter::MeasVec*>(nullptr));
+  for (int w = 0; w < 4; ++w) EXPECT_EQ(xdot(Model::kOmega + w), 0.0) << w;
+}
+
+// The axle Fy split by the input loads: with loads 3:1 on the front axle
+// the yaw moment and the X force are those of Fy_fl = 3/4 Fy_f, Fy_fr =
+// 1/4 Fy_f (closed form by hand); equal loads (or none, or fy_load_split
+// off) give the equal split.
+TEST(EstimationModel, AxleLateralForceSplitByTheNormalLoads) {
+  EstimatorParams p = sedan_params();
+  p.roll_steer = {0.0, 0.0};
+  p.compliance_steer = {0.0, 0.0};
+  p.drag = 0.0;
+  p.rolling_resistance = 0.0;
+  EXPECT_FALSE(p.fy_load_split);  // off by default
+  p.fy_load_split = true;
+  const double d = 0.1, fyf = 4000.0;
+  Filter::StateVec x = Filter::StateVec::Zero(), xdot;
+  x(Model::kVx) = 20.0;
+  x(Model::kFy + 0) = fyf;
+  EstInput u;
+  u.steer0 = {d, d, 0.0, 0.0};
+  auto moments = [&](const EstimatorParams& q, const EstInput& in, double* X, double* N) {
+    Model(q).evaluate(x, in, &xdot, static_cast<Filter::MeasVec*>(nullptr));
+    *X = xdot(Model::kVx) * q.mass;  // r = vy = 0
+    *N = xdot(Model::kR) * q.yaw_inertia;
+  };
+  auto by_hand = [&](double sl, double* X, double* N) {
+    const double t = p.track[kFront];
+    const double fl = sl * fyf, fr = (1.0 - sl) * fyf;
+    *X = -(fl + fr) * std::sin(d);
+    // N = sum x_w Y_w - y_w X_w, y_fl = +t/2, y_fr = -t/2.
+    *N = p.a * (fl + fr) * std::cos(d) - 0.5 * t * (-fl * std::sin(d)) + 0.5 * t * (-fr * std::sin(d));
+  };
+  double X, N, Xh, Nh;
+  u.fz = {6000.0, 2000.0, 3000.0, 3000.0};
+  moments(p, u, &X, &N);
+  by_hand(0.75, &Xh, &Nh);
+  EXPECT_NEAR(X, Xh, 1e-9 * std::abs(Xh));
+  EXPECT_NEAR(N, Nh, 1e-9 * std::abs(Nh));
+  double N_equal;
+  by_hand(0.5, &Xh, &N_equal);
+  EXPECT_GT(std::abs(N - N_equal), 10.0);  // the split matters: t sin(d) Fy_f / 4, about 80 N m here
+  for (const EstInput& in : {EstInput{u.steer0}, [&] { EstInput e = u; e.fz = {3000.0, 3000.0, 3000.0, 3000.0}; return e; }()}) {
+    moments(p, in, &X, &N);
+    EXPECT_NEAR(N, N_equal, 1e-9 * std::abs(N_equal));
+  }
+  EstimatorParams off = p;
+  off.fy_load_split = false;
+  moments(off, u, &X, &N);
+  EXPECT_NEAR(N, N_equal, 1e-9 * std::abs(N_equal));
+}
+
 }  // namespace
 }  // namespace griplab

@@ -600,7 +600,22 @@ TEST(EstimatorParams, ScenarioKeysApplyAndUnknownKeysAreErrors) {
   EXPECT_DOUBLE_EQ(p.mass, 1.1 * base.mass);
   EXPECT_DOUBLE_EQ(p.brake_gain[kRear], 0.8 * base.brake_gain[kRear]);
   EXPECT_EQ(p.sigma_ax, 0.1);
-  for (const Json& bad : {Json{{"bogus", 1}}, Json{{"form", "ekf"}}, Json{{"mass_scale", -1.0}}, Json{{"gate_probability", 1.5}}}) {
+  EXPECT_GT(base.rolling_resistance, 0.0);  // the vehicle file's coefficient, used when switched on
+  EXPECT_FALSE(base.wheel_rolling_resistance);
+  EXPECT_FALSE(base.fy_load_split);
+  EXPECT_EQ(base.ax_model_error, 0.0);
+  {
+    EstimatorParams q = base;
+    Json k = {{"rolling_resistance", true}, {"fy_load_split", true}, {"ax_model_error_mps2", 0.5}};
+    JsonObject ok(k, "s.json", "estimator");
+    parse_estimator_keys(ok, &q);
+    EXPECT_TRUE(q.wheel_rolling_resistance);
+    EXPECT_EQ(q.rolling_resistance, base.rolling_resistance);
+    EXPECT_TRUE(q.fy_load_split);
+    EXPECT_EQ(q.ax_model_error, 0.5);
+  }
+  for (const Json& bad : {Json{{"bogus", 1}}, Json{{"form", "ekf"}}, Json{{"mass_scale", -1.0}}, Json{{"gate_probability", 1.5}},
+                          Json{{"rolling_resistance", 0.01}}, Json{{"ax_model_error_mps2", -0.1}}}) {
     EstimatorParams q = base;
     JsonObject ob(bad, "s.json", "estimator");
     try {

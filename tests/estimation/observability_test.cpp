@@ -75,7 +75,7 @@ TEST(Observability, GramianMatchesEmpiricalGramian) {
       for (int k = 0; k <= steps; ++k) sens[i].push_back((yp[k] - ym[k]) / (2.0 * e));
     }
     Z rinv = Z::Zero();  // the pseudo-measurement channels are not in the sensor set
-    rinv.head<kEstMeasurements>() << 1 / (p.sigma_ax * p.sigma_ax), 1 / (p.sigma_ay * p.sigma_ay), 1 / (p.sigma_r * p.sigma_r), 1 / (p.sigma_p * p.sigma_p),
+    rinv.head<kEstMeasurements>() << 1 / (p.sigma_ax * p.sigma_ax + p.ax_model_error * p.ax_model_error), 1 / (p.sigma_ay * p.sigma_ay), 1 / (p.sigma_r * p.sigma_r), 1 / (p.sigma_p * p.sigma_p),
         1 / (p.sigma_omega * p.sigma_omega), 1 / (p.sigma_omega * p.sigma_omega), 1 / (p.sigma_omega * p.sigma_omega),
         1 / (p.sigma_omega * p.sigma_omega), 1 / (p.sigma_vx * p.sigma_vx), 0.0;
     double maxw = 0.0, maxerr = 0.0;

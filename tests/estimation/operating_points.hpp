@@ -41,6 +41,7 @@ inline std::vector<OperatingPoint> operating_points() {
     for (int w = 0; w < 4; ++w) o.x(EstimationModel::kOmega + w) = 0.3 + 0.2 * w;  // inside tanh's linear part
     for (int w = 0; w < 4; ++w) o.x(EstimationModel::kFx + w) = -2500.0;
     o.u.brake_torque = {1200.0, 1200.0, 600.0, 600.0};
+    o.u.fz = {4400.0, 4300.0, 2700.0, 2600.0};  // rolling resistance inside tanh's linear part (omega R / v_rr 2..6)
     ops.push_back(o);
   }
   {
@@ -64,6 +65,7 @@ inline std::vector<OperatingPoint> operating_points() {
     o.u.brake_torque = {1400.0, 1400.0, 700.0, 700.0};
     o.u.drive_torque = {0.0, 0.0, 50.0, 50.0};
     o.u.pitch_offset = 0.012;  // the pitch dynamics' pitch above the quasi-static one
+    o.u.fz = {3200.0, 6100.0, 1900.0, 3600.0};  // unequal loads: the Fy split and the rolling resistance
     ops.push_back(o);
   }
   return ops;

@@ -155,6 +155,9 @@ void parse_controller_keys(JsonObject& j, ControllerParams* p) {
   read(j, "abs_belief_upper_margin", &p->abs_belief_upper_margin, 1.0, R::kNonnegative);
   read(j, "abs_lower_bound_ratio", &p->abs_lower_bound_ratio, 1.0, R::kNonnegative);
   if (p->abs_lower_bound_ratio > 1.0) j.fail("abs_lower_bound_ratio", "expected a fraction in [0, 1] (0: off)");
+  read(j, "abs_lower_bound_lateral_max", &p->abs_lower_bound_lateral_max, 1.0, R::kNonnegative);
+  if (p->abs_lower_bound_lateral_max > 1.0) j.fail("abs_lower_bound_lateral_max", "expected a fraction in [0, 1]");
+  p->abs_lower_bound_healthy_wheel = j.boolean_or("abs_lower_bound_healthy_wheel", p->abs_lower_bound_healthy_wheel);
   if (p->abs_belief_upper_margin >= 1.0) j.fail("abs_belief_upper_margin", "expected a fraction in [0, 1) (0: off)");
   p->abs_per_wheel_fallback = j.boolean_or("abs_per_wheel_fallback", p->abs_per_wheel_fallback);
   read(j, "abs_fault_return_s", &p->abs_fault_return, 1.0, R::kNonnegative);
@@ -225,7 +228,7 @@ struct ControlStack::Impl {
   PerWheel<bool> upper_wheels{};    // ... those wheels
   PerWheel<bool> lo_used{};       // the law ran on mu_lo's peaks on the wheel in the last step
   PerWheel<bool> lo_struck{};     // ... and the baseline had to hold or dump it since: no more take-over this stop
-  PerWheel<double> peak_scale{1.0, 1.0, 1.0, 1.0};  // the law ran on this fraction of the belief's peaks (1: confident; mu_lo / mu_mean: lower-bound take-over)
+  PerWheel<double> peak_scale{1.0, 1.0, 1.0, 1.0};  // the law ran on this fraction of the belief's peaks (1: confident; (mu_lo / mu_mean) sqrt(1 - u^2): lower-bound take-over on its friction ellipse)
   PerWheel<double> rolling_radius{};  // calibrated effective rolling radius, m (0: not yet)
   double torque_model = 0.0;     // engine lag model, N m
   double ax = 0.0;               // last longitudinal specific force, m/s^2
@@ -301,6 +304,25 @@ double wheel_lower_bound_ratio(const FrictionBelief* b, int w, double min_ratio)
     return 0.0;
   const double ratio = f.mu_lo / f.mu_mean;
   return ratio >= min_ratio ? ratio : 0.0;
+}
+
+// Combined slip on mu_lo's curve (ControllerParams::
+// abs_lower_bound_lateral_max): the fraction sqrt(1 - u^2) of mu_lo's
+// friction ellipse left for the longitudinal force by the lateral force the
+// tire carries, u = (|Fy| + z sigma_Fy) / (ratio fy_peak), z the one-sided
+// 95 % quantile (mu_lo is the belief's 5 % quantile). 0 (the baseline law)
+// when u exceeds max_use or an input is not finite.
+constexpr double kLateralSigmas = 1.6448536269514722;
+
+double lower_bound_combined_fraction(const WheelFriction& f, const TireForceEstimate& e, int w, double ratio,
+                                     double max_use) {
+  const double fy_cap = ratio * f.fy_peak;
+  if (!std::isfinite(fy_cap) || !(fy_cap > 0.0) || !std::isfinite(e.fy[w]) || !std::isfinite(e.fy_var[w]) ||
+      e.fy_var[w] < 0.0)
+    return 0.0;
+  const double u = (std::abs(e.fy[w]) + kLateralSigmas * std::sqrt(e.fy_var[w])) / fy_cap;
+  if (u > max_use || !(u < 1.0)) return 0.0;
+  return std::sqrt(1.0 - u * u);
 }
 
 // TCS on an unconfident belief: finite peaks and a finite interval whose
@@ -548,19 +570,30 @@ Actuation ControlStack::step(const ControlInputs& in) {
       if (m.lo_used[w] && bws.phase != kAbsSlowBuild) m.lo_struck[w] = true;
       if (!braking) m.lo_struck[w] = false;
       const bool rebuilding = bws.lock_known && bws.phase == kAbsSlowBuild;
-      const double lo_ratio = law_ok && !confident && !oracle && rebuilding && !m.lo_struck[w]
+      // The take-over also needs the wheel's own channel healthy
+      // (abs_lower_bound_healthy_wheel): a healthy estimate, not only a
+      // local fault elsewhere, and the wheel's speed consistent with it.
+      const bool wheel_healthy = !p.abs_lower_bound_healthy_wheel || (e->healthy && e->wheel_consistent[w]);
+      const double lo_ratio = law_ok && !confident && !oracle && rebuilding && !m.lo_struck[w] && wheel_healthy
                                   ? wheel_lower_bound_ratio(b, w, p.abs_lower_bound_ratio)
                                   : 0.0;
-      m.lo_used[w] = lo_ratio > 0.0;
-      const bool use_peak = confident || lo_ratio > 0.0;
+      // ... and on mu_lo's friction ellipse: the longitudinal capacity the
+      // lateral force leaves (0: the lateral demand is too high or too
+      // uncertain, the baseline law runs).
+      const double lo_combined =
+          lo_ratio > 0.0 ? lower_bound_combined_fraction(b->wheel[w], *e, w, lo_ratio, p.abs_lower_bound_lateral_max)
+                         : 0.0;
+      m.lo_used[w] = lo_combined > 0.0;
+      const bool use_peak = confident || lo_combined > 0.0;
       if (use_peak) {
         const double scale = confident ? 1.0 : lo_ratio;
-        m.peak_scale[w] = scale;
+        const double along = confident ? 1.0 : lo_combined;
+        m.peak_scale[w] = scale * along;
         PeakAwareAbs::WheelInput pi;
         pi.v_wx = wheel_heading_speed(v, w, e->vx, e->vy, e->r, delta);
         pi.omega = m.kin_st.omega[w];
-        pi.fx_peak = scale * b->wheel[w].fx_peak;
-        pi.kappa_peak = scale * b->wheel[w].kappa_peak;
+        pi.fx_peak = along * scale * b->wheel[w].fx_peak;
+        pi.kappa_peak = along * scale * b->wheel[w].kappa_peak;
         pi.a_dec = std::max(0.0, -m.ax);
         pi.demand = demand[w];
         pi.dt = dt;

@@ -180,6 +180,27 @@ struct ControllerParams {
   // the tire also carries lateral force, and F_peak(mu_lo) is a pure
   // longitudinal peak: the bound above does not hold in combined slip.)
   double abs_lower_bound_ratio = 0.0;     // [abs_lower_bound_ratio] (0.5 measured)
+  // Combined slip on mu_lo's curve (the take-over only). A tire that carries
+  // lateral force has less longitudinal force left than its pure-braking
+  // peak: the take-over's peaks are those of mu_lo's friction ellipse,
+  //   u = (|Fy_w| + z sigma_Fy,w) / (mu_lo / mu_mean) fy_peak_w,
+  //   F_peak = sqrt(1 - u^2) F_peak(mu_lo), kappa_peak = sqrt(1 - u^2) kappa_peak(mu_lo),
+  // with Fy_w the EKBF's per-wheel lateral force, sigma its standard
+  // deviation and z = 1.645 (one-sided 95 %, the same level as mu_lo). The
+  // slip is scaled with the force: on a concave force-slip curve through
+  // the origin the pure-slip force at the scaled slip is at least the
+  // scaled force, and a smaller slip leaves more lateral force. Where
+  // u > abs_lower_bound_lateral_max (the lateral demand is high, or its
+  // estimate too uncertain to bound it), or Fy, its variance or fy_peak is
+  // not finite, the wheel stays with the baseline law. 0: the take-over
+  // runs only with u = 0 (no lateral force at all, i.e. never in practice);
+  // 1: any u < 1.
+  double abs_lower_bound_lateral_max = 0.7;  // [abs_lower_bound_lateral_max]
+  // The take-over also needs the wheel's own channel healthy: the estimate
+  // healthy (not a local fault the law on a confident belief tolerates) and
+  // the wheel's speed consistent with the filter (wheel_consistent). true:
+  // required; false: the checks of a confident belief only.
+  bool abs_lower_bound_healthy_wheel = true;  // [abs_lower_bound_healthy_wheel]
   // Per-wheel fallback under sensor faults (peak-aware and oracle ABS; issue
   // 9, item 5). A wheel whose speed the controller cannot trust (the
   // estimate's wheel_consistent[w] is false while the estimate is unhealthy,

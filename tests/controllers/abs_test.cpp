@@ -607,6 +607,7 @@ TEST(PeakAwareAbs, AnUnconfidentBeliefWithAnEstablishedLowerBoundTakesOverTheReb
     c.bel.wheel[w].confident = false;
     c.bel.wheel[w].mu_mean = 1.0;
     c.bel.wheel[w].mu_lo = ratio;
+    c.bel.wheel[w].fy_peak = c.bel.wheel[w].fx_peak;  // no lateral force (fy = 0, variance 0): the whole ellipse is longitudinal
   }
   const double s_lo = c.p.abs_target_slip_fraction * ratio * 0.11;
   int last_lo = -1;
@@ -701,6 +702,141 @@ TEST(PeakAwareAbs, TheLawOnTheLowerBoundNeverCommandsMoreThanOnTheMean) {
   }
 }
 
+// Combined slip (abs_lower_bound_lateral_max): a tire that carries lateral
+// force Fy (EKBF, standard deviation sigma) has only sqrt(1 - u^2) of mu_lo's
+// longitudinal peak left, u = (|Fy| + 1.645 sigma) / (ratio fy_peak) (the
+// friction ellipse of mu_lo's curve). Asserted in closed form: while the
+// take-over runs with the wheel at the ellipse's target slip (the pure one
+// scaled by sqrt(1 - u^2)), the command stays within (1 +
+// abs_integral_limit) times the ellipse's feed-forward. On the pure peak (no
+// ellipse) the same wheel speed is faster than the target and the law would
+// command more than that: 0.3 of the peak's feed-forward more per 0.01 of
+// slip. With u above abs_lower_bound_lateral_max, with Fy, its variance or
+// fy_peak not finite, or a variance that puts u over the limit, the wheel
+// stays with the baseline law.
+TEST(PeakAwareAbs, TheTakeOverRunsOnTheFrictionEllipseOfTheLowerBound) {
+  PeakCase c;
+  c.p.abs_lower_bound_ratio = 0.5;
+  const double ratio = 0.8;
+  const double fy_peak = 4500.0;          // the belief's lateral peak (of mu_mean), every wheel
+  const double fy = 1800.0, sd = 300.0;   // the tire's lateral force and its standard deviation
+  const double u = (fy + 1.6448536269514722 * sd) / (ratio * fy_peak);
+  const double along = std::sqrt(1.0 - u * u);
+  ASSERT_LT(u, c.p.abs_lower_bound_lateral_max);
+  for (int w = 0; w < kNumWheels; ++w) {
+    c.bel.wheel[w].confident = false;
+    c.bel.wheel[w].mu_mean = 1.0;
+    c.bel.wheel[w].mu_lo = ratio;
+    c.bel.wheel[w].fy_peak = fy_peak;
+    c.est.fy[w] = w % 2 == 0 ? fy : -fy;  // the sign does not matter
+    c.est.fy_var[w] = sd * sd;
+  }
+  const double s_c = c.p.abs_target_slip_fraction * along * ratio * 0.11;
+  // Onset at the target slip, a deep slip (the baseline dumps), back at the
+  // target slip: the take-over runs from then on.
+  auto run = [&](const ControllerParams& p, const TireForceEstimate& est, const FrictionBelief& bel, int* n_lo,
+                 double* worst_excess) {
+    ControlStack stack(c.v, p, AbsMode::kPeakAware, TcsMode::kOff, EscMode::kOff);
+    *n_lo = 0;
+    *worst_excess = -1e9;
+    for (int k = 0; k < 600; ++k) {
+      const double t = 1e-3 * k;
+      const double slip = k >= 50 && k < 80 ? 0.4 : s_c;
+      SensorFrame s = frame(c.v, t, all(est.vx * (1.0 - slip)), -8.0);
+      ControlInputs in = inputs(&s, t, 1e-3, bar_to_pa(180.0));
+      in.estimate = &est;
+      in.belief = &bel;
+      const Actuation a = stack.step(in);
+      for (int w = 0; w < kNumWheels; ++w) {
+        if (!stack.status().abs_lower_bound_law[w]) continue;
+        ++*n_lo;
+        if (k < 150) continue;  // the law settled
+        const double ff = c.v.wheel_radius * along * ratio * bel.wheel[w].fx_peak +
+                          c.v.wheel_inertia * (1.0 - s_c) * 8.0 / c.v.wheel_radius;
+        *worst_excess = std::max(*worst_excess, a.pressure_cmd[w] - (1.0 + p.abs_integral_limit) * ff / c.v.brake_gain[axle_of(w)]);
+      }
+    }
+  };
+  int n = 0;
+  double excess = 0.0;
+  run(c.p, c.est, c.bel, &n, &excess);
+  EXPECT_GT(n, 4 * 400) << "the take-over did not run on the ellipse";
+  EXPECT_LE(excess, 1e-6);
+  // On the pure peak (lateral force ignored) the command at this wheel
+  // speed is above the ellipse's bound: the bound above is not loose.
+  {
+    TireForceEstimate e0 = c.est;
+    for (int w = 0; w < kNumWheels; ++w) e0.fy[w] = 0.0, e0.fy_var[w] = 0.0;
+    run(c.p, e0, c.bel, &n, &excess);
+    EXPECT_GT(n, 4 * 400);
+    EXPECT_GT(excess, 0.0);
+  }
+  // High or uncertain lateral demand, or an input that is not finite: never.
+  {
+    ControllerParams p = c.p;
+    p.abs_lower_bound_lateral_max = 0.9 * u;
+    run(p, c.est, c.bel, &n, &excess);
+    EXPECT_EQ(n, 0) << "u above the limit";
+  }
+  for (double var : {std::nan(""), std::pow(ratio * fy_peak / 1.6448536269514722, 2)}) {
+    TireForceEstimate e = c.est;
+    for (int w = 0; w < kNumWheels; ++w) e.fy_var[w] = var;
+    run(c.p, e, c.bel, &n, &excess);
+    EXPECT_EQ(n, 0) << "variance " << var;
+  }
+  {
+    TireForceEstimate e = c.est;
+    for (int w = 0; w < kNumWheels; ++w) e.fy[w] = std::nan("");
+    run(c.p, e, c.bel, &n, &excess);
+    EXPECT_EQ(n, 0) << "fy NaN";
+  }
+  for (double peak : {0.0, std::nan("")}) {
+    FrictionBelief b = c.bel;
+    for (int w = 0; w < kNumWheels; ++w) b.wheel[w].fy_peak = peak;
+    run(c.p, c.est, b, &n, &excess);
+    EXPECT_EQ(n, 0) << "fy_peak " << peak;
+  }
+}
+
+// The take-over needs the wheel's own channel healthy
+// (abs_lower_bound_healthy_wheel): a wheel whose speed the estimator has
+// just rejected (wheel_consistent false, the estimate still healthy, so the
+// wheel is not "faulty" for a confident belief) stays with the baseline law
+// while the other wheels take over; with the key off it takes over too.
+TEST(PeakAwareAbs, TheTakeOverNeedsTheWheelsOwnChannelHealthy) {
+  PeakCase c;
+  c.p.abs_lower_bound_ratio = 0.5;
+  for (int w = 0; w < kNumWheels; ++w) {
+    c.bel.wheel[w].confident = false;
+    c.bel.wheel[w].mu_mean = 1.0;
+    c.bel.wheel[w].mu_lo = 0.8;
+    c.bel.wheel[w].fy_peak = 4500.0;
+  }
+  c.est.wheel_consistent[kFR] = false;
+  const double s_lo = c.p.abs_target_slip_fraction * 0.8 * 0.11;
+  for (bool required : {true, false}) {
+    ControllerParams p = c.p;
+    p.abs_lower_bound_healthy_wheel = required;
+    ControlStack stack(c.v, p, AbsMode::kPeakAware, TcsMode::kOff, EscMode::kOff);
+    PerWheel<int> n{};
+    for (int k = 0; k < 400; ++k) {
+      const double t = 1e-3 * k;
+      const double slip = k >= 50 && k < 80 ? 0.4 : s_lo;
+      SensorFrame s = frame(c.v, t, all(c.est.vx * (1.0 - slip)), -8.0);
+      ControlInputs in = inputs(&s, t, 1e-3, bar_to_pa(180.0));
+      in.estimate = &c.est;
+      in.belief = &c.bel;
+      stack.step(in);
+      for (int w = 0; w < kNumWheels; ++w) n[w] += stack.status().abs_lower_bound_law[w] ? 1 : 0;
+    }
+    EXPECT_GT(n[kFL], 200) << required;
+    if (required)
+      EXPECT_EQ(n[kFR], 0);
+    else
+      EXPECT_GT(n[kFR], 200);
+  }
+}
+
 TEST(PeakAwareAbs, LowerBoundRatioKeyParsesAndIsRejectedOutsideZeroToOne) {
   const auto parse = test::parse_controller;
   ControllerParams p;
@@ -712,6 +848,15 @@ TEST(PeakAwareAbs, LowerBoundRatioKeyParsesAndIsRejectedOutsideZeroToOne) {
   for (const char* bad : {R"({"abs_lower_bound_ratio": 1.5})", R"({"abs_lower_bound_ratio": -0.1})"}) {
     ControllerParams q;
     EXPECT_NE(parse(bad, &q).find("abs_lower_bound_ratio"), std::string::npos) << bad;
+  }
+  EXPECT_EQ(p.abs_lower_bound_lateral_max, 0.7);
+  EXPECT_TRUE(p.abs_lower_bound_healthy_wheel);
+  EXPECT_EQ(parse(R"({"abs_lower_bound_lateral_max": 1, "abs_lower_bound_healthy_wheel": false})", &p), "");
+  EXPECT_EQ(p.abs_lower_bound_lateral_max, 1.0);
+  EXPECT_FALSE(p.abs_lower_bound_healthy_wheel);
+  for (const char* bad : {R"({"abs_lower_bound_lateral_max": 1.01})", R"({"abs_lower_bound_lateral_max": -0.1})"}) {
+    ControllerParams q;
+    EXPECT_NE(parse(bad, &q).find("abs_lower_bound_lateral_max"), std::string::npos) << bad;
   }
 }
 

@@ -573,7 +573,8 @@ Actuation ControlStack::step(const ControlInputs& in) {
       // The take-over also needs the wheel's own channel healthy
       // (abs_lower_bound_healthy_wheel): a healthy estimate, not only a
       // local fault elsewhere, and the wheel's speed consistent with it.
-      const bool wheel_healthy = !p.abs_lower_bound_healthy_wheel || (e->healthy && e->wheel_consistent[w]);
+      const bool wheel_healthy =
+          law_ok && (!p.abs_lower_bound_healthy_wheel || (e->healthy && e->wheel_consistent[w]));  // law_ok: e is finite
       const double lo_ratio = law_ok && !confident && !oracle && rebuilding && !m.lo_struck[w] && wheel_healthy
                                   ? wheel_lower_bound_ratio(b, w, p.abs_lower_bound_ratio)
                                   : 0.0;

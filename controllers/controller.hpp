@@ -178,7 +178,12 @@ struct ControllerParams {
   // turn (4 seeds) 35.58 -> 40.37 m and, under sensor faults, dropout +5 ->
   // +27 % and delayed wheel speeds +22 -> +43 %: off by default. (In a turn
   // the tire also carries lateral force, and F_peak(mu_lo) is a pure
-  // longitudinal peak: the bound above does not hold in combined slip.)
+  // longitudinal peak: the bound above does not hold in combined slip; the
+  // take-over now runs on mu_lo's friction ellipse, next key.) With the
+  // ellipse, 0.5 measured (README, comb; 4 seeds, faults 8): the turn 35.58
+  // -> 35.90 m (was 40.23 without it), but the turn with the gyro saturated
+  // 39.75 -> 41.04 m, dropout +3 -> +8 %, delayed wheel speeds +25 -> +42 %
+  // and volvo_v40 snow 140.05 -> 148.56 m: still off by default.
   double abs_lower_bound_ratio = 0.0;     // [abs_lower_bound_ratio] (0.5 measured)
   // Combined slip on mu_lo's curve (the take-over only). A tire that carries
   // lateral force has less longitudinal force left than its pure-braking
@@ -194,7 +199,10 @@ struct ControllerParams {
   // estimate too uncertain to bound it), or Fy, its variance or fy_peak is
   // not finite, the wheel stays with the baseline law. 0: the take-over
   // runs only with u = 0 (no lateral force at all, i.e. never in practice);
-  // 1: any u < 1.
+  // 1: any u < 1. Measured (turn, 4 seeds): 0.7 35.90 m, 0.5 41.82 m, 1.0
+  // 40.69 m (and with the gyro saturated one run of 1.0 did not stop in
+  // 8 s). The ellipse at the estimated |Fy| (sigma only in the gate) gave
+  // volvo_v40 snow 137.70 m but dropout +21 % and an ax bias +19 %: not in.
   double abs_lower_bound_lateral_max = 0.7;  // [abs_lower_bound_lateral_max]
   // The take-over also needs the wheel's own channel healthy: the estimate
   // healthy (not a local fault the law on a confident belief tolerates) and

@@ -835,6 +835,18 @@ TEST(PeakAwareAbs, TheTakeOverNeedsTheWheelsOwnChannelHealthy) {
     else
       EXPECT_GT(n[kFR], 200);
   }
+  // Without an estimate (nor a belief) the take-over is never eligible and
+  // the stack runs the baseline law (the check must not read the estimate).
+  ControlStack stack(c.v, c.p, AbsMode::kPeakAware, TcsMode::kOff, EscMode::kOff);
+  for (int k = 0; k < 200; ++k) {
+    const double t = 1e-3 * k;
+    SensorFrame s = frame(c.v, t, all(c.est.vx * (1.0 - (k >= 50 && k < 80 ? 0.4 : s_lo))), -8.0);
+    const Actuation a = stack.step(inputs(&s, t, 1e-3, bar_to_pa(180.0)));
+    for (int w = 0; w < kNumWheels; ++w) {
+      ASSERT_FALSE(stack.status().abs_peak_law[w]);
+      ASSERT_TRUE(std::isfinite(a.pressure_cmd[w]));
+    }
+  }
 }
 
 TEST(PeakAwareAbs, LowerBoundRatioKeyParsesAndIsRejectedOutsideZeroToOne) {

@@ -13,7 +13,9 @@
 #include <Eigen/Core>
 
 #include <array>
+#include <cmath>
 #include <cstdint>
+#include <limits>
 
 #include "common/wheel.hpp"
 
@@ -64,7 +66,23 @@ struct SensorFrame {
   PerAxle<double> tierod{};     // tie-rod forces left, right (front axle), N
   PerWheel<double> drive_torque{};  // drive torque at each wheel, N m
   std::uint32_t valid = 0;      // SensorBit mask
+  // Measurement time of the sample of channel c (c the bit position of its
+  // SensorBit: ax 0, ay 1, r 2, p 3, omega_W 4 + W), s: the time stamp (or
+  // rolling counter) of its CAN message, by which a receiver tells a delayed
+  // sample from a fresh one. A fresh sample has sample_t[c] == t; a delayed
+  // one an earlier time. NaN: not stamped (a log without the columns, a frame
+  // built by hand), taken as t. Meaningful only while the channel is valid.
+  static constexpr int kStampedChannels = 8;
+  std::array<double, kStampedChannels> sample_t{
+      std::numeric_limits<double>::quiet_NaN(), std::numeric_limits<double>::quiet_NaN(),
+      std::numeric_limits<double>::quiet_NaN(), std::numeric_limits<double>::quiet_NaN(),
+      std::numeric_limits<double>::quiet_NaN(), std::numeric_limits<double>::quiet_NaN(),
+      std::numeric_limits<double>::quiet_NaN(), std::numeric_limits<double>::quiet_NaN()};
   bool has(std::uint32_t bit) const { return (valid & bit) != 0; }
+  // Measurement time of channel c's sample (t when not stamped).
+  double sample_time(int c) const { return std::isnan(sample_t[c]) ? t : sample_t[c]; }
+  // How old channel c's sample is at t (0 for a fresh or unstamped sample), s.
+  double sample_age(int c) const { return t - sample_time(c); }
 };
 
 // The plant's truth. Only metrics and, explicitly, an oracle see it.
@@ -106,6 +124,12 @@ struct TireForceEstimate {
   // Per wheel: its speed channel has not been over the innovation gate for
   // the last 0.1 s (its force and slip are trustworthy enough to learn from).
   PerWheel<bool> wheel_consistent{true, true, true, true};
+  // SensorBit mask of the stamped channels whose latest sample came stale
+  // (SensorFrame::sample_t before the t of the frame that brought it: a
+  // delayed message); cleared by the channel's next fresh sample. The
+  // estimate is still built on them (not compensated): a consumer that
+  // needs fresh speeds must not take them as such.
+  std::uint32_t stale = 0;
   double vx = 0.0, vy = 0.0, r = 0.0, p = 0.0, phi = 0.0;
   PerWheel<double> omega{};
   PerWheel<double> fx{};     // per-wheel longitudinal force, N

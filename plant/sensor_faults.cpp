@@ -233,11 +233,13 @@ void SensorFaultInjector::apply(SensorFrame* out) {
           h.head = (h.head + 1) % n;
           h.value[h.head] = y;
           h.valid[h.head] = valid;
+          h.stamp[h.head] = out->sample_time(ch);
           h.count = std::min(h.count + 1, n);
           if (on) {
             if (h.count > f.delay_samples) {
               const int k = (h.head - f.delay_samples + n) % n;
               y = h.value[k];
+              out->sample_t[ch] = h.stamp[k];  // the sample's own measurement time
               if (h.valid[k]) out->valid |= bit;
               else out->valid &= ~bit;
             } else {

@@ -16,8 +16,11 @@
 //   gyro_saturation      y = clamp(y, -L, L) (an r or p gyro whose range is L);
 //   lost_samples         with probability p per sample, v = 0 (one draw per
 //                        sample for all the fault's channels: a lost message);
-//   delayed_samples      y, v = those of the channel's N-th previous sample
-//                        (invalid while fewer than N are in the history).
+//   delayed_samples      y, v and the measurement time (SensorFrame::sample_t)
+//                        = those of the channel's N-th previous sample
+//                        (invalid while fewer than N are in the history): the
+//                        message keeps its time stamp, so a receiver can see
+//                        that it is stale.
 // Faults apply in list order, each to the output of the ones before it.
 // Random draws come from a stream per fault seeded from the scenario seed and
 // the fault's index, so a run stays a pure function of its scenario and
@@ -53,6 +56,7 @@ const char* to_string(SensorFaultType t);
 inline constexpr std::uint32_t kFaultImuChannels = kHasAx | kHasAy | kHasR | kHasP;
 inline constexpr std::uint32_t kFaultWheelChannels = omega_bit(0) | omega_bit(1) | omega_bit(2) | omega_bit(3);
 inline constexpr int kFaultChannels = 8;
+static_assert(kFaultChannels == SensorFrame::kStampedChannels, "every fault channel carries a time stamp");
 inline constexpr int kMaxSensorFaults = 32;     // bits of SensorFaultInjector::active()
 inline constexpr int kMaxFaultDelaySamples = 127;
 
@@ -95,6 +99,7 @@ class SensorFaultInjector {
   struct History {
     std::array<double, kMaxFaultDelaySamples + 1> value{};
     std::array<bool, kMaxFaultDelaySamples + 1> valid{};
+    std::array<double, kMaxFaultDelaySamples + 1> stamp{};  // measurement times (SensorFrame::sample_t)
     int head = 0;   // index of the newest sample
     int count = 0;  // samples held
   };

@@ -289,6 +289,10 @@ bool SensorSuite::sample(const TruthFrame& T, SensorFrame* out) {
     out->valid |= kHasTierod;
   }
 
+  // Every fresh sample of the stamped channels carries its measurement time
+  // (the faults may replace it: a delayed sample keeps its own).
+  for (int c = 0; c < SensorFrame::kStampedChannels; ++c)
+    if (out->valid & (1u << c)) out->sample_t[c] = t;
   faults_.apply(out);
   first_ = false;
   last_t_ = t;

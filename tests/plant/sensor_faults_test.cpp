@@ -9,6 +9,7 @@
 
 #include <atomic>
 #include <cmath>
+#include <map>
 #include <cstdlib>
 #include <new>
 #include <cstring>
@@ -242,6 +243,13 @@ TEST(SensorFaults, DelayShiftsByExactlyNSamplesOfTheChannel) {
     EXPECT_EQ(s.omega[kFL], in ? clean.omega[kFL] - 3.0 : clean.omega[kFL]) << k;
     EXPECT_EQ(s.ax, clean.ax);
     EXPECT_EQ(s.omega[kFR], clean.omega[kFR]);
+    // The delayed sample keeps its own measurement time (its message's time
+    // stamp): 3 samples before the frame's; the others are stamped now.
+    EXPECT_EQ(s.sample_time(1), in ? (k - 3) * dt : s.t) << k;
+    EXPECT_EQ(s.sample_time(4 + kFL), in ? (k - 3) * dt : s.t) << k;
+    EXPECT_EQ(s.sample_age(4 + kFL) > 0.0, in) << k;
+    EXPECT_EQ(s.sample_time(0), s.t);
+    EXPECT_EQ(s.sample_time(4 + kFR), s.t);
   }
   // Frames in which the channel is not fresh do not count as samples.
   SensorFaultInjector inj2({f}, 9);
@@ -343,6 +351,43 @@ TEST(SensorFaults, SpikeAndLossRatesAgreeWithTheirProbability) {
     low.apply(&s);
     EXPECT_GE(s.omega[kRR], 0.0);
   }
+}
+
+TEST(SensorFaults, TheSuiteStampsEverySampleAndADelayedOneWithItsOwnTime) {
+  const SensorConfig clean_c = quiet_config();
+  SensorConfig c = clean_c;
+  c.faults = parse(R"({"faults": [
+    {"type": "delayed_samples", "channel": "wheel_speed", "delay_samples": 4, "start_s": 0.2025, "end_s": 0.4025}]})");
+  const VehicleParams v = load_vehicle_file(kSedan);
+  SensorSuite s(c, v, 3), clean(clean_c, v, 3);
+  SensorFrame f, g;
+  int delayed = 0, fresh = 0;
+  std::map<double, double> fl;  // clean fl readings by their time
+  for (int i = 0; i <= 600; ++i) {
+    const TruthFrame tr = braking_truth(i * 1e-3);
+    if (clean.sample(tr, &g) && g.has(omega_bit(kFL))) fl[g.t] = g.omega[kFL];
+    if (!s.sample(tr, &f)) continue;
+    for (int ch = 0; ch < 4; ++ch)
+      if (f.has(1u << ch)) { EXPECT_EQ(f.sample_time(ch), f.t) << ch; }
+    if (!f.has(omega_bit(kFL))) continue;
+    const bool in = f.t >= 0.2025 && f.t < 0.4025;
+    const double tau = f.sample_time(4 + kFL);
+    if (in) {
+      // 4 wheel samples (one every 5 ms at 80 rad/s) before: the value and
+      // the time stamp of that sample.
+      EXPECT_NEAR(tau, f.t - 0.020, 1e-12) << f.t;
+      ASSERT_EQ(fl.count(tau), 1u) << f.t;
+      EXPECT_EQ(f.omega[kFL], fl[tau]) << f.t;
+      ++delayed;
+    } else {
+      EXPECT_EQ(tau, f.t);
+      EXPECT_EQ(f.omega[kFL], fl[f.t]) << f.t;
+      ++fresh;
+    }
+    for (int w = 1; w < kNumWheels; ++w) EXPECT_EQ(f.sample_time(4 + w), tau);
+  }
+  EXPECT_EQ(delayed, 40);
+  EXPECT_GT(fresh, 70);
 }
 
 TEST(SensorFaults, SameSeedSameOutputAndOtherChannelsUntouched) {

@@ -29,7 +29,11 @@ const std::map<std::string, Dim>& spec_channels() {
                                  {"p", Dim::kRate},     {"steer_sw", Dim::kAngle}, {"rack", Dim::kLength},
                                  {"vx", Dim::kSpeed},   {"vy", Dim::kSpeed},      {"tierod_l", Dim::kForce},
                                  {"tierod_r", Dim::kForce}};
+    // Optional: the measurement time of a channel's sample (its message's
+    // time stamp), NAME_t, when it differs from the row's t (a delayed sample).
+    for (const char* n : {"ax_t", "ay_t", "r_t", "p_t"}) c[n] = Dim::kTime;
     for (const char* w : kWheelSuffix) {
+      c[std::string("omega_") + w + "_t"] = Dim::kTime;
       c[std::string("omega_") + w] = Dim::kWheelSpeed;
       c[std::string("pbrake_") + w] = Dim::kPressure;
       c[std::string("drive_torque_") + w] = Dim::kTorque;
@@ -62,6 +66,16 @@ double unit_factor(const std::string& unit, Dim d) {
   auto it = units.find(unit);
   return it != units.end() && it->second.first == d ? it->second.second : 0.0;
 }
+
+}  // namespace
+
+std::string stamp_column(int c) {
+  static const char* const kNames[SensorFrame::kStampedChannels] = {"ax_t", "ay_t", "r_t", "p_t",
+                                                                    "omega_fl_t", "omega_fr_t", "omega_rl_t", "omega_rr_t"};
+  return kNames[c];
+}
+
+namespace {
 
 bool is_linear_speed_unit(const std::string& unit) { return unit == "m/s" || unit == "km/h"; }
 
@@ -100,6 +114,8 @@ SensorLog frames_from_table(ChannelTable& tab) {
     dt[w] = col(std::string("drive_torque_") + kWheelSuffix[w]);
   }
   auto ok = [](const std::vector<double>* c, std::size_t i) { return c && std::isfinite((*c)[i]); };
+  const std::vector<double>* stamp[SensorFrame::kStampedChannels];
+  for (int c = 0; c < SensorFrame::kStampedChannels; ++c) stamp[c] = col(stamp_column(c));
   log.frames.resize(n);
   for (std::size_t i = 0; i < n; ++i) {
     SensorFrame& f = log.frames[i];
@@ -131,6 +147,10 @@ SensorLog frames_from_table(ChannelTable& tab) {
     }
     f.valid = v;
     log.present |= v;
+    // Stamps (SensorFrame::sample_t) of the valid stamped channels; an empty
+    // cell: the sample was measured at t.
+    for (int c = 0; c < SensorFrame::kStampedChannels; ++c)
+      if (stamp[c] && (v & (1u << c)) && ok(stamp[c], i)) f.sample_t[c] = (*stamp[c])[i];
   }
   auto miss = [&](std::uint32_t bit, const char* name) {
     if (!(log.present & bit)) log.missing.push_back(name);
@@ -488,6 +508,9 @@ SensorLog read_mapped_log(const std::string& path, const LogMapping& map) {
   }
   const double t0 = kept.t.empty() ? 0.0 : kept.t.front();
   for (double& x : kept.t) x -= t0;
+  for (auto& [k, v] : kept.ch)  // sample stamps are times on the same clock
+    if (spec_channels().at(k) == Dim::kTime)
+      for (double& x : v) x -= t0;
   SensorLog log = frames_from_table(kept);
   log.t0 = t0;
   log.rejected_spikes = spikes;

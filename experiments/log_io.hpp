@@ -7,6 +7,9 @@
 // row: its valid bit stays clear (the estimator skips it). Grouped channels
 // (pbrake_fl..rr, tierod_l/r, drive_torque_fl..rr) are valid in a row only
 // when every member is present. Time must increase strictly.
+// Optional stamp columns ax_t, ay_t, r_t, p_t, omega_W_t (s): the measurement
+// time of that channel's sample in the row (SensorFrame::sample_t) where it
+// is not the row's t (a delayed, stale sample); empty: measured at t.
 // Missing required column -> InputError naming it (SPEC logs only; a mapped
 // log says which channels it has, and the others are simply absent).
 //
@@ -76,6 +79,10 @@ struct VboTable {
   std::vector<std::vector<double>> columns;
 };
 VboTable read_vbo(const std::string& path);
+
+// Name of the stamp column of stamped channel c (SensorFrame::sample_t):
+// "ax_t", "ay_t", "r_t", "p_t", "omega_fl_t", ...
+std::string stamp_column(int c);
 
 // SensorBit names for messages: "ax", "omega_fl", "pbrake", "steer_sw", ...
 std::string describe_channels(std::uint32_t mask);

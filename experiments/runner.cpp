@@ -16,6 +16,7 @@
 #include "common/units.hpp"
 #include "controllers/controller.hpp"
 #include "estimation/tire_force_estimator.hpp"
+#include "experiments/log_io.hpp"
 #include "experiments/metrics.hpp"
 #include "mu_bayes/friction_estimator.hpp"
 #include "plant/sensors.hpp"
@@ -90,6 +91,8 @@ void merge_fresh(const SensorFrame& f, SensorFrame* held) {
   for (int w = 0; w < kNumWheels; ++w) {
     if (f.has(omega_bit(w))) held->omega[w] = f.omega[w];
   }
+  for (int c = 0; c < SensorFrame::kStampedChannels; ++c)
+    if (f.has(1u << c)) held->sample_t[c] = f.sample_t[c];
   if (f.has(kHasSteer)) held->steer_sw = f.steer_sw;
   if (f.has(kHasPressure)) held->pbrake = f.pbrake;
   if (f.has(kHasVx)) held->vx = f.vx;
@@ -233,6 +236,7 @@ std::vector<std::string> sensor_columns() {
   c.push_back("tierod_l");
   c.push_back("tierod_r");
   for (int w = 0; w < kNumWheels; ++w) c.push_back(wname("drive_torque_", w, ""));
+  for (int ch = 0; ch < SensorFrame::kStampedChannels; ++ch) c.push_back(stamp_column(ch));
   return c;
 }
 
@@ -315,6 +319,9 @@ RunResult run_scenario(const Scenario& scenario, const RunOptions& opt) {
         srow[16] = frame.has(kHasTierod) ? frame.tierod[0] : kNaN;
         srow[17] = frame.has(kHasTierod) ? frame.tierod[1] : kNaN;
         for (int w = 0; w < 4; ++w) srow[18 + w] = frame.has(kHasDriveTorque) ? frame.drive_torque[w] : kNaN;
+        // A sample's stamp only where it is not the row's time (a stale sample).
+        for (int c = 0; c < SensorFrame::kStampedChannels; ++c)
+          srow[22 + c] = frame.has(1u << c) && frame.sample_time(c) != t ? frame.sample_time(c) : kNaN;
         sen_buf.insert(sen_buf.end(), srow.begin(), srow.end());
       }
     }

@@ -95,6 +95,32 @@ TEST(EstimateCommand, ReproducesOnlineEstimatesOfBrakeDry) { expect_reproduces("
 
 TEST(EstimateCommand, ReproducesOnlineEstimatesOfRampSteer) { expect_reproduces("ramp_steer.json", {"duration_s=3"}); }
 
+// Delayed wheel speeds: sensors.csv carries the stale samples' time stamps
+// (omega_W_t), and the offline estimator uses them as the online one did.
+TEST(EstimateCommand, ReproducesOnlineEstimatesWithDelayedWheelSpeeds) {
+  const std::string fault =
+      R"(sensors.faults=[{"type": "delayed_samples", "channel": "wheel_speed", "delay_samples": 10, "start_s": 1.0025, "end_s": 1.5025}])";
+  expect_reproduces("brake_dry.json", {"duration_s=2.5", "controller.abs=peak_aware", fault});
+  const std::string dir = temp_dir("stamps") + "/run";
+  run_to_dir("brake_dry.json", {"duration_s=2.5", fault}, dir);
+  const CsvTable sen = read_csv(dir + "/sensors.csv", {true});
+  const auto& t = sen.col("t");
+  const auto& om = sen.col("omega_fl");
+  const auto& tau = sen.col("omega_fl_t");
+  long stale = 0;
+  for (std::size_t i = 0; i < t.size(); ++i) {
+    if (std::isnan(tau[i])) continue;
+    // Only in the fault window, only with a reading, at least 10 sample
+    // periods (50 ms) old (more where a slow wheel gave no sample in a frame).
+    EXPECT_TRUE(t[i] >= 1.0025 && t[i] < 1.5025) << t[i];
+    EXPECT_FALSE(std::isnan(om[i])) << t[i];
+    EXPECT_GE(t[i] - tau[i], 0.05 - 1e-9) << t[i];
+    ++stale;
+  }
+  EXPECT_GT(stale, 50);
+  EXPECT_TRUE(std::isnan(sen.col("ax_t")[0]));
+}
+
 TEST(EstimateCommand, BadLogLeavesNoFile) {
   const std::string dir = temp_dir("bad");
   const std::string log = dir + "/log.csv";

@@ -101,6 +101,17 @@ EstInput TireForceEstimator::input_from(const SensorFrame& s) const {
 
 const TireForceEstimate& TireForceEstimator::update(const SensorFrame& s) {
   seen_ |= s.valid;
+  // Delayed messages (SensorFrame::sample_t): published in the estimate's
+  // `stale` mask. They are fused as they are, the wheel-reading model taking
+  // its window between measurement times (wheel_reading_model): moving a
+  // 50 ms old wheel speed to now by the filter's own prediction, dropping
+  // it, or keeping the belief from its slips were each measured worse in
+  // closed-loop ABS braking (README, "per-channel sample time").
+  for (int c = 0; c < SensorFrame::kStampedChannels; ++c) {
+    if (!s.has(1u << c)) continue;
+    if (s.sample_time(c) < s.t) stale_ |= 1u << c;
+    else stale_ &= ~(1u << c);
+  }
   Filter::MeasVec z;
   const std::uint32_t mask = measurement(s, &z);
   const EstInput u_new = input_from(s);
@@ -301,8 +312,11 @@ void TireForceEstimator::wheel_reading_model(const SensorFrame& s, Filter::MeasV
   for (int w = 0; w < kNumWheels; ++w) {
     u_.omega_lag[w] = 0.0;
     if (!s.has(omega_bit(w))) continue;
-    const double since = t_omega_[w] >= 0.0 ? std::min(s.t - t_omega_[w], kMaxWindow) : 0.0;
-    t_omega_[w] = s.t;
+    // The window between measurement times (a delayed sample's is earlier
+    // than its frame's; the first delayed one repeats an older time: no window).
+    const double tau = s.sample_time(4 + w);
+    const double since = t_omega_[w] >= 0.0 ? std::clamp(tau - t_omega_[w], 0.0, kMaxWindow) : 0.0;
+    t_omega_[w] = tau;
     if (since > 0.0) wheel_interval_ = std::min(wheel_interval_, since);
     if (!(s.omega[w] > 0.0)) {
       (*r)(kZOmegaFL + w) += p.wheel_speed_min * p.wheel_speed_min / 3.0;
@@ -460,6 +474,7 @@ void TireForceEstimator::fill_estimate(const SensorFrame& s) {
   // spike, down-weighted, is not.
   // Also unhealthy while the sensor checks hold a fault (sensor_health.hpp).
   e.healthy = !filter_.rejecting_for(p.max_reject_time) && !health_.fault(s.t);
+  e.stale = stale_;
   for (int w = 0; w < kNumWheels; ++w) {
     if (info.rejected & (1u << (kZOmegaFL + w))) wheel_flag_t_[w] = s.t;
     e.wheel_consistent[w] = !(s.t - wheel_flag_t_[w] < kWheelQuiet) && !health_.wheel_fault(w, s.t) &&

@@ -84,7 +84,10 @@ class TireForceEstimator {
   std::uint32_t seen_ = 0;
   bool started_ = false;
   double first_t_ = -1.0;  // time of the first frame
-  PerWheel<double> t_omega_{-1.0, -1.0, -1.0, -1.0};  // time of each wheel's last reading
+  PerWheel<double> t_omega_{-1.0, -1.0, -1.0, -1.0};  // measurement time of each wheel's last reading
+  // SensorBit mask of the stamped channels (SensorFrame::sample_t) whose
+  // latest sample came stale (stamped before its frame: a delayed message).
+  std::uint32_t stale_ = 0;
   double wheel_interval_ = 1e9;
   PerWheel<double> free_since_{-1.0, -1.0, -1.0, -1.0};
   PerWheel<double> wheel_flag_t_{-1e9, -1e9, -1e9, -1e9};  // last time each wheel's speed was over the gate  // since when each wheel has had no brake or drive torque  // shortest interval between readings seen, s

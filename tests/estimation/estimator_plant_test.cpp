@@ -11,6 +11,8 @@
 #include <cmath>
 #include <cstdio>
 #include <functional>
+#include <memory>
+#include <cstring>
 #include <optional>
 #include <string>
 #include <vector>
@@ -19,6 +21,7 @@
 #include "common/units.hpp"
 #include "estimation/estimator_params.hpp"
 #include "estimation/tire_force_estimator.hpp"
+#include "plant/sensor_faults.hpp"
 #include "plant/sensors.hpp"
 #include "plant/vehicle_plant.hpp"
 #include "tire/tir_file.hpp"
@@ -570,6 +573,69 @@ TEST(EstimatorOnPlant, OfflineReplayIsBitwiseDeterministic) {
     // and the online estimate equals the offline one
     for (int w = 0; w < kNumWheels; ++w) ASSERT_EQ(a[i].fx[w], run[i].est[0].fx[w]);
   }
+}
+
+// Braking with a pressure cycling at 4 Hz (5..65 bar) from 0.3 s: the wheel
+// speeds swing by several rad/s within 50 ms, as in ABS cycling.
+PlantRun cycling_brake() {
+  PlantRun r;
+  r.mu = 1.0;
+  r.v0 = 25.0;
+  r.duration = 2.0;
+  r.driver = [](const TruthFrame& t) {
+    Actuation a;
+    const double p = t.t < 0.3 ? 0.0 : 35.0 - 30.0 * std::cos(2.0 * kPi * 4.0 * (t.t - 0.3));
+    a.pressure_cmd.fill(bar_to_pa(p));
+    return a;
+  };
+  r.estimators = {nominal()};
+  return r;
+}
+
+// Delayed wheel speeds (all four, 10 samples = 50 ms, 0.8025 .. 1.5025 s)
+// with honest time stamps (the fault keeps each sample's measurement time):
+// the estimate says which channels are stale, from the first delayed sample
+// to the first fresh one; without the stamps (a receiver with neither time
+// stamp nor counter) nothing shows it. Stamps equal to t change nothing.
+TEST(EstimatorOnPlant, DelayedWheelSpeedsAreReportedStaleFromTheirTimeStamps) {
+  static const std::vector<Sample> run = simulate(cycling_brake());
+  ASSERT_GT(run.size(), 300u);
+  const double t0 = 0.8025, t1 = 1.5025;
+  SensorFault f;
+  f.type = SensorFaultType::kDelayedSamples;
+  f.channels = kFaultWheelChannels;
+  f.start = t0;
+  f.end = t1;
+  f.delay_samples = 10;
+  auto delayed = [&](bool stamps) {
+    auto inj = std::make_shared<SensorFaultInjector>(std::vector<SensorFault>{f}, 1);
+    return replay(run, nominal(), [inj, stamps](SensorFrame& s) {
+      inj->apply(&s);
+      if (!stamps) s.sample_t.fill(std::nan(""));
+    });
+  };
+  const auto normal = replay(run, nominal());
+  const auto unstamped = replay(run, nominal(), [](SensorFrame& s) { s.sample_t.fill(std::nan("")); });
+  for (std::size_t i = 0; i < run.size(); ++i) {
+    ASSERT_EQ(std::memcmp(&normal[i].vx, &unstamped[i].vx, sizeof(double)), 0) << i;
+    for (int w = 0; w < kNumWheels; ++w) ASSERT_EQ(std::memcmp(&normal[i].fx[w], &unstamped[i].fx[w], sizeof(double)), 0) << i;
+    ASSERT_EQ(normal[i].stale, 0u) << i;
+  }
+  const auto stamped = delayed(true), bare = delayed(false);
+  int in_window = 0, stale_in_window = 0;
+  for (std::size_t i = 0; i < run.size(); ++i) {
+    const double t = run[i].truth.t;
+    EXPECT_EQ(bare[i].stale, 0u) << t;
+    EXPECT_EQ(stamped[i].stale & ~kFaultWheelChannels, 0u) << t;  // the IMU is fresh
+    if (t < t0 || t >= t1 + 0.05) {
+      EXPECT_EQ(stamped[i].stale, 0u) << t;
+    } else if (t >= t0 + 0.01 && t < t1) {
+      ++in_window;
+      stale_in_window += stamped[i].stale == kFaultWheelChannels;
+    }
+  }
+  EXPECT_GT(in_window, 100);
+  EXPECT_EQ(stale_in_window, in_window);
 }
 
 TEST(EstimatorOnPlant, ObservabilityNoteNamesTheMissingChannels) {

@@ -565,6 +565,13 @@ Actuation ControlStack::step(const ControlInputs& in) {
         pi.demand = demand[w];
         pi.dt = dt;
         pi.rolling_radius = m.rolling_radius[w];
+        // A wheel whose speed messages come delayed (the estimate's `stale`,
+        // from their time stamps): no speed feedback on an old speed, which
+        // in a loop this fast drives the wheel into cycling (measured: 50 ms
+        // delay, +22 % stopping distance with the feedback on 50 ms old
+        // speeds, +12 % without). The law then applies the believed peak's
+        // torque (feedforward) and its integral as it stands.
+        if (!oracle && (e->stale & omega_bit(w))) pi.omega = m.peak.target_omega(pi);
         PeakAwareAbs::WheelState& pws = m.peak_st.wheel[w];
         if (!m.peak_used[w]) {
           pws = PeakAwareAbs::WheelState{};

@@ -8,7 +8,9 @@
 // no plant.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
+#include <cstdint>
 #include <string>
 #include <vector>
 
@@ -54,6 +56,7 @@ void run(Case& c, ControlStack& stack, Fault fault, Check check, int steps = 400
 }
 
 constexpr int kFaultStart = 100, kFaultEnd = 200;
+constexpr std::uint32_t kFaultWheelStaleBits = omega_bit(0) | omega_bit(1) | omega_bit(2) | omega_bit(3);
 
 // FR reads far above the car, a different value each sample (spikes, not a
 // frozen reading, which WheelKinematics would take for a lost signal); the
@@ -213,6 +216,40 @@ TEST(AbsPerWheelFallback, WithoutAFaultTheStackIsBitwiseTheFormerOne) {
     for (int w = 0; w < kNumWheels; ++w) ASSERT_EQ(on_out[k].pressure_cmd[w], off_out[k].pressure_cmd[w]) << k;
     ASSERT_EQ(on_ref[k], off_ref[k]) << k;
   }
+}
+
+// A wheel whose speed messages come stale (the estimate's `stale`, from their
+// time stamps) runs the peak-aware law without speed feedback: its command
+// does not depend on its (old) reading. With fresh messages it does.
+TEST(AbsPerWheelFallback, AStaleWheelRunsThePeakLawWithoutSpeedFeedback) {
+  auto rr_pressure = [](bool stale, double rr_offset) {
+    Case c;
+    ControlStack stack(c.v, c.p, AbsMode::kPeakAware, TcsMode::kOff, EscMode::kOff);
+    std::vector<double> p;
+    run(
+        c, stack,
+        [&](int k, SensorFrame* s, TireForceEstimate* e) {
+          if (k < kFaultStart || k >= kFaultEnd) return;
+          s->omega[kRR] += rr_offset / c.v.wheel_radius;
+          if (stale) e->stale = kFaultWheelStaleBits;
+        },
+        [&](int k, const ControlStack& st, const Actuation& a, const SensorFrame&) {
+          if (k < kFaultStart || k >= kFaultEnd) return;
+          for (int w = 0; w < kNumWheels; ++w) ASSERT_TRUE(st.status().abs_peak_law[w]) << k << " wheel " << w;
+          p.push_back(a.pressure_cmd[kRR]);
+        });
+    return p;
+  };
+  const auto s_lo = rr_pressure(true, -0.01), s_hi = rr_pressure(true, 0.01);
+  const auto f_lo = rr_pressure(false, -0.01), f_hi = rr_pressure(false, 0.01);
+  ASSERT_EQ(s_lo.size(), static_cast<std::size_t>(kFaultEnd - kFaultStart));
+  ASSERT_EQ(f_lo.size(), s_lo.size());
+  double fresh_diff = 0.0;
+  for (std::size_t i = 0; i < s_lo.size(); ++i) {
+    EXPECT_EQ(s_lo[i], s_hi[i]) << i;
+    fresh_diff = std::max(fresh_diff, std::abs(f_lo[i] - f_hi[i]));
+  }
+  EXPECT_GT(fresh_diff, bar_to_pa(0.1));  // fresh: the feedback acts on 0.02 m/s
 }
 
 TEST(AbsPerWheelFallback, KeysParseAndBadValuesAreRejected) {

@@ -229,25 +229,57 @@ HypothesisBank::HypothesisBank(const NominalModel& model, const FrictionParams& 
   }
 }
 
+HypothesisBank::Cell HypothesisBank::load_cell(double fz) const {
+  Cell c;
+  locate_load(fz, &c.i, &c.t);
+  return c;
+}
+
+HypothesisBank::Cell HypothesisBank::kappa_cell(double kappa) const {
+  Cell c;
+  kx_.locate(kappa, &c.i, &c.t);
+  return c;
+}
+
+HypothesisBank::Cell HypothesisBank::alpha_cell(double alpha) const {
+  Cell c;
+  ay_.locate(alpha, &c.i, &c.t);
+  return c;
+}
+
+HypothesisBank::Rows HypothesisBank::rows(const std::vector<float>& tab, const Axis& ax, Cell load,
+                                          Cell slip) const {
+  const std::size_t plane = static_cast<std::size_t>(kSlips) * stride_;
+  Rows r;
+  r.a0 = tab.data() + load.i * plane + static_cast<std::size_t>(slip.i) * stride_;  // load l, slip i
+  r.a1 = r.a0 + stride_;                                                              // load l, slip i+1
+  r.b0 = r.a0 + plane;                                                                // load l+1
+  r.b1 = r.b0 + stride_;
+  r.wl1 = static_cast<float>(load.t);
+  r.wl0 = 1.0f - r.wl1;
+  r.ws1 = static_cast<float>(slip.t);
+  r.ws0 = 1.0f - r.ws1;
+  r.inv_ds = static_cast<float>(1.0 / (ax.node[slip.i + 1] - ax.node[slip.i]));
+  return r;
+}
+
+HypothesisBank::Rows HypothesisBank::fx_rows(Cell load, Cell kappa) const { return rows(fx_, kx_, load, kappa); }
+
+HypothesisBank::Rows HypothesisBank::fy_rows(int side, Cell load, Cell alpha) const {
+  return rows(fy_[side != 0 ? 1 : 0], ay_, load, alpha);
+}
+
 void HypothesisBank::row(const std::vector<float>& tab, const Axis& ax, double fz, double s, float* f,
                          float* dfds) const {
-  int l, i;
-  double tl, ts;
-  locate_load(fz, &l, &tl);
-  ax.locate(s, &i, &ts);
-  const std::size_t plane = static_cast<std::size_t>(kSlips) * stride_;
-  const float* a0 = tab.data() + l * plane + static_cast<std::size_t>(i) * stride_;  // load l, slip i
-  const float* a1 = a0 + stride_;                                                      // load l, slip i+1
-  const float* b0 = a0 + plane;                                                        // load l+1
-  const float* b1 = b0 + stride_;
-  const float wl1 = static_cast<float>(tl), wl0 = 1.0f - wl1;
-  const float ws1 = static_cast<float>(ts), ws0 = 1.0f - ws1;
-  const float inv_ds = static_cast<float>(1.0 / (ax.node[i + 1] - ax.node[i]));
+  Cell load, slip;
+  locate_load(fz, &load.i, &load.t);
+  ax.locate(s, &slip.i, &slip.t);
+  const Rows r = rows(tab, ax, load, slip);
   for (int h = 0; h < stride_; ++h) {
-    const float lo = ws0 * a0[h] + ws1 * a1[h];
-    const float hi = ws0 * b0[h] + ws1 * b1[h];
-    f[h] = wl0 * lo + wl1 * hi;
-    dfds[h] = (wl0 * (a1[h] - a0[h]) + wl1 * (b1[h] - b0[h])) * inv_ds;
+    const float lo = r.ws0 * r.a0[h] + r.ws1 * r.a1[h];
+    const float hi = r.ws0 * r.b0[h] + r.ws1 * r.b1[h];
+    f[h] = r.wl0 * lo + r.wl1 * hi;
+    dfds[h] = (r.wl0 * (r.a1[h] - r.a0[h]) + r.wl1 * (r.b1[h] - r.b0[h])) * r.inv_ds;
   }
 }
 
@@ -259,42 +291,53 @@ void HypothesisBank::fy_row(int side, double fz, double alpha, float* f, float* 
   row(fy_[side != 0 ? 1 : 0], ay_, fz, alpha, f, dfds);
 }
 
-double HypothesisBank::gxa(double kappa, double alpha) const {
-  int i, j;
-  double ti, tj;
-  kx_.locate(kappa, &i, &ti);
-  ay_.locate(alpha, &j, &tj);
-  const float* g = gxa_.data() + i * kSlips + j;
+double HypothesisBank::weight(const std::vector<float>& tab, Cell kappa, Cell alpha) {
+  const double ti = kappa.t, tj = alpha.t;
+  const float* g = tab.data() + kappa.i * kSlips + alpha.i;
   return (1 - ti) * ((1 - tj) * g[0] + tj * g[1]) + ti * ((1 - tj) * g[kSlips] + tj * g[kSlips + 1]);
 }
 
-double HypothesisBank::gyk(double kappa, double alpha) const {
-  int i, j;
-  double ti, tj;
-  kx_.locate(kappa, &i, &ti);
-  ay_.locate(alpha, &j, &tj);
-  const float* g = gyk_.data() + i * kSlips + j;
-  return (1 - ti) * ((1 - tj) * g[0] + tj * g[1]) + ti * ((1 - tj) * g[kSlips] + tj * g[kSlips + 1]);
-}
+double HypothesisBank::gxa(Cell kappa, Cell alpha) const { return weight(gxa_, kappa, alpha); }
+double HypothesisBank::gyk(Cell kappa, Cell alpha) const { return weight(gyk_, kappa, alpha); }
+double HypothesisBank::gxa(double kappa, double alpha) const { return gxa(kappa_cell(kappa), alpha_cell(alpha)); }
+double HypothesisBank::gyk(double kappa, double alpha) const { return gyk(kappa_cell(kappa), alpha_cell(alpha)); }
 
-MagicFormula::Peak HypothesisBank::peak(const std::vector<float>& force, const std::vector<float>& slip,
-                                        double mu, double fz) const {
+namespace {
+
+// Bilinear in (load, hypothesis) of a [load][h] peak table.
+struct PeakCell {
+  std::size_t at = 0;  // l * stride + h
+  double tl = 0.0, th = 0.0;
+  int stride = 0;
+  double operator()(const std::vector<float>& t) const {
+    const float* a = t.data() + at;
+    const float* b = a + stride;
+    return (1 - tl) * ((1 - th) * a[0] + th * a[1]) + tl * ((1 - th) * b[0] + th * b[1]);
+  }
+};
+
+}  // namespace
+
+HypothesisBank::Peaks HypothesisBank::peaks(double mu, double fz) const {
   int l;
   double tl;
   locate_load(fz, &l, &tl);
   const double pos = std::clamp((mu - mu_[0]) / step_, 0.0, static_cast<double>(n_ - 1));
   const int h = std::min(static_cast<int>(pos), n_ - 2);
-  const double th = pos - h;
-  auto bil = [&](const std::vector<float>& t) {
-    const float* a = t.data() + l * stride_ + h;
-    const float* b = a + stride_;
-    return (1 - tl) * ((1 - th) * a[0] + th * a[1]) + tl * ((1 - th) * b[0] + th * b[1]);
-  };
-  return MagicFormula::Peak{std::max(fz, 0.0) * bil(force), bil(slip)};
+  PeakCell c;
+  c.at = static_cast<std::size_t>(l) * stride_ + h;
+  c.tl = tl;
+  c.th = pos - h;
+  c.stride = stride_;
+  const double load = std::max(fz, 0.0);
+  Peaks r;
+  r.fx = MagicFormula::Peak{load * c(pfx_), c(pkx_)};
+  r.fy = MagicFormula::Peak{load * c(pfy_), c(pay_)};
+  return r;
 }
 
-MagicFormula::Peak HypothesisBank::peak_fx(double mu, double fz) const { return peak(pfx_, pkx_, mu, fz); }
-MagicFormula::Peak HypothesisBank::peak_fy(double mu, double fz) const { return peak(pfy_, pay_, mu, fz); }
+MagicFormula::Peak HypothesisBank::peak_fx(double mu, double fz) const { return peaks(mu, fz).fx; }
+MagicFormula::Peak HypothesisBank::peak_fy(double mu, double fz) const { return peaks(mu, fz).fy; }
 
 // ---------------------------------------------------------------------------
 // Estimator
@@ -312,14 +355,134 @@ FrictionEstimator::FrictionEstimator(std::shared_ptr<const HypothesisBank> bank,
   reset();
 }
 
+namespace {
+
+// Mean, MAP (refined by a parabola through the log posterior lp[h * lp_stride],
+// or log p when lp is null, at the neighbours) and the 5 % / 95 % quantiles
+// of the piecewise-uniform density (each hypothesis owns a bin of width
+// mu_step centred on it), in one pass. FrictionEstimator::update computes
+// the same numbers for the four own posteriors at once (summary_step,
+// summary_finish).
+template <class Summary>
+Summary summarize(const HypothesisBank& bank, const double* p, const double* lp, int lp_stride) {
+  const int n = bank.size();
+  const double step = bank.mu_step();
+  constexpr double kLo = 0.05, kHi = 0.95;
+  Summary r;
+  int hmax = 0, hlo = -1, hhi = -1;
+  double pmax = p[0], c = 0.0, clo = 0.0, chi = 0.0;  // c: the mass below h
+  for (int h = 0; h < n; ++h) {
+    const double ph = p[h];
+    r.mean += ph * bank.mu(h);
+    if (ph > pmax) {
+      pmax = ph;
+      hmax = h;
+    }
+    const double cn = c + ph;
+    if (hlo < 0 && cn >= kLo) {
+      hlo = h;
+      clo = c;
+    }
+    if (hhi < 0 && cn >= kHi) {
+      hhi = h;
+      chi = c;
+    }
+    c = cn;
+  }
+  r.map = bank.mu(hmax);
+  if (hmax > 0 && hmax < n - 1) {
+    // lp == nullptr: the log posterior is taken here, at the three points only.
+    auto lg = [&](int h) { return lp ? lp[h * lp_stride] : std::log(std::max(p[h], 1e-300)); };
+    const double a = lg(hmax - 1), b = lg(hmax), cc = lg(hmax + 1);
+    const double den = a - 2.0 * b + cc;
+    if (den < 0.0) r.map += std::clamp(0.5 * (a - cc) / den, -0.5, 0.5) * step;
+  }
+  // The quantile q lies in the bin of the first h whose cumulative mass
+  // reaches it (the top edge when rounding leaves the total below q).
+  auto quantile = [&](int h, double below, double q) {
+    return h < 0 ? bank.mu(n - 1) + 0.5 * step
+                 : bank.mu(h) - 0.5 * step + step * (q - below) / std::max(p[h], 1e-300);
+  };
+  r.lo = quantile(hlo, clo, kLo);
+  r.hi = quantile(hhi, chi, kHi);
+  return r;
+}
+
+// Two wheels' doubles side by side (the GCC / Clang vector extension: the
+// same IEEE operation in each lane; SSE2 on x86-64, scalar code elsewhere;
+// no FMA contraction without -march, so each lane is the scalar result).
+typedef double Lanes2 __attribute__((vector_size(16)));
+inline Lanes2 load2(const double* p) {
+  Lanes2 v;
+  std::memcpy(&v, p, sizeof v);
+  return v;
+}
+inline void store2(double* p, Lanes2 v) { std::memcpy(p, &v, sizeof v); }
+inline Lanes2 splat2(double x) { return Lanes2{x, x}; }
+// std::max(a, b) per lane: (a < b) ? b : a.
+inline Lanes2 max2(Lanes2 a, Lanes2 b) { return a < b ? b : a; }
+
+// summarize() of four posteriors at once, one hypothesis at a time
+// (start(p[0]), then step(p[h]) for h = 0 .. n-1, then finish()): the same
+// operations in the same order per wheel, with selects, so that the
+// four wheels' chains run side by side. Indices are kept as doubles (exact)
+// so that every lane is a double.
+struct SummaryLanes {
+  static constexpr double kLo = 0.05, kHi = 0.95;
+  PerWheel<double> mean{}, pmax{}, hmax{}, c{}, hlo{-1.0, -1.0, -1.0, -1.0}, clo{}, hhi{-1.0, -1.0, -1.0, -1.0}, chi{};
+
+  void start(const PerWheel<double>& p0) { pmax = p0; }
+  void step(const PerWheel<double>& p, double mu_h, double hd) {
+    for (int w = 0; w < kNumWheels; ++w) {
+      const double ph = p[w];
+      mean[w] += ph * mu_h;
+      const bool up = ph > pmax[w];
+      pmax[w] = up ? ph : pmax[w];
+      hmax[w] = up ? hd : hmax[w];
+      const double cn = c[w] + ph;
+      const bool lo = hlo[w] < 0.0 && cn >= kLo;
+      hlo[w] = lo ? hd : hlo[w];
+      clo[w] = lo ? c[w] : clo[w];
+      const bool hi = hhi[w] < 0.0 && cn >= kHi;
+      hhi[w] = hi ? hd : hhi[w];
+      chi[w] = hi ? c[w] : chi[w];
+      c[w] = cn;
+    }
+  }
+  template <class Summary>
+  Summary finish(const HypothesisBank& bank, int w, const double* p, const double* lp, int lp_stride) const {
+    const int n = bank.size();
+    const double step = bank.mu_step();
+    Summary r;
+    r.mean = mean[w];
+    const int hm = static_cast<int>(hmax[w]);
+    r.map = bank.mu(hm);
+    if (hm > 0 && hm < n - 1) {
+      const double a = lp[(hm - 1) * lp_stride], b = lp[hm * lp_stride], cc = lp[(hm + 1) * lp_stride];
+      const double den = a - 2.0 * b + cc;
+      if (den < 0.0) r.map += std::clamp(0.5 * (a - cc) / den, -0.5, 0.5) * step;
+    }
+    auto quantile = [&](double hq, double below, double q) {
+      const int h = static_cast<int>(hq);
+      return h < 0 ? bank.mu(n - 1) + 0.5 * step
+                   : bank.mu(h) - 0.5 * step + step * (q - below) / std::max(p[h], 1e-300);
+    };
+    r.lo = quantile(hlo[w], clo[w], kLo);
+    r.hi = quantile(hhi[w], chi[w], kHi);
+    return r;
+  }
+};
+
+}  // namespace
+
 void FrictionEstimator::reset() {
   const int n = bank_->size();
+  const double lu = -std::log(static_cast<double>(n));
+  for (auto& row : lp_) row.fill(0.0);
   for (int w = 0; w < kNumWheels; ++w) {
-    lp_[w].fill(0.0);
     p_[w].fill(0.0);
-    const double lu = -std::log(static_cast<double>(n));
     for (int h = 0; h < n; ++h) {
-      lp_[w][h] = lu;
+      lp_[h][w] = lu;
       p_[w][h] = 1.0 / n;
     }
     excitation_[w] = 0.0;
@@ -328,15 +491,15 @@ void FrictionEstimator::reset() {
   hist_count_ = 0;
   observable_ = false;
   distance_ = 0.0;
-  record_fronts();
-  for (int w = 0; w < kNumWheels; ++w) report_posterior(w, 0.0);
   belief_ = FrictionBelief{};
-  for (int w = 0; w < kNumWheels; ++w) fill_wheel(w, 0.0);
+  PerWheel<Summary> own;
+  for (int w = 0; w < kNumWheels; ++w) own[w] = summarize<Summary>(*bank_, p_[w].data(), &lp_[0][w], kNumWheels);
+  publish(PerWheel<double>{}, 0.0, own);
 }
 
 namespace {
 
-// Adds one direction's log-likelihood to ll (size stride):
+// One direction's likelihood, per hypothesis h:
 //   l_h  = -1/2 (r_h^2 / s2_h + ln q_h),          r_h = F_est - F_h
 //   a_h  = var(F) + floor^2 + (F_h/Fz)^2 var(Fz)   (white noise of the estimate)
 //   b_h  = S_h^2 (var(slip) + (e_stiff slip)^2),   S_h = dF_h/dslip
@@ -357,185 +520,253 @@ namespace {
 // The offset error is persistent (the same tire for the whole memory), so
 // tempering must not average it down: it is counted once per memory, its
 // variance multiplied by n_mem = memory_s / correlation_time_s.
-void add_direction(int n, const float* f, const float* dfds, double fz, double g, double f_est,
-                   double f_var, double slip, double slip_var, double fz_var, const FrictionParams& prm,
-                   float* ll) {
-  const double k = fz * g;  // normalised curve -> force
-  const double sf = prm.force_sigma_floor_n;
-  const double n_mem = prm.memory_s > 0.0 ? std::max(1.0, prm.memory_s / prm.correlation_time_s) : 1.0;
-  const double off = prm.offset_error_rel * fz;
-  const float ca = static_cast<float>(f_var + sf * sf), cz = static_cast<float>(fz_var * g * g);
-  const float cm0 = static_cast<float>(n_mem * off * off);
-  const float cm = static_cast<float>(prm.model_error_rel * prm.model_error_rel * k * k);
-  const float cs = static_cast<float>(
-      (slip_var + prm.stiffness_error_rel * prm.stiffness_error_rel * slip * slip) * k * k);
-  const float fk = static_cast<float>(k), fe = static_cast<float>(f_est);
-  for (int h = 0; h < n; ++h) {
-    const float r = fe - fk * f[h];
-    const float f2 = f[h] * f[h];
+// Direction holds what does not depend on h (computed once per wheel and
+// direction); term() is the rest, in float, with the table rows read in
+// place (no intermediate arrays).
+struct Direction {
+  HypothesisBank::Rows rows;
+  float ca = 0.0f, cz = 0.0f, cm0 = 0.0f, cm = 0.0f, cs = 0.0f, fk = 0.0f, fe = 0.0f;
+
+  Direction() = default;
+  Direction(const HypothesisBank::Rows& r, double fz, double g, double f_est, double f_var, double slip,
+            double slip_var, double fz_var, const FrictionParams& prm)
+      : rows(r) {
+    const double k = fz * g;  // normalised curve -> force
+    const double sf = prm.force_sigma_floor_n;
+    const double n_mem = prm.memory_s > 0.0 ? std::max(1.0, prm.memory_s / prm.correlation_time_s) : 1.0;
+    const double off = prm.offset_error_rel * fz;
+    ca = static_cast<float>(f_var + sf * sf);
+    cz = static_cast<float>(fz_var * g * g);
+    cm0 = static_cast<float>(n_mem * off * off);
+    cm = static_cast<float>(prm.model_error_rel * prm.model_error_rel * k * k);
+    cs = static_cast<float>((slip_var + prm.stiffness_error_rel * prm.stiffness_error_rel * slip * slip) * k * k);
+    fk = static_cast<float>(k);
+    fe = static_cast<float>(f_est);
+  }
+
+  // 1/2 (r_h^2 / s2_h + ln q_h) of hypothesis h (the bilinear row
+  // interpolation of HypothesisBank::fx_row / fy_row, then the terms above).
+  float term(int h) const {
+    const float a0 = rows.a0[h], a1 = rows.a1[h], b0 = rows.b0[h], b1 = rows.b1[h];
+    const float lo = rows.ws0 * a0 + rows.ws1 * a1;
+    const float hi = rows.ws0 * b0 + rows.ws1 * b1;
+    const float f = rows.wl0 * lo + rows.wl1 * hi;
+    const float dfds = (rows.wl0 * (a1 - a0) + rows.wl1 * (b1 - b0)) * rows.inv_ds;
+    const float r = fe - fk * f;
+    const float f2 = f * f;
     const float a = ca + cz * f2;
     const float q = a + cm0 + cm * f2;
-    const float b = cs * dfds[h] * dfds[h];
-    ll[h] -= 0.5f * (r * r * a / ((a + b) * q) + log_positive(q));
+    const float b = cs * dfds * dfds;
+    return 0.5f * (r * r * a / ((a + b) * q) + log_positive(q));
   }
+};
+
+// ll_h = 0 - term_x(h) - term_y(h) for the directions used: one pass over
+// the hypotheses, branch-free (vectorises).
+template <bool kX, bool kY>
+void wheel_likelihood(int n, const Direction& x, const Direction& y, float* ll) {
+  for (int h = 0; h < n; ++h) {
+    float l = 0.0f;
+    if (kX) l -= x.term(h);
+    if (kY) l -= y.term(h);
+    ll[h] = l;
+  }
+}
+
+// std::max over v[0..n) in four interleaved lanes, each as a sequential
+// std::max, then the lanes: the same value as one sequential pass (max is
+// exact; a NaN is skipped unless it is the starting value, in both), but
+// four independent dependency chains. Starting value `init` in every lane.
+template <class T>
+T max_of(const T* v, int n, T init, int h0) {
+  T m[4] = {init, init, init, init};
+  int h = h0;
+  for (; h + 4 <= n; h += 4)
+    for (int j = 0; j < 4; ++j) m[j] = std::max(m[j], v[h + j]);
+  for (; h < n; ++h) m[0] = std::max(m[0], v[h]);
+  return std::max(std::max(m[0], m[1]), std::max(m[2], m[3]));
+}
+template <class T>
+T min_of(const T* v, int n, T init, int h0) {
+  T m[4] = {init, init, init, init};
+  int h = h0;
+  for (; h + 4 <= n; h += 4)
+    for (int j = 0; j < 4; ++j) m[j] = std::min(m[j], v[h + j]);
+  for (; h < n; ++h) m[0] = std::min(m[0], v[h]);
+  return std::min(std::min(m[0], m[1]), std::min(m[2], m[3]));
 }
 
 }  // namespace
 
-const FrictionBelief& FrictionEstimator::update(const TireForceEstimate& est, double dt) {
+// Fills ll[0..n) with wheel w's log-likelihood (longitudinal plus lateral);
+// false (and ll = 0) when the wheel gives no evidence.
+bool FrictionEstimator::likelihood(int w, const TireForceEstimate& est, bool evidence, float* ll) const {
   const HypothesisBank& bank = *bank_;
   const int n = bank.size();
+  const double fz = finite_or(est.fz[w], 0.0);
+  const double kappa = est.kappa[w], alpha = est.alpha[w];
+  bool use_x = false, use_y = false;
+  // A wheel whose speed the filter has just failed to predict (over the
+  // innovation gate within 0.1 s) gives no evidence: its force and slip
+  // are what the filter got wrong.
+  if (evidence && est.wheel_consistent[w] && fz >= params_.min_load_n && std::isfinite(kappa) &&
+      std::isfinite(alpha)) {
+    use_x = params_.use_longitudinal && std::isfinite(est.fx[w]);
+    use_y = params_.use_lateral && std::isfinite(est.fy[w]);
+  }
+  if (!use_x && !use_y) {
+    std::fill_n(ll, n, 0.0f);
+    return false;
+  }
+  const double fz_var = std::max(finite_or(est.fz_var[w], 0.0), 0.0);
+  // The load, kappa and alpha are located once for the rows, the weights
+  // Gxa, Gyk and both directions.
+  const HypothesisBank::Cell load = bank.load_cell(fz), kc = bank.kappa_cell(kappa), ac = bank.alpha_cell(alpha);
+  Direction x, y;
+  if (use_x)
+    x = Direction(bank.fx_rows(load, kc), fz, bank.gxa(kc, ac), est.fx[w], std::max(finite_or(est.fx_var[w], 0.0), 0.0),
+                  kappa, std::max(finite_or(est.kappa_var[w], 0.0), 0.0), fz_var, params_);
+  if (use_y)
+    y = Direction(bank.fy_rows(is_left(w) ? 0 : 1, load, ac), fz, bank.gyk(kc, ac), est.fy[w],
+                  std::max(finite_or(est.fy_var[w], 0.0), 0.0), alpha,
+                  std::max(finite_or(est.alpha_var[w], 0.0), 0.0), fz_var, params_);
+  if (use_x && use_y)
+    wheel_likelihood<true, true>(n, x, y, ll);
+  else if (use_x)
+    wheel_likelihood<true, false>(n, x, y, ll);
+  else
+    wheel_likelihood<false, true>(n, x, y, ll);
+  return true;
+}
+
+const FrictionBelief& FrictionEstimator::update(const TireForceEstimate& est, double dt) {
+  const int n = bank_->size();
   const bool step_ok = std::isfinite(dt) && dt > 0.0;
-  const double gamma = (step_ok && params_.memory_s > 0.0) ? std::exp(-dt / params_.memory_s) : 1.0;
-  const double w_eff = step_ok ? std::min(1.0, dt / params_.correlation_time_s) : 0.0;
-  const double floor_p = step_ok ? params_.transition_rate_hz * dt / n : 0.0;
-  const double log_floor = floor_p > 0.0 ? std::log(floor_p) : -1e300;
+  // Functions of dt alone: computed again only when dt changes.
+  if (!(step_.valid && dt == step_.dt)) {
+    step_.valid = true;
+    step_.dt = dt;
+    step_.gamma = (step_ok && params_.memory_s > 0.0) ? std::exp(-dt / params_.memory_s) : 1.0;
+    step_.w_eff = step_ok ? std::min(1.0, dt / params_.correlation_time_s) : 0.0;
+    step_.floor_p = step_ok ? params_.transition_rate_hz * dt / n : 0.0;
+    step_.log_floor = step_.floor_p > 0.0 ? std::log(step_.floor_p) : -1e300;
+  }
+  const double gamma = step_.gamma, w_eff = step_.w_eff, floor_p = step_.floor_p, log_floor = step_.log_floor;
   // Low-speed gate (FrictionParams::min_speed_mps): below it the slip is not
   // observable, so no wheel gives evidence and no belief is confident.
   observable_ = std::isfinite(est.vx) && std::abs(est.vx) >= params_.min_speed_mps;
   const bool evidence = step_ok && est.valid && est.healthy && observable_;
 
-  alignas(32) std::array<float, kMaxFrictionHypotheses> f, dfds, ll;
+  // Likelihoods and recent evidence, per wheel.
+  alignas(32) PerWheel<std::array<float, kMaxFrictionHypotheses>> ll;
   for (int w = 0; w < kNumWheels; ++w) {
-    std::fill(ll.begin(), ll.end(), 0.0f);
-    double* lp = lp_[w].data();
-    double* p = p_[w].data();
-    const double fz = finite_or(est.fz[w], 0.0);
-    bool used = false;
-    // A wheel whose speed the filter has just failed to predict (over the
-    // innovation gate within 0.1 s) gives no evidence: its force and slip
-    // are what the filter got wrong.
-    if (evidence && est.wheel_consistent[w] && fz >= params_.min_load_n) {
-      const double kappa = est.kappa[w], alpha = est.alpha[w];
-      const double fz_var = std::max(finite_or(est.fz_var[w], 0.0), 0.0);
-      if (std::isfinite(kappa) && std::isfinite(alpha)) {
-        if (params_.use_longitudinal && std::isfinite(est.fx[w])) {
-          bank.fx_row(fz, kappa, f.data(), dfds.data());
-          add_direction(n, f.data(), dfds.data(), fz, bank.gxa(kappa, alpha), est.fx[w],
-                        std::max(finite_or(est.fx_var[w], 0.0), 0.0), kappa,
-                        std::max(finite_or(est.kappa_var[w], 0.0), 0.0), fz_var, params_, ll.data());
-          used = true;
-        }
-        if (params_.use_lateral && std::isfinite(est.fy[w])) {
-          bank.fy_row(is_left(w) ? 0 : 1, fz, alpha, f.data(), dfds.data());
-          add_direction(n, f.data(), dfds.data(), fz, bank.gyk(kappa, alpha), est.fy[w],
-                        std::max(finite_or(est.fy_var[w], 0.0), 0.0), alpha,
-                        std::max(finite_or(est.alpha_var[w], 0.0), 0.0), fz_var, params_, ll.data());
-          used = true;
-        }
-      }
-    }
     double contrast = 0.0;
-    if (used) {
-      float lmax = ll[0], lmin = ll[0];
-      for (int h = 1; h < n; ++h) {
-        lmax = std::max(lmax, ll[h]);
-        lmin = std::min(lmin, ll[h]);
-      }
-      contrast = w_eff * (static_cast<double>(lmax) - lmin);
+    if (likelihood(w, est, evidence, ll[w].data())) {
+      const float* l = ll[w].data();
+      contrast = w_eff * (static_cast<double>(max_of(l, n, l[0], 1)) - min_of(l, n, l[0], 1));
     }
     excitation_[w] = gamma * excitation_[w] + contrast;
-
-    // log p <- gamma log p + w l, then normalise (Ray 1995: recursive Bayes;
-    // gamma and w as in the header).
-    double m = -1e300;
-    for (int h = 0; h < n; ++h) {
-      lp[h] = gamma * lp[h] + w_eff * ll[h];
-      m = std::max(m, lp[h]);
-    }
-    alignas(32) std::array<float, kMaxFrictionHypotheses> x;
-    for (int h = 0; h < n; ++h) x[h] = static_cast<float>(lp[h] - m);
-    for (int h = 0; h < n; ++h) x[h] = exp_nonpositive(x[h]);
-    double s = 0.0;
-    for (int h = 0; h < n; ++h) {
-      p[h] = x[h];
-      s += p[h];
-    }
-    // Floor: every hypothesis keeps at least the probability that the surface
-    // changed to it during dt, so that a new surface is picked up at once.
-    double s2 = 0.0;
-    const double inv_s = 1.0 / s;
-    for (int h = 0; h < n; ++h) {
-      p[h] = std::max(p[h] * inv_s, floor_p);
-      s2 += p[h];
-    }
-    const double inv_s2 = 1.0 / s2, shift = m + std::log(s), log_s2 = std::log(s2);
-    for (int h = 0; h < n; ++h) {
-      p[h] *= inv_s2;
-      lp[h] = std::max(lp[h] - shift, log_floor) - log_s2;
-    }
   }
+
+  // log p <- gamma log p + w l, then normalise (Ray 1995: recursive Bayes;
+  // gamma and w as in the header), for the four wheels at once: each step
+  // below is, per wheel, the same operations in the same order as one loop
+  // over the hypotheses (so each wheel's sums keep their order), and the four
+  // wheels' chains run side by side (they vectorise across the wheels).
+  const HypothesisBank& bank = *bank_;
+  PerWheel<double> m, s{}, s2{}, inv_s, iv, shift, log_s2;
+  {
+    const Lanes2 g = splat2(gamma), we = splat2(w_eff);
+    Lanes2 m01 = splat2(-1e300), m23 = m01;
+    for (int h = 0; h < n; ++h) {
+      const Lanes2 l01 = {static_cast<double>(ll[0][h]), static_cast<double>(ll[1][h])};
+      const Lanes2 l23 = {static_cast<double>(ll[2][h]), static_cast<double>(ll[3][h])};
+      const Lanes2 v01 = g * load2(&lp_[h][0]) + we * l01;
+      const Lanes2 v23 = g * load2(&lp_[h][2]) + we * l23;
+      store2(&lp_[h][0], v01);
+      store2(&lp_[h][2], v23);
+      m01 = max2(m01, v01);
+      m23 = max2(m23, v23);
+    }
+    store2(&m[0], m01);
+    store2(&m[2], m23);
+  }
+  alignas(16) std::array<PerWheel<double>, kMaxFrictionHypotheses> pt;  // p, [h][wheel]
+  for (int h = 0; h < n; ++h)
+    for (int w = 0; w < kNumWheels; ++w) {
+      const double v = exp_nonpositive(static_cast<float>(lp_[h][w] - m[w]));
+      pt[h][w] = v;
+      s[w] += v;
+    }
+  // Floor: every hypothesis keeps at least the probability that the surface
+  // changed to it during dt, so that a new surface is picked up at once.
+  for (int w = 0; w < kNumWheels; ++w) inv_s[w] = 1.0 / s[w];
+  for (int h = 0; h < n; ++h)
+    for (int w = 0; w < kNumWheels; ++w) {
+      const double v = std::max(pt[h][w] * inv_s[w], floor_p);
+      pt[h][w] = v;
+      s2[w] += v;
+    }
+  for (int w = 0; w < kNumWheels; ++w) {
+    iv[w] = 1.0 / s2[w];
+    shift[w] = m[w] + std::log(s[w]);
+    log_s2[w] = std::log(s2[w]);
+  }
+  // Normalised, with the running sums of the own summaries (summarize()).
+  for (int h = 0; h < n; ++h)
+    for (int w = 0; w < kNumWheels; ++w) {
+      pt[h][w] *= iv[w];
+      lp_[h][w] = std::max(lp_[h][w] - shift[w], log_floor) - log_s2[w];
+    }
+  SummaryLanes sl;
+  sl.start(pt[0]);
+  for (int h = 0; h < n; ++h) sl.step(pt[h], bank.mu(h), h);
+  for (int h = 0; h < n; ++h)
+    for (int w = 0; w < kNumWheels; ++w) p_[w][h] = pt[h][w];
+  PerWheel<Summary> own;
+  for (int w = 0; w < kNumWheels; ++w) own[w] = sl.finish<Summary>(bank, w, p_[w].data(), &lp_[0][w], kNumWheels);
   // The fronts' own posteriors at the spot the rears roll over now.
   if (step_ok && std::isfinite(est.vx)) distance_ += std::abs(est.vx) * dt;
-  record_fronts();
-  for (int w = 0; w < kNumWheels; ++w) {
-    report_posterior(w, floor_p);
-    fill_wheel(w, finite_or(est.fz[w], 0.0));
-  }
+  PerWheel<double> fz;
+  for (int w = 0; w < kNumWheels; ++w) fz[w] = finite_or(est.fz[w], 0.0);
+  publish(fz, floor_p, own);
   belief_.t = est.t;
   return belief_;
 }
 
-namespace {
-
-struct Summary {
-  double mean = 0.0, map = 0.0, lo = 0.0, hi = 0.0;
-};
-
-// Mean, MAP (refined by a parabola through the log posterior lp, or log p
-// when lp is null, at the neighbours) and the 5 % / 95 % quantiles of the piecewise-uniform density
-// (each hypothesis owns a bin of width mu_step centred on it).
-Summary summarize(const HypothesisBank& bank, const double* p, const double* lp) {
-  const int n = bank.size();
-  const double step = bank.mu_step();
-  Summary r;
-  int hmax = 0;
-  for (int h = 0; h < n; ++h) {
-    r.mean += p[h] * bank.mu(h);
-    if (p[h] > p[hmax]) hmax = h;
-  }
-  r.map = bank.mu(hmax);
-  if (hmax > 0 && hmax < n - 1) {
-    // lp == nullptr: the log posterior is taken here, at the three points only.
-    auto lg = [&](int h) { return lp ? lp[h] : std::log(std::max(p[h], 1e-300)); };
-    const double a = lg(hmax - 1), b = lg(hmax), c = lg(hmax + 1);
-    const double den = a - 2.0 * b + c;
-    if (den < 0.0) r.map += std::clamp(0.5 * (a - c) / den, -0.5, 0.5) * step;
-  }
-  auto quantile = [&](double q) {
-    double c = 0.0;
-    for (int h = 0; h < n; ++h) {
-      if (c + p[h] >= q) return bank.mu(h) - 0.5 * step + step * (q - c) / std::max(p[h], 1e-300);
-      c += p[h];
-    }
-    return bank.mu(n - 1) + 0.5 * step;
-  };
-  r.lo = quantile(0.05);
-  r.hi = quantile(0.95);
-  return r;
-}
-
-}  // namespace
-
 // The confidence rule (fill_wheel) on the wheel's own posterior.
-bool FrictionEstimator::own_confident(int w) const {
-  const Summary own = summarize(*bank_, p_[w].data(), lp_[w].data());
+bool FrictionEstimator::own_confident(int w, const Summary& own) const {
   const bool narrow = (own.hi - own.lo) <= params_.confident_width;
   const bool bounded = params_.lower_bound_loss > 0.0 && own.lo >= (1.0 - params_.lower_bound_loss) * own.mean;
   return observable_ && excitation_[w] >= params_.min_excitation && (narrow || bounded);
 }
 
+// The output of the posteriors p_, lp_ (own: their summaries): the fronts'
+// history, the reported posteriors and the belief (loads fz).
+void FrictionEstimator::publish(const PerWheel<double>& fz, double floor_p, const PerWheel<Summary>& own) {
+  record_fronts(own);
+  for (int w = 0; w < kNumWheels; ++w) {
+    // The reported posterior is the own one (fronts; rears without their
+    // front's evidence) or the same-track mixture, summarised on its own.
+    const bool mixed = report_posterior(w, floor_p);
+    fill_wheel(w, fz[w], mixed ? summarize<Summary>(*bank_, q_[w].data(), nullptr, 1) : own[w], own[w]);
+  }
+}
+
 // Pushes the fronts' own posteriors with the distance travelled, and selects
 // the newest kept sample at least wheelbase_m behind (the oldest kept when
 // none is that far back) for the rears.
-void FrictionEstimator::record_fronts() {
+void FrictionEstimator::record_fronts(const PerWheel<Summary>& own) {
   const int n = bank_->size();
   const std::size_t slot_len = 2 * static_cast<std::size_t>(kMaxFrictionHypotheses);
   float* slot = hist_p_.data() + hist_head_ * slot_len;
   for (int side = 0; side < 2; ++side)
     for (int h = 0; h < n; ++h) slot[side * kMaxFrictionHypotheses + h] = static_cast<float>(p_[side == 0 ? kFL : kFR][h]);
   hist_s_[hist_head_] = distance_;
-  for (int side = 0; side < 2; ++side) hist_conf_[hist_head_][side] = own_confident(side == 0 ? kFL : kFR);
+  for (int side = 0; side < 2; ++side) {
+    const int f = side == 0 ? kFL : kFR;
+    hist_conf_[hist_head_][side] = own_confident(f, own[f]);
+  }
   const int newest = hist_head_;
   hist_head_ = (hist_head_ + 1) % kTrackHistory;
   hist_count_ = std::min(hist_count_ + 1, kTrackHistory);
@@ -551,26 +782,18 @@ void FrictionEstimator::record_fronts() {
 // q = p_own for a front wheel; for a rear wheel
 //   q(h) ~ p_own(h) [(1 - e) p_front_own(h) + e / N]   (header, track_mismatch_prob),
 // floored like the own posterior so that a change of surface is picked up.
-void FrictionEstimator::report_posterior(int w, double floor_p) {
+// True when q is that mixture (false: q is a copy of p_own).
+bool FrictionEstimator::report_posterior(int w, double floor_p) {
   const int n = bank_->size();
   const double* p = p_[w].data();
   double* q = q_[w].data();
-  double* lq = lq_[w].data();
   const double e = params_.track_mismatch_prob;
-  if (axle_of(w) == kFront || e >= 1.0) {
-    for (int h = 0; h < n; ++h) q[h] = p[h];
-    for (int h = 0; h < n; ++h) lq[h] = lp_[w][h];
-    lq_valid_[w] = true;
-    return;
-  }
-  // Only evidence the front could act on itself: an unexcited front's
-  // posterior (a free-rolling wheel while the rears drive) may have drifted
-  // in the linear region, and would pull the rear's with it.
-  if (!hist_conf_[delayed_slot_][is_left(w) ? 0 : 1]) {
-    for (int h = 0; h < n; ++h) q[h] = p[h];
-    for (int h = 0; h < n; ++h) lq[h] = lp_[w][h];
-    lq_valid_[w] = true;
-    return;
+  // Rears: only evidence the front could act on itself: an unexcited
+  // front's posterior (a free-rolling wheel while the rears drive) may have
+  // drifted in the linear region, and would pull the rear's with it.
+  if (axle_of(w) == kFront || e >= 1.0 || !hist_conf_[delayed_slot_][is_left(w) ? 0 : 1]) {
+    std::copy(p, p + n, q);
+    return false;
   }
   const float* pf = hist_p_.data() + static_cast<std::size_t>(delayed_slot_) * 2 * kMaxFrictionHypotheses +
                     (is_left(w) ? 0 : kMaxFrictionHypotheses);
@@ -586,13 +809,11 @@ void FrictionEstimator::report_posterior(int w, double floor_p) {
     s2 += q[h];
   }
   for (int h = 0; h < n; ++h) q[h] /= s2;
-  lq_valid_[w] = false;  // summarize() takes the log where it needs it
+  return true;
 }
 
-void FrictionEstimator::fill_wheel(int w, double fz) {
-  const HypothesisBank& bank = *bank_;
+void FrictionEstimator::fill_wheel(int w, double fz, const Summary& rep, const Summary& own) {
   WheelFriction& o = belief_.wheel[w];
-  const Summary rep = summarize(bank, q_[w].data(), lq_valid_[w] ? lq_[w].data() : nullptr);
   o.mu_map = rep.map;
   o.mu_mean = rep.mean;
   o.mu_lo = rep.lo;
@@ -605,25 +826,23 @@ void FrictionEstimator::fill_wheel(int w, double fz) {
   // peaks of mu_lo are then the largest the evidence supports (a controller
   // regulating at them moves the operating point up, and with it the
   // evidence, as mu_lo rises).
-  // Both tests are made on the wheel's OWN posterior: a rear wheel's belief
-  // is never actionable on its front wheel's evidence alone (the front may
-  // be on another road, or its agreement with a wrong own estimate - a rear
-  // load error at the onset pitch - may look narrow); the reported values
-  // and the peaks use the same-track posterior.
-  const bool same = axle_of(w) == kFront || params_.track_mismatch_prob >= 1.0;
-  const Summary own = same ? rep : summarize(bank, p_[w].data(), lp_[w].data());
+  // Both tests are made on the wheel's OWN posterior (`own`): a rear wheel's
+  // belief is never actionable on its front wheel's evidence alone (the
+  // front may be on another road, or its agreement with a wrong own
+  // estimate - a rear load error at the onset pitch - may look narrow); the
+  // reported values and the peaks use the reported (same-track) posterior
+  // `rep`.
   const bool excited = observable_ && excitation_[w] >= params_.min_excitation;
   const bool own_narrow = (own.hi - own.lo) <= params_.confident_width;
   const bool own_bounded = params_.lower_bound_loss > 0.0 && own.lo >= (1.0 - params_.lower_bound_loss) * own.mean;
   const bool narrow = (rep.hi - rep.lo) <= params_.confident_width;
   const bool bounded = params_.lower_bound_loss > 0.0 && rep.lo >= (1.0 - params_.lower_bound_loss) * rep.mean;
   const double mu_act = !narrow && bounded ? rep.lo : rep.mean;
-  const auto px = bank.peak_fx(mu_act, fz);
-  const auto py = bank.peak_fy(mu_act, fz);
-  o.fx_peak = px.force;
-  o.kappa_peak = px.slip;
-  o.fy_peak = py.force;
-  o.alpha_peak = py.slip;
+  const HypothesisBank::Peaks pk = bank_->peaks(mu_act, fz);
+  o.fx_peak = pk.fx.force;
+  o.kappa_peak = pk.fx.slip;
+  o.fy_peak = pk.fy.force;
+  o.alpha_peak = pk.fy.slip;
   o.confident = excited && (own_narrow || own_bounded) && (narrow || bounded);
 }
 

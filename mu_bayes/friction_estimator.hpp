@@ -178,6 +178,37 @@ class HypothesisBank {
   MagicFormula::Peak peak_fx(double mu, double fz) const;
   MagicFormula::Peak peak_fy(double mu, double fz) const;
 
+  // The per-step path's view of the same tables (the functions above give
+  // the same numbers): a wheel locates its load, kappa and alpha once (Cell)
+  // and reads the rows of all hypotheses, the combined-slip weights and the
+  // peaks from them.
+  struct Cell {
+    int i = 0;       // grid node (load or slip)
+    double t = 0.0;  // position between node i and i + 1, in [0, 1]
+  };
+  Cell load_cell(double fz) const;
+  Cell kappa_cell(double kappa) const;
+  Cell alpha_cell(double alpha) const;
+  // The four table rows around (load, slip), each size() entries (padded to
+  // a multiple of 8), and the float weights that interpolate them:
+  // F/Fz = wl0 (ws0 a0 + ws1 a1) + wl1 (ws0 b0 + ws1 b1),
+  // d(F/Fz)/dslip = (wl0 (a1 - a0) + wl1 (b1 - b0)) inv_ds.
+  struct Rows {
+    const float* a0 = nullptr;  // load l, slip i
+    const float* a1 = nullptr;  // load l, slip i + 1
+    const float* b0 = nullptr;  // load l + 1, slip i
+    const float* b1 = nullptr;  // load l + 1, slip i + 1
+    float wl0 = 1.0f, wl1 = 0.0f, ws0 = 1.0f, ws1 = 0.0f, inv_ds = 0.0f;
+  };
+  Rows fx_rows(Cell load, Cell kappa) const;
+  Rows fy_rows(int side, Cell load, Cell alpha) const;
+  double gxa(Cell kappa, Cell alpha) const;
+  double gyk(Cell kappa, Cell alpha) const;
+  struct Peaks {
+    MagicFormula::Peak fx, fy;
+  };
+  Peaks peaks(double mu, double fz) const;  // peak_fx and peak_fy with one lookup
+
   static constexpr int kLoads = 12;    // load grid nodes
   static constexpr int kSlips = 97;    // slip grid nodes (kappa and alpha)
   static constexpr double kKappaMax = 1.0, kKappa0 = 0.08;  // kappa grid: |kappa| <= 1
@@ -190,10 +221,10 @@ class HypothesisBank {
     void locate(double s, int* i, double* t) const;
   };
   void locate_load(double fz, int* l, double* t) const;
+  Rows rows(const std::vector<float>& tab, const Axis& ax, Cell load, Cell slip) const;
   void row(const std::vector<float>& tab, const Axis& ax, double fz, double s, float* f,
            float* dfds) const;
-  MagicFormula::Peak peak(const std::vector<float>& force, const std::vector<float>& slip,
-                          double mu, double fz) const;
+  static double weight(const std::vector<float>& tab, Cell kappa, Cell alpha);
 
   int n_ = 0;      // hypotheses
   int stride_ = 0; // padded row length
@@ -233,18 +264,23 @@ class FrictionEstimator {
   const FrictionParams& params() const { return params_; }
 
  private:
-  void fill_wheel(int w, double fz);
-  void report_posterior(int w, double floor_p);
-  void record_fronts();
-  bool own_confident(int w) const;
+  struct Summary {  // of one posterior
+    double mean = 0.0, map = 0.0, lo = 0.0, hi = 0.0;
+  };
+  bool likelihood(int w, const TireForceEstimate& est, bool evidence, float* ll) const;
+  void fill_wheel(int w, double fz, const Summary& rep, const Summary& own);
+  bool report_posterior(int w, double floor_p);
+  void record_fronts(const PerWheel<Summary>& own);
+  bool own_confident(int w, const Summary& own) const;
+  void publish(const PerWheel<double>& fz, double floor_p, const PerWheel<Summary>& own);
 
   std::shared_ptr<const HypothesisBank> bank_;
   FrictionParams params_;
-  PerWheel<std::array<double, kMaxFrictionHypotheses>> lp_{};  // log posterior (normalised)
+  // Log posterior (normalised), [h][wheel]: the per-step recursion runs over
+  // the four wheels at once (each wheel's sums keep their order).
+  alignas(16) std::array<PerWheel<double>, kMaxFrictionHypotheses> lp_{};
   PerWheel<std::array<double, kMaxFrictionHypotheses>> p_{};   // posterior from the wheel's own evidence
   PerWheel<std::array<double, kMaxFrictionHypotheses>> q_{};   // reported posterior (rears: with the front's)
-  PerWheel<std::array<double, kMaxFrictionHypotheses>> lq_{};  // its log
-  PerWheel<bool> lq_valid_{};  // lq_ holds the log (else summarize takes log q where needed)
   PerWheel<double> excitation_{};
   FrictionBelief belief_{};
   // Same-track history: the fronts' own posteriors (float) and the distance
@@ -256,6 +292,11 @@ class FrictionEstimator {
   double distance_ = 0.0;               // m, integral of |vx| dt
   int delayed_slot_ = 0;                // the slot the rears use (an index: copies stay valid)
   bool observable_ = false;             // the last update's |vx| was at least min_speed_mps
+  struct StepConstants {                // of the last dt (update)
+    bool valid = false;
+    double dt = 0.0, gamma = 1.0, w_eff = 0.0, floor_p = 0.0, log_floor = -1e300;
+  };
+  StepConstants step_;
 };
 
 }  // namespace griplab

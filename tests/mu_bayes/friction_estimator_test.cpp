@@ -878,3 +878,159 @@ TEST_F(SyntheticTire, OneSidedBeliefActsOnItsLowerBound) {
 
 }  // namespace
 }  // namespace griplab
+
+namespace griplab {
+namespace {
+
+// The per-step path reads the tables through cells located once per wheel
+// (HypothesisBank::Cell, Rows, peaks()); interpolating the rows by the
+// documented formula gives exactly the point lookups fx_row / fy_row, and
+// the cell weights and peaks are the point ones.
+TEST(HypothesisBank, CellLookupsAreThePointLookups) {
+  const MagicFormula tire(load_tir_file(kNominalTire));
+  const HypothesisBank b(nominal_from_magic_formula(tire), FrictionParams{});
+  std::vector<float> f(kMaxFrictionHypotheses), d(kMaxFrictionHypotheses);
+  for (double fz : {250.0, 1500.0, 4321.0, 9000.0, 20000.0})
+    for (double s : {-2.0, -0.3, -0.041, -0.002, 0.0, 0.013, 0.2, 0.7}) {
+      const HypothesisBank::Cell load = b.load_cell(fz), kc = b.kappa_cell(s), ac = b.alpha_cell(0.5 * s);
+      for (int dir = 0; dir < 3; ++dir) {
+        HypothesisBank::Rows r;
+        if (dir == 0) {
+          b.fx_row(fz, s, f.data(), d.data());
+          r = b.fx_rows(load, kc);
+        } else {
+          b.fy_row(dir - 1, fz, 0.5 * s, f.data(), d.data());
+          r = b.fy_rows(dir - 1, load, ac);
+        }
+        for (int h = 0; h < b.size(); ++h) {
+          const float fh = r.wl0 * (r.ws0 * r.a0[h] + r.ws1 * r.a1[h]) + r.wl1 * (r.ws0 * r.b0[h] + r.ws1 * r.b1[h]);
+          const float dh = (r.wl0 * (r.a1[h] - r.a0[h]) + r.wl1 * (r.b1[h] - r.b0[h])) * r.inv_ds;
+          ASSERT_EQ(fh, f[h]) << fz << " " << s << " " << dir << " " << h;
+          ASSERT_EQ(dh, d[h]) << fz << " " << s << " " << dir << " " << h;
+        }
+      }
+      EXPECT_EQ(b.gxa(kc, ac), b.gxa(s, 0.5 * s));
+      EXPECT_EQ(b.gyk(kc, ac), b.gyk(s, 0.5 * s));
+      for (double mu : {0.01, 0.3, 0.77, 2.0}) {
+        const HypothesisBank::Peaks pk = b.peaks(mu, fz);
+        EXPECT_EQ(pk.fx.force, b.peak_fx(mu, fz).force);
+        EXPECT_EQ(pk.fx.slip, b.peak_fx(mu, fz).slip);
+        EXPECT_EQ(pk.fy.force, b.peak_fy(mu, fz).force);
+        EXPECT_EQ(pk.fy.slip, b.peak_fy(mu, fz).slip);
+      }
+    }
+}
+
+// The update (four wheels at once, float likelihoods with polynomial exp and
+// log) against a plain double-precision implementation of the header's
+// equations, one wheel at a time, on braking and cornering estimates with
+// gated samples (low speed, an inconsistent wheel, a low load, a NaN force)
+// and dt changes: every posterior probability within 1e-4, the belief's
+// mean within 1e-4 and its interval within 2e-3 (the float rounding of the
+// likelihood is the difference). Rears on their own evidence
+// (track_mismatch_prob = 1) so that the belief is the own posterior's.
+TEST(FrictionEstimator, UpdateMatchesAPlainReferenceOfTheEquations) {
+  const MagicFormula tire(load_tir_file(kNominalTire));
+  FrictionParams p;
+  p.track_mismatch_prob = 1.0;
+  auto bank = std::make_shared<const HypothesisBank>(nominal_from_magic_formula(tire), p);
+  FrictionEstimator est(bank, p);
+  const int n = bank->size();
+  std::vector<std::vector<double>> lp(kNumWheels, std::vector<double>(n, -std::log(double(n))));
+  std::mt19937_64 rng(5);
+  std::normal_distribution<double> N01(0.0, 1.0);
+  std::vector<float> f(kMaxFrictionHypotheses), d(kMaxFrictionHypotheses);
+  const double n_mem = std::max(1.0, p.memory_s / p.correlation_time_s);
+  for (int i = 0; i < 800; ++i) {
+    const double t = i * kDt, dt = (i % 200 == 150) ? 2 * kDt : kDt;
+    TireForceEstimate e;
+    e.valid = true;
+    e.vx = (i > 300 && i < 340) ? 1.0 : 25.0;  // a low-speed gap
+    for (int w = 0; w < kNumWheels; ++w) {
+      const double mu = w == kFR ? 0.3 : (i < 400 ? 0.9 : 0.5);
+      const double fz = (w < 2 ? 4500.0 : 2800.0) * (1.0 + 0.1 * std::sin(0.02 * i + w));
+      const double kappa = -0.08 * std::sqrt(mu) * (1.0 + 0.7 * std::sin(2 * M_PI * 5 * t + w));
+      const double alpha = 0.04 * std::sin(1.3 * t + w);
+      const auto fr = tire.eval_d(fz, kappa, alpha, 0.0, 25.0, road_for_mu(mu), !is_left(w));
+      e.fz[w] = fz;
+      e.kappa[w] = kappa;
+      e.alpha[w] = alpha;
+      e.fx[w] = fr.fx + 150.0 * N01(rng);
+      e.fy[w] = fr.fy + 150.0 * N01(rng);
+      e.fx_var[w] = e.fy_var[w] = 150.0 * 150.0;
+      e.kappa_var[w] = 1.6e-5;
+      e.alpha_var[w] = 1e-5;
+      e.fz_var[w] = 200.0 * 200.0;
+    }
+    e.wheel_consistent[kRL] = !(i > 500 && i < 520);
+    if (i > 600 && i < 620) e.fz[kRR] = 0.5 * p.min_load_n;
+    if (i == 700) e.fx[kFL] = std::nan("");
+    const FrictionBelief& b = est.update(e, dt);
+
+    // Reference.
+    const double g = std::exp(-dt / p.memory_s), we = std::min(1.0, dt / p.correlation_time_s);
+    const double floor_p = p.transition_rate_hz * dt / n;
+    const bool evidence = std::abs(e.vx) >= p.min_speed_mps;
+    for (int w = 0; w < kNumWheels; ++w) {
+      std::vector<double> ll(n, 0.0);
+      if (evidence && e.wheel_consistent[w] && e.fz[w] >= p.min_load_n) {
+        for (int dir = 0; dir < 2; ++dir) {
+          const double force = dir == 0 ? e.fx[w] : e.fy[w];
+          if (!std::isfinite(force)) continue;
+          const double slip = dir == 0 ? e.kappa[w] : e.alpha[w];
+          const double slip_var = dir == 0 ? e.kappa_var[w] : e.alpha_var[w];
+          double gw;
+          if (dir == 0) {
+            bank->fx_row(e.fz[w], slip, f.data(), d.data());
+            gw = bank->gxa(e.kappa[w], e.alpha[w]);
+          } else {
+            bank->fy_row(is_left(w) ? 0 : 1, e.fz[w], slip, f.data(), d.data());
+            gw = bank->gyk(e.kappa[w], e.alpha[w]);
+          }
+          const double k = e.fz[w] * gw;
+          for (int h = 0; h < n; ++h) {
+            const double fh = k * f[h], sh = k * d[h];
+            const double r = force - fh;
+            const double a = 150.0 * 150.0 + p.force_sigma_floor_n * p.force_sigma_floor_n +
+                             std::pow(fh / e.fz[w], 2) * e.fz_var[w];
+            const double bb = sh * sh * (slip_var + std::pow(p.stiffness_error_rel * slip, 2));
+            const double m = n_mem * std::pow(p.offset_error_rel * e.fz[w], 2) + std::pow(p.model_error_rel * fh, 2);
+            const double q = a + m, s2 = (a + bb) * q / a;
+            ll[h] += -0.5 * (r * r / s2 + std::log(q));
+          }
+        }
+      }
+      double mx = -1e300;
+      for (int h = 0; h < n; ++h) {
+        lp[w][h] = g * lp[w][h] + we * ll[h];
+        mx = std::max(mx, lp[w][h]);
+      }
+      std::vector<double> pr(n);
+      double s = 0.0;
+      for (int h = 0; h < n; ++h) s += pr[h] = std::exp(lp[w][h] - mx);
+      double s2 = 0.0;
+      for (int h = 0; h < n; ++h) s2 += pr[h] = std::max(pr[h] / s, floor_p);
+      double mean = 0.0, c = 0.0, lo = std::nan(""), hi = std::nan("");
+      for (int h = 0; h < n; ++h) {
+        pr[h] /= s2;
+        lp[w][h] = std::log(pr[h]);
+        mean += pr[h] * bank->mu(h);
+        const double step = bank->mu_step(), left = bank->mu(h) - 0.5 * step;
+        if (std::isnan(lo) && c + pr[h] >= 0.05) lo = left + step * (0.05 - c) / pr[h];
+        if (std::isnan(hi) && c + pr[h] >= 0.95) hi = left + step * (0.95 - c) / pr[h];
+        c += pr[h];
+      }
+      for (int h = 0; h < n; ++h) ASSERT_NEAR(est.own_posterior(w)[h], pr[h], 1e-4) << "update " << i << " wheel " << w << " h " << h;
+      ASSERT_NEAR(b.wheel[w].mu_mean, mean, 1e-4) << "update " << i << " wheel " << w;
+      ASSERT_NEAR(b.wheel[w].mu_lo, lo, 2e-3) << "update " << i << " wheel " << w;
+      ASSERT_NEAR(b.wheel[w].mu_hi, hi, 2e-3) << "update " << i << " wheel " << w;
+      ASSERT_NEAR(sum_posterior(est, w), 1.0, 1e-12);
+    }
+  }
+  // The run was informative: the fronts found their roads.
+  EXPECT_NEAR(est.belief().wheel[kFR].mu_mean, 0.3, 0.1);
+  EXPECT_NEAR(est.belief().wheel[kFL].mu_mean, 0.5, 0.1);
+}
+
+}  // namespace
+}  // namespace griplab

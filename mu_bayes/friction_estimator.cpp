@@ -630,12 +630,16 @@ bool FrictionEstimator::likelihood(int w, const TireForceEstimate& est, bool evi
     y = Direction(bank.fy_rows(is_left(w) ? 0 : 1, load, ac), fz, bank.gyk(kc, ac), est.fy[w],
                   std::max(finite_or(est.fy_var[w], 0.0), 0.0), alpha,
                   std::max(finite_or(est.alpha_var[w], 0.0), 0.0), fz_var, params_);
+  // Whole groups of 4 hypotheses (no scalar tail): the rows are padded with
+  // zeros to a multiple of 8 (HypothesisBank::stride_) and ll has
+  // kMaxFrictionHypotheses (a multiple of 4) entries; ll[n..n4) is not read.
+  const int n4 = (n + 3) & ~3;
   if (use_x && use_y)
-    wheel_likelihood<true, true>(n, x, y, ll);
+    wheel_likelihood<true, true>(n4, x, y, ll);
   else if (use_x)
-    wheel_likelihood<true, false>(n, x, y, ll);
+    wheel_likelihood<true, false>(n4, x, y, ll);
   else
-    wheel_likelihood<false, true>(n, x, y, ll);
+    wheel_likelihood<false, true>(n4, x, y, ll);
   return true;
 }
 
@@ -804,11 +808,13 @@ bool FrictionEstimator::report_posterior(int w, double floor_p) {
     s += q[h];
   }
   double s2 = 0.0;
+  const double inv_s = 1.0 / s;
   for (int h = 0; h < n; ++h) {
-    q[h] = std::max(q[h] / s, floor_p);
+    q[h] = std::max(q[h] * inv_s, floor_p);
     s2 += q[h];
   }
-  for (int h = 0; h < n; ++h) q[h] /= s2;
+  const double inv_s2 = 1.0 / s2;
+  for (int h = 0; h < n; ++h) q[h] *= inv_s2;
   return true;
 }
 

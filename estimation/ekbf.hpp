@@ -348,44 +348,181 @@ class Ekbf {
   }
   // The nonzeros of the dense rows of F (row by row, columns ascending), so
   // that the four Riccati/Lyapunov products of a sub-step do not scan F.
+  // (Not value-initialised: sparse_rows writes what is read.)
   struct SparseRows {
-    std::array<int, D + 1> start{};  // row r: entries start[r] .. start[r+1]-1
-    std::array<int, D * N> col{};
-    std::array<double, D * N> val{};
+    std::array<int, D + 1> start;  // row r: entries start[r] .. start[r+1]-1
+    std::array<int, D * N> col;
+    std::array<double, D * N> val;
   };
   static void sparse_rows(const StateMat& F, SparseRows* S) {
     int n = 0;
     for (int r = 0; r < D; ++r) {
       S->start[r] = n;
-      for (int k = 0; k < N; ++k) {
-        const double a = F(r, k);
-        if (a != 0.0) {
-          S->col[n] = k;
-          S->val[n] = a;
-          ++n;
-        }
-      }
+      n += nonzeros<N>(F.data() + r, S->col.data() + n, S->val.data() + n);
     }
     S->start[D] = n;
   }
+  // The nonzeros of the row of N entries at a, a + Stride, ..: their indices
+  // (ascending) into idx and values into val; returns their count. For
+  // N <= 64 through a bit mask of the row's nonzeros (with SSE2 two entries
+  // per compare; NaN counts as nonzero, as for `a != 0.0`), else scanned.
+  template <int Stride>
+  static int nonzeros(const double* a, int* idx, double* val) {
+    int n = 0;
+    if constexpr (N <= 64) {
+      std::uint64_t mask = 0;
+      int k = 0;
+#if defined(__SSE2__)
+      const __m128d zero = _mm_setzero_pd();
+      for (; k + 1 < N; k += 2) {
+        const __m128d v = _mm_loadh_pd(_mm_load_sd(a + k * Stride), a + (k + 1) * Stride);
+        mask |= static_cast<std::uint64_t>(_mm_movemask_pd(_mm_cmpneq_pd(v, zero))) << k;
+      }
+#endif
+      for (; k < N; ++k) mask |= static_cast<std::uint64_t>(a[k * Stride] != 0.0) << k;
+      for (; mask; mask &= mask - 1, ++n) {
+        const int j = __builtin_ctzll(mask);
+        idx[n] = j;
+        val[n] = a[j * Stride];
+      }
+    } else {
+      for (int k = 0; k < N; ++k) {
+        const double v = a[k * Stride];
+        if (v != 0.0) idx[n] = k, val[n++] = v;
+      }
+    }
+    return n;
+  }
+  // Linear combinations of Len-vectors, the vector held in registers over
+  // all the terms (SSE2 pairs in blocks of at most kCombPairs, the odd last
+  // element in the last block): with init,
+  //   out[r] = init[r] (+|-) c_0 src(0)[r] (+|-) c_1 src(1)[r] ...  (Sub: -)
+  // in this order, else (init null, Sub false) c_0 src(0)[r] + c_1 src(1)[r] + ...
+  // (terms >= 1). Each element gets the operations of the scalar loop
+  // (a multiplication, then an addition or subtraction, terms ascending), so
+  // the result is bitwise that of `out += c * src` term by term. out may be
+  // init (each element is read before it is written) but no src.
+  static constexpr int kCombPairs = 10;  // 10 accumulators, a splat and a temporary: 12 of 16 xmm registers
+  template <int Len, bool Sub, class Src>
+  static inline void comb(double* out, const double* init, const Src& src, const double* coef, int terms) {
+    comb_block<0, Len, Sub>(out, init, src, coef, terms);
+  }
+  // Rows R0 .. Len-1 of comb, a block of at most kCombPairs pairs at a time.
+  template <int R0, int Len, bool Sub, class Src>
+  static inline void comb_block(double* out, const double* init, const Src& src, const double* coef, int terms) {
+    constexpr int kLeft = Len - R0;
+    if constexpr (kLeft > 0) {
+      constexpr int kPairs = kLeft / 2 < kCombPairs ? kLeft / 2 : kCombPairs;
+      constexpr bool kTail = kPairs == kLeft / 2 && kLeft % 2 == 1;  // the last, odd element in this block
+#if defined(__SSE2__)
+      __m128d acc[kPairs > 0 ? kPairs : 1];
+#else
+      double acc[2 * (kPairs > 0 ? kPairs : 1)];
+#endif
+      double tail = 0.0;
+      int e = 0;
+      if (init) {
+#pragma GCC unroll 16
+        for (int b = 0; b < kPairs; ++b) {
+#if defined(__SSE2__)
+          acc[b] = _mm_loadu_pd(init + R0 + 2 * b);
+#else
+          acc[2 * b] = init[R0 + 2 * b];
+          acc[2 * b + 1] = init[R0 + 2 * b + 1];
+#endif
+        }
+        if constexpr (kTail) tail = init[Len - 1];
+      } else {
+        const double* s = src(0) + R0;
+        const double c = coef[0];
+#if defined(__SSE2__)
+        const __m128d cc = _mm_set1_pd(c);
+#endif
+#pragma GCC unroll 16
+        for (int b = 0; b < kPairs; ++b) {
+#if defined(__SSE2__)
+          acc[b] = _mm_mul_pd(_mm_loadu_pd(s + 2 * b), cc);
+#else
+          acc[2 * b] = s[2 * b] * c;
+          acc[2 * b + 1] = s[2 * b + 1] * c;
+#endif
+        }
+        if constexpr (kTail) tail = s[kLeft - 1] * c;
+        e = 1;
+      }
+      for (; e < terms; ++e) {
+        const double* s = src(e) + R0;
+        const double c = coef[e];
+#if defined(__SSE2__)
+        const __m128d cc = _mm_set1_pd(c);
+#endif
+#pragma GCC unroll 16
+        for (int b = 0; b < kPairs; ++b) {
+#if defined(__SSE2__)
+          const __m128d t = _mm_mul_pd(_mm_loadu_pd(s + 2 * b), cc);
+          acc[b] = Sub ? _mm_sub_pd(acc[b], t) : _mm_add_pd(acc[b], t);
+#else
+          acc[2 * b] = Sub ? acc[2 * b] - s[2 * b] * c : acc[2 * b] + s[2 * b] * c;
+          acc[2 * b + 1] = Sub ? acc[2 * b + 1] - s[2 * b + 1] * c : acc[2 * b + 1] + s[2 * b + 1] * c;
+#endif
+        }
+        if constexpr (kTail) tail = Sub ? tail - s[kLeft - 1] * c : tail + s[kLeft - 1] * c;
+      }
+#pragma GCC unroll 16
+      for (int b = 0; b < kPairs; ++b) {
+#if defined(__SSE2__)
+        _mm_storeu_pd(out + R0 + 2 * b, acc[b]);
+#else
+        out[R0 + 2 * b] = acc[2 * b];
+        out[R0 + 2 * b + 1] = acc[2 * b + 1];
+#endif
+      }
+      if constexpr (kTail) out[Len - 1] = tail;
+      comb_block<R0 + 2 * kPairs + (kTail ? 1 : 0), Len, Sub>(out, init, src, coef, terms);
+    }
+  }
+
   // Y = X F' for the structured F: column r < kDenseRows is the combination
   // of X's columns at row r's nonzeros (ascending), a chain column a copy.
   static void mul_xft(const SparseRows& F, const StateMat& X, StateMat* Y) {
+    const double* x = X.data();
     for (int r = 0; r < D; ++r) {
       const int e0 = F.start[r], e1 = F.start[r + 1];
       if (e0 == e1) {
         Y->col(r).setZero();
         continue;
       }
-      StateVec t = F.val[e0] * X.col(F.col[e0]);  // a local accumulator, not Y's column
-      for (int e = e0 + 1; e < e1; ++e) t += F.val[e] * X.col(F.col[e]);
-      Y->col(r) = t;
+      const int* col = F.col.data() + e0;
+      comb<N, false>(Y->col(r).data(), nullptr, [x, col](int e) { return x + N * col[e]; }, F.val.data() + e0, e1 - e0);
     }
     for (int i = D; i < N; ++i) {
       const int src = Model::chain_source(i);
       if (src >= 0) Y->col(i) = X.col(src);
       else Y->col(i).setZero();
     }
+  }
+  // A matrix given by the pointers to its columns (column j: N entries).
+  using Cols = std::array<const double*, N>;
+  // Y = X F' as its columns: the dense ones formed in *Y (as mul_xft), a
+  // chain column X's column at its source, or zero (no copies).
+  static Cols mul_xft_cols(const SparseRows& F, const StateMat& X, StateMat* Y) {
+    const double* x = X.data();
+    Cols c;
+    for (int r = 0; r < D; ++r) {
+      const int e0 = F.start[r], e1 = F.start[r + 1];
+      c[r] = Y->col(r).data();
+      if (e0 == e1) {
+        Y->col(r).setZero();
+        continue;
+      }
+      const int* col = F.col.data() + e0;
+      comb<N, false>(Y->col(r).data(), nullptr, [x, col](int e) { return x + N * col[e]; }, F.val.data() + e0, e1 - e0);
+    }
+    for (int i = D; i < N; ++i) {
+      const int src = Model::chain_source(i);
+      c[i] = src >= 0 ? x + N * src : kZero.data();
+    }
+    return c;
   }
   // Lanes of the symmetric passes: one double, or an SSE2 pair (baseline
   // x86-64; the vector extension's + and * on __m128d are addpd / mulpd).
@@ -412,9 +549,17 @@ class Ekbf {
   // 2 x 2 blocks (two column pairs; the transposed block by unpacking).
   // out may be Y or a matrix fn reads (each block is read before it is
   // written; a matrix fn reads must be exactly symmetric).
+  static Cols columns(const StateMat& Y) {
+    Cols c;
+    for (int j = 0; j < N; ++j) c[j] = Y.data() + N * j;
+    return c;
+  }
   template <class Fn>
   static void sym_pass(const StateMat& Y, StateMat* out, Fn&& fn) {
-    const double* y = Y.data();
+    sym_pass(columns(Y), out, fn);
+  }
+  template <class Fn>
+  static void sym_pass(const Cols& y, StateMat* out, Fn&& fn) {
     double* o = out->data();
     int j0 = 0;
 #if defined(__SSE2__)
@@ -423,9 +568,9 @@ class Ekbf {
       for (int i = j; i < E; i += 2) {
         const int o0 = i + N * j, o1 = o0 + N;  // (i, j), (i, j + 1)
         const int t0 = j + N * i, t1 = t0 + N;  // (j, i), (j, i + 1)
-        const __m128d b0 = _mm_loadu_pd(y + t0), b1 = _mm_loadu_pd(y + t1);
-        const __m128d v0 = _mm_add_pd(_mm_loadu_pd(y + o0), _mm_unpacklo_pd(b0, b1));
-        const __m128d v1 = _mm_add_pd(_mm_loadu_pd(y + o1), _mm_unpackhi_pd(b0, b1));
+        const __m128d b0 = _mm_loadu_pd(y[i] + j), b1 = _mm_loadu_pd(y[i + 1] + j);
+        const __m128d v0 = _mm_add_pd(_mm_loadu_pd(y[j] + i), _mm_unpacklo_pd(b0, b1));
+        const __m128d v1 = _mm_add_pd(_mm_loadu_pd(y[j + 1] + i), _mm_unpackhi_pd(b0, b1));
         const __m128d s0 = fn(Lane2{}, v0, o0), s1 = fn(Lane2{}, v1, o1);
         _mm_storeu_pd(o + o0, s0);
         _mm_storeu_pd(o + o1, s1);
@@ -436,14 +581,14 @@ class Ekbf {
 #endif
     for (int j = 0; j < N; ++j)
       for (int i = std::max(j, j0); i < N; ++i) {
-        const double v = y[i + N * j] + y[j + N * i];
+        const double v = y[j][i] + y[i][j];
         const double s = fn(Lane1{}, v, i + N * j);
         o[i + N * j] = s;
         o[j + N * i] = s;
       }
   }
   // out = Y + Y' (each element one addition: exactly symmetric).
-  static void sym_sum(const StateMat& Y, StateMat* out) {
+  static void sym_sum(const Cols& Y, StateMat* out) {
     sym_pass(Y, out, [](auto, auto v, int) { return v; });
   }
   // P(j, i) = P(i, j) for i > j (the lower triangle mirrored).
@@ -500,9 +645,10 @@ class Ekbf {
       if (!p_symmetric_) symmetrise();
       SparseRows Fs;
       sparse_rows(F_, &Fs);
-      StateMat Y, D1, A;
-      mul_xft(Fs, P_, &Y);
-      sym_sum(Y, &D1);
+      // (Y's chain columns are those of the product's X, so no pass writes
+      // the matrix its product read: A, B, then P.)
+      StateMat Y, D1, A, B;
+      sym_sum(mul_xft_cols(Fs, P_, &Y), &D1);
       D1.diagonal() += c_.q;
       const double* d1 = D1.data();
       auto nest = [d1](double c) {
@@ -511,14 +657,12 @@ class Ekbf {
           return L::load(d1 + off) + L::splat(c) * v;
         };
       };
-      mul_xft(Fs, D1, &Y);
-      sym_pass(Y, &A, nest(0.25 * h));
-      mul_xft(Fs, A, &Y);
-      sym_pass(Y, &A, nest(h / 3.0));
-      mul_xft(Fs, A, &Y);
+      sym_pass(mul_xft_cols(Fs, D1, &Y), &A, nest(0.25 * h));
+      sym_pass(mul_xft_cols(Fs, A, &Y), &B, nest(h / 3.0));
+      const Cols yb = mul_xft_cols(Fs, B, &Y);
       const double* p = P_.data();
       const double half_h = 0.5 * h;
-      sym_pass(Y, &P_, [d1, p, h, half_h](auto lane, auto v, int off) {
+      sym_pass(yb, &P_, [d1, p, h, half_h](auto lane, auto v, int off) {
         using L = decltype(lane);
         return L::load(p + off) + L::splat(h) * (L::load(d1 + off) + L::splat(half_h) * v);
       });
@@ -567,34 +711,38 @@ class Ekbf {
     for (int i = 0; i < m_; ++i) nu_(i) = innovation(idx_[i]);
     // H P row by row over the nonzeros of H (H P's row i is the combination
     // of P's columns k, as P H' was formed), then S = H (H P)' likewise.
+    // (Each row from zero, the nonzeros ascending, as `row += a P.col(k)'`.)
     std::array<std::array<int, N>, M> nz;
+    std::array<std::array<double, N>, M> hv;
     std::array<int, M> nnz;
+    const double* p = P_.data();
     for (int i = 0; i < m_; ++i) {
-      const int c = idx_[i];
-      auto t = HP_.row(i);
-      t.setZero();
-      nnz[i] = 0;
-      for (int k = 0; k < N; ++k) {
-        const double a = H_(c, k);
-        if (a != 0.0) {
-          t += a * P_.col(k).transpose();
-          nz[i][nnz[i]++] = k;
-        }
+      const int n = nonzeros<M>(H_.data() + idx_[i], nz[i].data(), hv[i].data());
+      nnz[i] = n;
+      double* t = &HP_(i, 0);
+      if (n == 0) {
+        HP_.row(i).setZero();
+        continue;
       }
+      const int* k = nz[i].data();
+      comb<N, false>(t, kZero.data(), [p, k](int e) { return p + N * k[e]; }, hv[i].data(), n);
     }
     // S on its lower triangle, mirrored (exactly symmetric).
     S_.resize(m_, m_);
     for (int i = 0; i < m_; ++i) {
-      const int c = idx_[i];
+      const int* k = nz[i].data();
+      const double* a = hv[i].data();
       for (int j = 0; j <= i; ++j) {
+        const double* hp = &HP_(j, 0);
         double sij = 0.0;
-        for (int e = 0; e < nnz[i]; ++e) sij += H_(c, nz[i][e]) * HP_(j, nz[i][e]);
+        for (int e = 0; e < nnz[i]; ++e) sij += a[e] * hp[k[e]];
         S_(i, j) = sij;
         S_(j, i) = sij;
       }
       S_(i, i) += r_(idx_[i]);
     }
   }
+  static constexpr std::array<double, N> kZero{};
 
   // P = (P + P') / 2 (the diagonal unchanged: 0.5 (2 a) = a exactly).
   void symmetrise() {
@@ -629,68 +777,56 @@ class Ekbf {
         L_(i, j) = a / dj;
       }
     }
+    // W = L^-1 (H P) row by row (row i: H P's row less L(i, k) W's row k,
+    // k ascending), v = L^-1 nu, and x += sum_i (v_i / d_i) W's row i.
     Eigen::Matrix<double, M, 1> v;
+    std::array<double, M> lrow{}, u{};
     double q = 0.0;
+    double* w = W_.data();  // row-major: W(i, r) at i N + r
+    auto wrow = [w](int k) { return w + N * k; };
     for (int i = 0; i < m; ++i) {
-      auto w = W_.row(i);
-      w = HP_.row(i);
       double vi = nu_(i);
       for (int k = 0; k < i; ++k) {
-        w -= L_(i, k) * W_.row(k);
-        vi -= L_(i, k) * v(k);
+        lrow[k] = L_(i, k);
+        vi -= lrow[k] * v(k);
       }
+      comb<N, true>(wrow(i), &HP_(i, 0), wrow, lrow.data(), i);
       v(i) = vi;
-      const double ui = vi / d[i];
-      q += vi * ui;
-      x_ += ui * w.transpose();
+      u[i] = vi / d[i];
+      q += vi * u[i];
     }
+    comb<N, false>(x_.data(), x_.data(), wrow, u.data(), m);
     *nis = q;
     if (!p_symmetric_) symmetrise();
     // P -= W' D^-1 W on the lower triangle, then mirrored (P stays exactly
     // symmetric): column j gets, for i = 0..m-1 in this order,
     // W(i, r) c_ij subtracted in row r, with c_ij = W(i, j) / d_i (as
     // W(i, j) inv_d_i, formed once per column), for the rows r >= j rounded
-    // down to even, in pairs (two pairs at a time) held in registers over
-    // the m terms; a pair's element above the diagonal is overwritten by the
-    // mirror. With N odd the last row is not formed column by column: the
-    // last column is formed whole and mirrored into it.
-    constexpr int R = N & ~1;  // rows formed in pairs (all but the last of an odd N)
-    const double* w = W_.data();  // row-major: W(i, r) at i N + r
-    for (int j = 0; j < N; ++j) {
-      std::array<double, M> cj;
-      for (int i = 0; i < m; ++i) cj[i] = W_(i, j) * inv_d[i];
-      double* pj = P_.col(j).data();
-      int r = (R < N && j == N - 1) ? 0 : j & ~1;
-#if defined(__SSE2__)
-      __m128d cb[M];
-      for (int i = 0; i < m; ++i) cb[i] = _mm_set1_pd(cj[i]);
-      for (; r + 3 < R; r += 4) {
-        __m128d a0 = _mm_loadu_pd(pj + r), a1 = _mm_loadu_pd(pj + r + 2);
-        for (int i = 0; i < m; ++i) {
-          const double* wi = w + i * N + r;
-          a0 = _mm_sub_pd(a0, _mm_mul_pd(_mm_loadu_pd(wi), cb[i]));
-          a1 = _mm_sub_pd(a1, _mm_mul_pd(_mm_loadu_pd(wi + 2), cb[i]));
-        }
-        _mm_storeu_pd(pj + r, a0);
-        _mm_storeu_pd(pj + r + 2, a1);
-      }
-      for (; r + 1 < R; r += 2) {
-        __m128d acc = _mm_loadu_pd(pj + r);
-        for (int i = 0; i < m; ++i) acc = _mm_sub_pd(acc, _mm_mul_pd(_mm_loadu_pd(w + i * N + r), cb[i]));
-        _mm_storeu_pd(pj + r, acc);
-      }
-#endif
-      const int last = j == N - 1 ? N : R;
-      for (; r < last; ++r) {
-        double acc = pj[r];
-        for (int i = 0; i < m; ++i) acc -= w[i * N + r] * cj[i];
-        pj[r] = acc;
-      }
-    }
+    // down to even (the pair's element above the diagonal is overwritten by
+    // the mirror), the column's rows held in registers over the m terms
+    // (joseph_column). With N odd the last row is not formed column by
+    // column: the last column is formed whole and mirrored into it.
+    joseph_column<0>(w, inv_d.data(), m);
+    constexpr int R = N & ~1;
     if constexpr (R < N)
       for (int j = 0; j < N - 1; ++j) P_(N - 1, j) = P_(j, N - 1);
     mirror_lower(&P_);
     return true;
+  }
+
+  // Column J of the Joseph update P -= W' D^-1 W (fuse_ldl), then the next.
+  template <int J>
+  void joseph_column(const double* w, const double* inv_d, int m) {
+    if constexpr (J < N) {
+      constexpr int R = N & ~1;  // rows formed column by column (all but the last of an odd N)
+      constexpr int r0 = (R < N && J == N - 1) ? 0 : (J & ~1);
+      constexpr int end = J == N - 1 ? N : R;
+      std::array<double, M> cj;
+      for (int i = 0; i < m; ++i) cj[i] = w[i * N + J] * inv_d[i];
+      double* pj = P_.col(J).data() + r0;
+      comb<end - r0, true>(pj, pj, [w](int i) { return w + i * N + r0; }, cj.data(), m);
+      joseph_column<J + 1>(w, inv_d, m);
+    }
   }
 
   // The general fusion (LDLT with pivoting; S semi-definite or worse):

@@ -343,8 +343,8 @@ void TireForceEstimator::fill_estimate(const SensorFrame& s) {
   // Accelerations at the CG: measured where available (Ray 1997 sec. 4),
   // else the model's; the yaw and roll accelerations are the model's.
   Filter::StateVec xdot;
-  Filter::MeasVec zp;
-  filter_.model().evaluate(x, u_, &xdot, &zp);
+  Filter::MeasVec zp;  // h only when a measured acceleration is missing (its cost is that of f)
+  filter_.model().evaluate(x, u_, &xdot, s.has(kHasAx) && s.has(kHasAy) ? nullptr : &zp);
   const double rdot = xdot(Model::kR), pdot = xdot(Model::kP), r = e.r, pr = e.p, phi = e.phi;
   const double ax_m = s.has(kHasAx) ? s.ax : zp(kZAx);
   const double ay_m = s.has(kHasAy) ? s.ay : zp(kZAy);

@@ -31,15 +31,17 @@ struct ChainModel {
   static constexpr int chain_source(int i) { return i < 3 + 2 * kPairs && (i - 3) % 2 == 0 ? i + 1 : -1; }
   static constexpr int group_of(int c) { return c == 0 ? 0 : 1; }
   struct Input {};
+  static constexpr int kB = Size > 19 ? 16 : 8;  // coupling coefficients per dense row (at least kActive - 3)
+  static_assert(kActive - 3 <= kB, "ChainModel: too many coupled states");
   std::array<double, 3 * 3> a{};     // dense part of the dense rows
-  std::array<double, 3 * 8> b{};     // coupling of the dense rows to the pair values and the last state
+  std::array<double, 3 * kB> b{};    // coupling of the dense rows to the pair values and the last state
   template <class S>
   void evaluate(const Eigen::Matrix<S, kN, 1>& x, const Input&, Eigen::Matrix<S, kN, 1>* xdot, Eigen::Matrix<S, kM, 1>* z) const {
     using std::sin;
     for (int r = 0; r < 3; ++r) {
       S v = S(0.1) * sin(x(r));
       for (int k = 0; k < 3; ++k) v += a[3 * r + k] * x(k);
-      for (int j = 3; j < kActive; ++j) v += b[8 * r + (j - 3)] * x(active_state(j));
+      for (int j = 3; j < kActive; ++j) v += b[kB * r + (j - 3)] * x(active_state(j));
       (*xdot)(r) = v;
     }
     for (int i = 3; i < kN; ++i) {
@@ -116,6 +118,13 @@ TEST(EkbfStructure, OddSizeWithChainsMatchesTheReference) {
 TEST(EkbfStructure, EvenSizeWithChainsMatchesTheReference) {
   check_against_reference<ChainModel<8>>(FilterForm::kKalmanBucy);
   check_against_reference<ChainModel<8>>(FilterForm::kContinuousDiscrete);
+}
+// Larger than one register block of the filter's combinations (10 SSE2
+// pairs): 25 states are formed in two blocks, the second with the odd last
+// element; the Joseph columns run through every length from 1 to 25.
+TEST(EkbfStructure, SizeTwentyFiveInTwoBlocksMatchesTheReference) {
+  check_against_reference<ChainModel<25>>(FilterForm::kKalmanBucy);
+  check_against_reference<ChainModel<25>>(FilterForm::kContinuousDiscrete);
 }
 TEST(EkbfStructure, SizeFiveWithAnOddTailMatchesTheReference) {
   check_against_reference<ChainModel<5>>(FilterForm::kKalmanBucy);

@@ -821,7 +821,7 @@ class Ekbf {
       constexpr int R = N & ~1;  // rows formed column by column (all but the last of an odd N)
       constexpr int r0 = (R < N && J == N - 1) ? 0 : (J & ~1);
       constexpr int end = J == N - 1 ? N : R;
-      std::array<double, M> cj;
+      std::array<double, M> cj{};  // (zeroed: GCC cannot see that comb reads only the m set)
       for (int i = 0; i < m; ++i) cj[i] = w[i * N + J] * inv_d[i];
       double* pj = P_.col(J).data() + r0;
       comb<end - r0, true>(pj, pj, [w](int i) { return w + i * N + r0; }, cj.data(), m);

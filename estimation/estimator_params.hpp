@@ -151,6 +151,26 @@ struct EstimatorParams {
   bool free_rolling = true;
   double free_rolling_torque = 20.0;  // N m: brake capacity and |drive torque| below this count as free
   double free_slip = 0.005;           // slip of a free-rolling wheel (rolling resistance, noise)
+  // Locked-wheel hold: a wheel whose last speed reading was 0 (below
+  // wheel_speed_min) while its brake capacity exceeds the tire's torque R |Fx_w|
+  // is held by the brake; its wheel equation then says nothing about Fx_w
+  // (only the sum over the wheels is seen, through ax), and the second-order
+  // random walk would carry the force rate it had at the lock on for as long
+  // as the wheel stays locked (the ABS hands over to the driver's pressure
+  // below a few m/s: on snow and ice for 1-2 s). A sliding, locked tire's
+  // force changes only with its load and the carcass relaxation, so each
+  // update adds the pseudo-measurement dFx_w/dt = 0 with standard deviation
+  // locked_force_rate x its static load per second.
+  bool locked_hold = true;
+  // Missing wheel-speed reading: a period-measuring sensor that gave no sample
+  // (no tooth edge) for longer than its usual interval says the wheel turned
+  // less than one tooth pitch since its last reading; where the state's wheel
+  // speed is above pitch / elapsed, it is pulled to that bound (sd half of
+  // it). Without it a wheel that locks is unobserved for up to one tooth pitch
+  // at the minimum speed (65 ms with 48 teeth and 2 rad/s), and the ax and
+  // gyro updates move its force and speed in the directions nothing else sees.
+  bool missing_reading_bound = true;
+  double locked_force_rate = 0.5;     // 1/s: sd of a locked wheel's dFx/dt over its static load
   // Sensor-level fault checks (estimation/sensor_health.hpp): repeats
   // (stuck, clipped), the gyro range, the wheel-speed rate bound and zero
   // test, and a CUSUM on the wheel speeds' common-mode normalised innovation.

@@ -163,6 +163,7 @@ const TireForceEstimate& TireForceEstimator::update(const SensorFrame& s) {
     const std::uint32_t all = used_mask | free_rolling(s, used_mask, &r);
     const auto& info = filter_.update(z, all, u_, r);
     constrain_forces();
+    hold_locked_forces(s, used_mask);
     double nu[kEstMeasurements];
     for (int c = 0; c < kEstMeasurements; ++c)
       nu[c] = info.innovation_var(c) > 0.0 ? info.innovation(c) / std::sqrt(info.innovation_var(c)) : 0.0;
@@ -228,6 +229,61 @@ void TireForceEstimator::constrain_forces() {
   for (int a = 0; a < kNumAxles; ++a) {
     if (clip(Model::kFy + a, f_max)) x(Model::kDFy + a) = 0.0;
     clip(Model::kDFy + a, kMaxForceRate);
+  }
+}
+
+// Locked-wheel hold (EstimatorParams::locked_hold): for each wheel whose last
+// speed reading (one the sensor checks let through) was 0 and whose brake capacity exceeds the tire's torque
+// R |Fx_w| (the brake holds it: its wheel equation has no Fx_w in it), the
+// pseudo-measurement dFx_w/dt = 0, standard deviation locked_force_rate x the
+// static wheel load per second, as a sequential scalar update of the state
+// and covariance (K = P e / (P_dd + sd^2), exact for a linear channel). The
+// filter's own update has already run; this one only conditions on the extra
+// channel.
+void TireForceEstimator::hold_locked_forces(const SensorFrame& s, std::uint32_t used) {
+  const EstimatorParams& p = params_;
+  for (int w = 0; w < kNumWheels; ++w)
+    if (used & (1u << (kZOmegaFL + w))) reads_zero_[w] = !(s.omega[w] > 0.0);
+  Filter::StateVec& x = filter_.mutable_x();
+  const double L = p.a + p.b;
+  bool changed = false;
+  // A wheel-speed reading that did not come (no tooth edge since the last
+  // one, while the sensor reads at least every wheel_interval_) bounds the
+  // wheel's mean speed since its last reading: below B = tooth pitch / elapsed.
+  // Where the state is above B, the pseudo-measurement omega_w = B, sd B / 2.
+  const double pitch = 2.0 * kPi / p.wheel_teeth;
+  for (int w = 0; w < kNumWheels && p.missing_reading_bound; ++w) {
+    if (s.has(omega_bit(w)) || !(seen_ & omega_bit(w)) || t_omega_[w] < 0.0 || (health_.excluded() & (1u << (kZOmegaFL + w)))) continue;
+    const double elapsed = s.t - t_omega_[w];
+    if (!(elapsed > 1.5 * wheel_interval_)) continue;
+    const double B = pitch / elapsed;
+    const int o = Model::kOmega + w;
+    if (!(x(o) > B)) continue;
+    Filter::StateMat& P = filter_.mutable_P();
+    const double S = P(o, o) + 0.25 * B * B;
+    const Filter::StateVec k = P.col(o) / S;
+    x -= k * (x(o) - B);
+    const Filter::StateVec po = P.col(o);
+    P.noalias() -= k * po.transpose();
+    changed = true;
+  }
+  for (int w = 0; w < kNumWheels && p.locked_hold; ++w) {
+    if (!reads_zero_[w] || !(u_.brake_torque[w] > p.wheel_radius * std::abs(x(Model::kFx + w)))) continue;
+    const double fz_static = 0.5 * p.mass * kGravity * (axle_of(w) == kFront ? p.b : p.a) / L;
+    const double sd = p.locked_force_rate * fz_static;
+    const int d = Model::kDFx + w;
+    Filter::StateMat& P = filter_.mutable_P();
+    const double S = P(d, d) + sd * sd;
+    if (!(S > 0.0)) continue;
+    const Filter::StateVec k = P.col(d) / S;
+    x -= k * x(d);
+    const Filter::StateVec pd = P.col(d);
+    P.noalias() -= k * pd.transpose();
+    changed = true;
+  }
+  if (changed) {
+    Filter::StateMat& P = filter_.mutable_P();
+    P = 0.5 * (P + P.transpose()).eval();
   }
 }
 

@@ -63,6 +63,9 @@ class TireForceEstimator {
   EstInput input_from(const SensorFrame& s) const;
   void fill_estimate(const SensorFrame& s);
   void constrain_forces();
+  // Locked wheels (last reading 0, brake capacity above the tire's torque):
+  // the pseudo-measurement dFx_w/dt = 0 (EstimatorParams::locked_hold).
+  void hold_locked_forces(const SensorFrame& s, std::uint32_t used);
   void pitch_to(double t);
   void set_pitch_input(double ax, double vx);
   // `wheels`: the measurement mask (a wheel excluded by the sensor checks gets none).
@@ -87,6 +90,7 @@ class TireForceEstimator {
   PerWheel<double> t_omega_{-1.0, -1.0, -1.0, -1.0};  // time of each wheel's last reading
   double wheel_interval_ = 1e9;
   PerWheel<double> free_since_{-1.0, -1.0, -1.0, -1.0};
+  PerWheel<bool> reads_zero_{};  // each wheel's last reading was 0 (below wheel_speed_min)
   PerWheel<double> wheel_flag_t_{-1e9, -1e9, -1e9, -1e9};  // last time each wheel's speed was over the gate  // since when each wheel has had no brake or drive torque  // shortest interval between readings seen, s
 };
 

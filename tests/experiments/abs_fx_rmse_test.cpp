@@ -1,0 +1,79 @@
+// Issue 5: the EKBF's per-wheel longitudinal force in straight braking with
+// ABS cycling on the ODE plant (default sedan, closed loop, no ground-speed
+// sensor). Target: each wheel's Fx RMSE at most 5 % of the run's largest
+// |Fx_true| of that wheel, over the estimator updates with vx > 1 m/s (the
+// `estimation.fx_rmse_rel_max` metric, experiments/metrics.cpp), on dry and
+// snow with the baseline, peak-aware and oracle ABS.
+//
+// Where the error came from (2026-12-17, h-absfx): the end of the stop. Below
+// a few m/s the ABS hands the wheels back to the driver's pressure and they
+// lock; a locked wheel's speed reading stops (no tooth edge) and then reads 0,
+// its wheel equation no longer contains its force, and the force random walks
+// ran off in the directions that ax and the gyro do not see (ice: 1.4 kN RMSE
+// on a 0.38 kN force). The missing-reading bound and the locked-wheel hold
+// (EstimatorParams::missing_reading_bound, locked_hold) are what this file
+// checks, beside the target.
+#include <gtest/gtest.h>
+
+#include "tests/target.hpp"
+
+#include <cmath>
+#include <cstdio>
+#include <string>
+#include <vector>
+
+#include "experiments/runner.hpp"
+#include "experiments/scenario.hpp"
+#include "experiments/scenario_json.hpp"
+#include "tests/experiments/scenario_runs.hpp"
+
+namespace griplab {
+namespace {
+
+using test::kScenarios;
+
+Json estimation(const std::string& scenario, const std::string& abs, bool fixes = true) {
+  std::vector<Override> ov = {parse_override("controller.abs=\"" + abs + "\"")};
+  if (!fixes) {
+    ov.push_back(parse_override("estimator.locked_hold=false"));
+    ov.push_back(parse_override("estimator.missing_reading_bound=false"));
+  }
+  return run_scenario(load_scenario(kScenarios + scenario + ".json", ov), RunOptions{}).metrics["estimation"];
+}
+
+double number(const Json& v) { return v.is_number() ? v.get<double>() : std::nan(""); }
+
+TEST(AbsFxRmse, PerWheelFxRmseInAbsBrakingOnDryAndSnow) {
+  for (const char* sc : {"brake_dry", "brake_snow"}) {
+    for (const char* abs : {"baseline", "peak_aware", "oracle"}) {
+      const Json e = estimation(sc, abs);
+      const double rel = number(e["fx_rmse_rel_max"]);
+      std::printf("%s %s: Fx RMSE fl %.0f fr %.0f rl %.0f rr %.0f N, worst wheel %.1f %% of its largest |Fx|; vx RMSE %.3f m/s\n", sc, abs,
+                  number(e["fx_fl_rmse_N"]), number(e["fx_fr_rmse_N"]), number(e["fx_rl_rmse_N"]), number(e["fx_rr_rmse_N"]), 100.0 * rel,
+                  number(e["vx_rmse_mps"]));
+      ASSERT_TRUE(std::isfinite(rel)) << sc << " " << abs;
+      EXPECT_GT(rel, 0.0) << sc << " " << abs;  // an estimate, not the truth
+      // Not a divergence: before the two fixes snow with the peak-aware ABS
+      // was 162 %, ice 530-580 %.
+      EXPECT_LT(rel, 1.0) << sc << " " << abs;
+      EXPECT_LE(number(e["vx_rmse_mps"]), 0.5) << sc << " " << abs;
+      GRIPLAB_TARGET(rel <= 0.05, sc << " " << abs << ": worst-wheel Fx RMSE " << 100.0 * rel << " % of its largest |Fx| (target 5 %)");
+    }
+  }
+  GRIPLAB_TARGETS_DONE();
+}
+
+// The oracle ABS does not use the estimates, so the runs with and without the
+// fixes see the same plant and the same sensor samples: the difference is the
+// estimator's alone. Snow is where the locked end of the stop lasts longest
+// after ice (0.3 s below 3 m/s).
+TEST(AbsFxRmse, MissingReadingBoundAndLockedHoldReduceTheLockedWheelError) {
+  const double with = number(estimation("brake_snow", "oracle", true)["fx_rmse_rel_max"]);
+  const double without = number(estimation("brake_snow", "oracle", false)["fx_rmse_rel_max"]);
+  std::printf("brake_snow oracle: worst-wheel Fx RMSE %.1f %% with the fixes, %.1f %% without\n", 100.0 * with, 100.0 * without);
+  ASSERT_TRUE(std::isfinite(with) && std::isfinite(without));
+  EXPECT_LT(with, 0.75 * without);
+}
+
+}  // namespace
+}  // namespace griplab

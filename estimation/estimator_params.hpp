@@ -160,8 +160,12 @@ struct EstimatorParams {
   // below a few m/s: on snow and ice for 1-2 s). A sliding, locked tire's
   // force changes only with its load and the carcass relaxation, so each
   // update adds the pseudo-measurement dFx_w/dt = 0 with standard deviation
-  // locked_force_rate x its static load per second.
-  bool locked_hold = true;
+  // locked_force_rate x its static load per second. Off by default, as
+  // missing_reading_bound (below): together they bring the worst-wheel Fx
+  // RMSE of the default suite down on 17 of 18 rows, but cost the sensor-fault
+  // runs (fault-free baseline ABS: largest vx error after the onset 0.83 ->
+  // 1.20 m/s, target 1.0; zero dropout with the peak-aware ABS +10.7 -> +13.0 %).
+  bool locked_hold = false;
   // Missing wheel-speed reading: a period-measuring sensor that gave no sample
   // (no tooth edge) for longer than its usual interval says the wheel turned
   // less than one tooth pitch since its last reading; where the state's wheel
@@ -169,7 +173,7 @@ struct EstimatorParams {
   // it). Without it a wheel that locks is unobserved for up to one tooth pitch
   // at the minimum speed (65 ms with 48 teeth and 2 rad/s), and the ax and
   // gyro updates move its force and speed in the directions nothing else sees.
-  bool missing_reading_bound = true;
+  bool missing_reading_bound = false;
   double locked_force_rate = 0.5;     // 1/s: sd of a locked wheel's dFx/dt over its static load
   // Sensor-level fault checks (estimation/sensor_health.hpp): repeats
   // (stuck, clipped), the gyro range, the wheel-speed rate bound and zero

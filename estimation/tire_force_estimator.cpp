@@ -243,24 +243,39 @@ void TireForceEstimator::constrain_forces() {
 void TireForceEstimator::hold_locked_forces(const SensorFrame& s, std::uint32_t used) {
   const EstimatorParams& p = params_;
   for (int w = 0; w < kNumWheels; ++w)
-    if (used & (1u << (kZOmegaFL + w))) reads_zero_[w] = !(s.omega[w] > 0.0);
+    if (used & (1u << (kZOmegaFL + w))) {
+      reads_zero_[w] = !(s.omega[w] > 0.0);
+      last_reading_[w] = s.omega[w];
+    }
   Filter::StateVec& x = filter_.mutable_x();
   const double L = p.a + p.b;
   bool changed = false;
   // A wheel-speed reading that did not come (no tooth edge since the last
   // one, while the sensor reads at least every wheel_interval_) bounds the
   // wheel's mean speed since its last reading: below B = tooth pitch / elapsed.
-  // Where the state is above B, the pseudo-measurement omega_w = B, sd B / 2.
+  // Where the state's omega is above B, the pseudo-measurement omega = B with
+  // sd B / 2 (loose: a wheel spinning up can be faster now than its mean).
+  // Tried and measured worse (compare, 2026-12-17): the bound on the window
+  // mean omega - (elapsed / 2) domega/dt (the brake's held regime,
+  // domega/dt = -omega / 5 ms, linearises it poorly: dry with the baseline ABS
+  // 14.2 -> 21.2 %, split with the oracle 11.1 -> 19.2 %), and no bound while
+  // the model spins the wheel up (that is how the estimate loses a locking
+  // wheel: snow with the oracle 11.8 -> 28.7 %).
   const double pitch = 2.0 * kPi / p.wheel_teeth;
   for (int w = 0; w < kNumWheels && p.missing_reading_bound; ++w) {
     if (s.has(omega_bit(w)) || !(seen_ & omega_bit(w)) || t_omega_[w] < 0.0 || (health_.excluded() & (1u << (kZOmegaFL + w)))) continue;
     const double elapsed = s.t - t_omega_[w];
     if (!(elapsed > 1.5 * wheel_interval_)) continue;
+    // Only for a wheel last read slow enough that its edges come less than
+    // about once per sample interval (tooth period >= half the interval): at
+    // speed a missing sample is a dropout, not a slow wheel.
+    if (!(last_reading_[w] * wheel_interval_ <= 2.0 * pitch)) continue;
     const double B = pitch / elapsed;
     const int o = Model::kOmega + w;
     if (!(x(o) > B)) continue;
     Filter::StateMat& P = filter_.mutable_P();
     const double S = P(o, o) + 0.25 * B * B;
+    if (!(S > 0.0)) continue;
     const Filter::StateVec k = P.col(o) / S;
     x -= k * (x(o) - B);
     const Filter::StateVec po = P.col(o);

@@ -91,6 +91,7 @@ class TireForceEstimator {
   double wheel_interval_ = 1e9;
   PerWheel<double> free_since_{-1.0, -1.0, -1.0, -1.0};
   PerWheel<bool> reads_zero_{};  // each wheel's last reading was 0 (below wheel_speed_min)
+  PerWheel<double> last_reading_{};  // each wheel's last reading the sensor checks let through, rad/s
   PerWheel<double> wheel_flag_t_{-1e9, -1e9, -1e9, -1e9};  // last time each wheel's speed was over the gate  // since when each wheel has had no brake or drive torque  // shortest interval between readings seen, s
 };
 

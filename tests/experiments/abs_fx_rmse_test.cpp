@@ -11,8 +11,9 @@
 // its wheel equation no longer contains its force, and the force random walks
 // ran off in the directions that ax and the gyro do not see (ice: 1.4 kN RMSE
 // on a 0.38 kN force). The missing-reading bound and the locked-wheel hold
-// (EstimatorParams::missing_reading_bound, locked_hold) are what this file
-// checks, beside the target.
+// (EstimatorParams::missing_reading_bound, locked_hold; off by default for
+// their cost in the sensor-fault runs, README) are what this file checks,
+// switched on, beside the target.
 #include <gtest/gtest.h>
 
 #include "tests/target.hpp"
@@ -32,12 +33,11 @@ namespace {
 
 using test::kScenarios;
 
-Json estimation(const std::string& scenario, const std::string& abs, bool fixes = true) {
+Json estimation(const std::string& scenario, const std::string& abs, bool fixes) {
   std::vector<Override> ov = {parse_override("controller.abs=\"" + abs + "\"")};
-  if (!fixes) {
-    ov.push_back(parse_override("estimator.locked_hold=false"));
-    ov.push_back(parse_override("estimator.missing_reading_bound=false"));
-  }
+  const std::string on = fixes ? "true" : "false";
+  ov.push_back(parse_override("estimator.locked_hold=" + on));
+  ov.push_back(parse_override("estimator.missing_reading_bound=" + on));
   return run_scenario(load_scenario(kScenarios + scenario + ".json", ov), RunOptions{}).metrics["estimation"];
 }
 
@@ -46,7 +46,7 @@ double number(const Json& v) { return v.is_number() ? v.get<double>() : std::nan
 TEST(AbsFxRmse, PerWheelFxRmseInAbsBrakingOnDryAndSnow) {
   for (const char* sc : {"brake_dry", "brake_snow"}) {
     for (const char* abs : {"baseline", "peak_aware", "oracle"}) {
-      const Json e = estimation(sc, abs);
+      const Json e = estimation(sc, abs, true);
       const double rel = number(e["fx_rmse_rel_max"]);
       std::printf("%s %s: Fx RMSE fl %.0f fr %.0f rl %.0f rr %.0f N, worst wheel %.1f %% of its largest |Fx|; vx RMSE %.3f m/s\n", sc, abs,
                   number(e["fx_fl_rmse_N"]), number(e["fx_fr_rmse_N"]), number(e["fx_rl_rmse_N"]), number(e["fx_rr_rmse_N"]), 100.0 * rel,

@@ -87,7 +87,10 @@ class TireForceEstimator {
   std::uint32_t seen_ = 0;
   bool started_ = false;
   double first_t_ = -1.0;  // time of the first frame
-  PerWheel<double> t_omega_{-1.0, -1.0, -1.0, -1.0};  // time of each wheel's last reading
+  PerWheel<double> t_omega_{-1.0, -1.0, -1.0, -1.0};  // measurement time of each wheel's last reading
+  // SensorBit mask of the stamped channels (SensorFrame::sample_t) whose
+  // latest sample came stale (stamped before its frame: a delayed message).
+  std::uint32_t stale_ = 0;
   double wheel_interval_ = 1e9;
   PerWheel<double> free_since_{-1.0, -1.0, -1.0, -1.0};
   PerWheel<bool> reads_zero_{};  // each wheel's last reading was 0 (below wheel_speed_min)

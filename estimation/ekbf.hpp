@@ -591,6 +591,16 @@ class Ekbf {
   static void sym_sum(const Cols& Y, StateMat* out) {
     sym_pass(Y, out, [](auto, auto v, int) { return v; });
   }
+#if defined(__SSE2__)
+  // The 2 x 2 block of column-major src at rows i, i+1 and columns j, j+1,
+  // transposed into dst at rows j, j+1 and columns i, i+1 (dst may be src
+  // when the blocks do not overlap).
+  static void transpose_block(const double* src, double* dst, int i, int j) {
+    const __m128d a0 = _mm_loadu_pd(src + i + N * j), a1 = _mm_loadu_pd(src + i + N * (j + 1));
+    _mm_storeu_pd(dst + j + N * i, _mm_unpacklo_pd(a0, a1));
+    _mm_storeu_pd(dst + j + N * (i + 1), _mm_unpackhi_pd(a0, a1));
+  }
+#endif
   // P(j, i) = P(i, j) for i > j (the lower triangle mirrored).
   static void mirror_lower(StateMat* P) {
     double* p = P->data();
@@ -599,11 +609,7 @@ class Ekbf {
     constexpr int E = N & ~1;
     for (int j = 0; j < E; j += 2) {
       p[j + N * (j + 1)] = p[j + 1 + N * j];
-      for (int i = j + 2; i < E; i += 2) {
-        const __m128d a0 = _mm_loadu_pd(p + i + N * j), a1 = _mm_loadu_pd(p + i + N * (j + 1));
-        _mm_storeu_pd(p + j + N * i, _mm_unpacklo_pd(a0, a1));
-        _mm_storeu_pd(p + j + N * (i + 1), _mm_unpackhi_pd(a0, a1));
-      }
+      for (int i = j + 2; i < E; i += 2) transpose_block(p, p, i, j);
     }
     j0 = E;
 #endif
@@ -618,11 +624,7 @@ class Ekbf {
 #if defined(__SSE2__)
     constexpr int E = N & ~1;
     for (int j = 0; j < E; j += 2)
-      for (int i = 0; i < E; i += 2) {
-        const __m128d a0 = _mm_loadu_pd(a + i + N * j), a1 = _mm_loadu_pd(a + i + N * (j + 1));
-        _mm_storeu_pd(o + j + N * i, _mm_unpacklo_pd(a0, a1));
-        _mm_storeu_pd(o + j + N * (i + 1), _mm_unpackhi_pd(a0, a1));
-      }
+      for (int i = 0; i < E; i += 2) transpose_block(a, o, i, j);
     j0 = E;
 #endif
     for (int j = 0; j < N; ++j)

@@ -12,6 +12,9 @@
 #include "common/error.hpp"
 #include "common/json_io.hpp"
 #include "tire/magic_formula.hpp"
+#include "tire/magic_formula_impl.hpp"
+
+#include <unsupported/Eigen/NonLinearOptimization>
 
 namespace griplab {
 
@@ -180,6 +183,226 @@ std::vector<ExtractSample> select_samples(const ExtractSeries& s, MfDirection di
   return out;
 }
 
+
+double pex1_for_braking_peak(const TirFile& tir, double fz, double slip) {
+  using namespace mf_detail;
+  if (!(fz > 0.0) || !(slip > 0.0)) return kNaN;
+  TireInput<double> in;
+  in.fz = fz;
+  in.kappa = -slip;
+  in.vx = tir.LONGVL;
+  const Common<double> c = common(tir, MfOptions{}, in, RoadScale{}, false);
+  const double Cx = tir.PCX1 * tir.LCX;
+  if (!(Cx > 1.0)) return kNaN;
+  const double dfz = c.dfz, dpi = c.dpi;
+  const double mux = (tir.PDX1 + tir.PDX2 * dfz) * (1.0 + tir.PPX3 * dpi + tir.PPX4 * dpi * dpi) * c.lmux;  // 4.E13, gamma 0
+  const double Dx = mux * c.fz;
+  const double Kxk = c.fz * (tir.PKX1 + tir.PKX2 * dfz) * std::exp(tir.PKX3 * dfz) *
+                     (1.0 + tir.PPX1 * dpi + tir.PPX2 * dpi * dpi) * c.lkx;  // 4.E15
+  const double Bx = Kxk / (Cx * Dx + kEps * sgn(Dx));                    // 4.E16
+  const double kx = c.kappa + (tir.PHX1 + tir.PHX2 * dfz) * tir.LHX;    // 4.E10, 4.E17
+  const double u = -Bx * kx;
+  if (!(u > 0.0)) return kNaN;
+  const double E = (u - std::tan(M_PI / (2.0 * Cx))) / (u - std::atan(u));
+  const double efac = (1.0 - tir.PEX4 * sgn(kx)) * tir.LEX;  // 4.E14
+  if (!std::isfinite(E) || efac == 0.0) return kNaN;
+  return E / efac - tir.PEX2 * dfz - tir.PEX3 * dfz * dfz;
+}
+
+namespace {
+
+// chi2 of a longitudinal curve whose peak is held at |kappa| = slip (see
+// profile_slip_at_peak): residuals of the samples in units of the fit's
+// effective noise, the held keys' prior rows, the plausible box.
+struct PeakSlipFunctor {
+  using Scalar = double;
+  enum { InputsAtCompileTime = Eigen::Dynamic, ValuesAtCompileTime = Eigen::Dynamic };
+  using InputType = Eigen::VectorXd;
+  using ValueType = Eigen::VectorXd;
+  using JacobianType = Eigen::MatrixXd;
+  static constexpr int kFree = 5;  // PDX1 PDX2 PKX1 PKX2 PCX1 (mf_fit_keys order; PEX1 = index 5 eliminated)
+
+  const TirFile* base = nullptr;  // the fit's tire (fitted and held values)
+  const std::vector<MfSample>* samples = nullptr;
+  double fz = 0.0, slip = 0.0, inv_sigma = 1.0;
+  struct Prior {
+    int key = 0;  // index in mf_fit_keys
+    double value = 0.0, inv_sigma = 0.0;
+  };
+  std::vector<Prior> priors;
+  std::array<std::array<double, 3>, kMfFitKeys> box{};  // lo, hi, weight
+
+  int inputs() const { return kFree; }
+  int n() const { return static_cast<int>(samples->size()); }
+  int values() const { return n() + static_cast<int>(priors.size()) + kMfFitKeys; }
+
+  // The tire at q with PEX1 from the peak condition; pe1 NaN: no such curve.
+  TirFile with(const Eigen::VectorXd& q, double* pe1) const {
+    TirFile t = *base;
+    const auto& keys = mf_fit_keys(MfDirection::longitudinal);
+    for (int i = 0; i < kFree; ++i) t.set(keys[static_cast<std::size_t>(i)], q[i]);
+    *pe1 = pex1_for_braking_peak(t, fz, slip);
+    if (std::isfinite(*pe1)) t.set("PEX1", *pe1);
+    return t;
+  }
+  static double outside(double v, const std::array<double, 3>& b) { return v > b[1] ? v - b[1] : v < b[0] ? v - b[0] : 0.0; }
+  static double key_value(const Eigen::VectorXd& q, double pe1, int k) { return k < kFree ? q[k] : pe1; }
+
+  int operator()(const Eigen::VectorXd& q, Eigen::VectorXd& r) const {
+    double pe1 = kNaN;
+    const TirFile t = with(q, &pe1);
+    if (!std::isfinite(pe1)) return -1;
+    for (int k = 0; k < n(); ++k) {
+      const MfSample& s = (*samples)[static_cast<std::size_t>(k)];
+      r[k] = (mf_sample_force_gradient(t, MfDirection::longitudinal, s, {}, nullptr) - s.force) * inv_sigma;
+    }
+    int row = n();
+    for (const Prior& p : priors) r[row++] = (key_value(q, pe1, p.key) - p.value) * p.inv_sigma;
+    for (int k = 0; k < kMfFitKeys; ++k) r[row++] = box[k][2] * outside(key_value(q, pe1, k), box[k]);
+    return r.allFinite() ? 0 : -1;
+  }
+
+  int df(const Eigen::VectorXd& q, Eigen::MatrixXd& jac) const {
+    double pe1 = kNaN;
+    const TirFile t = with(q, &pe1);
+    if (!std::isfinite(pe1)) return -1;
+    // dPEX1/dq by central differences of the closed form (cheap: one load).
+    double dpe[kFree];
+    for (int i = 0; i < kFree; ++i) {
+      const double h = 1e-6 * std::max(std::abs(q[i]), 1e-2);
+      Eigen::VectorXd qp = q, qm = q;
+      qp[i] += h;
+      qm[i] -= h;
+      double ep = kNaN, em = kNaN;
+      with(qp, &ep);
+      with(qm, &em);
+      dpe[i] = (ep - em) / (2.0 * h);
+    }
+    jac.setZero();
+    double g[kMfFitKeys];
+    for (int k = 0; k < n(); ++k) {
+      mf_sample_force_gradient(t, MfDirection::longitudinal, (*samples)[static_cast<std::size_t>(k)], {}, g);
+      for (int i = 0; i < kFree; ++i) jac(k, i) = (g[i] + g[5] * dpe[i]) * inv_sigma;
+    }
+    auto key_row = [&](int row, int key, double w) {
+      if (key < kFree) jac(row, key) = w;
+      else
+        for (int i = 0; i < kFree; ++i) jac(row, i) = w * dpe[i];
+    };
+    int row = n();
+    for (const Prior& p : priors) key_row(row++, p.key, p.inv_sigma);
+    for (int k = 0; k < kMfFitKeys; ++k, ++row)
+      if (outside(key_value(q, pe1, k), box[k]) != 0.0) key_row(row, k, box[k][2]);
+    return jac.allFinite() ? 0 : -1;
+  }
+};
+
+}  // namespace
+
+SlipAtPeakProfile profile_slip_at_peak(const MfFitResult& fit, const TirFile& nominal,
+                                       const std::vector<MfSample>& samples, double fz, double level_sigma) {
+  SlipAtPeakProfile out;
+  const auto& keys = mf_fit_keys(MfDirection::longitudinal);
+  const int n = static_cast<int>(samples.size());
+  const double sig = fit.residual_sigma_N * std::sqrt(fit.covariance_inflation);
+  double force_rms = 0.0;
+  for (const MfSample& sm : samples) force_rms += sm.force * sm.force;
+  force_rms = std::max(std::sqrt(force_rms / std::max(n, 1)), 1.0);
+  if (n < 3 * kMfFitKeys) {
+    out.why_not = "too few samples";
+    return out;
+  }
+  PeakSlipFunctor fun;
+  fun.base = &fit.tir;
+  fun.samples = &samples;
+  fun.fz = fz;
+  // Noise-free samples (a --truth run of the same model): a floor keeps the
+  // scale finite; the profile is then a spike at the fitted slip.
+  fun.inv_sigma = 1.0 / std::max(sig, 1e-9 * force_rms);
+  for (const auto& h : fit.held) {
+    const int k = static_cast<int>(std::find(keys.begin(), keys.end(), h.key) - keys.begin());
+    if (k < kMfFitKeys && h.prior_sigma > 0.0) fun.priors.push_back({k, h.value, 1.0 / h.prior_sigma});
+  }
+  for (int k = 0; k < kMfFitKeys; ++k) {
+    const auto [lo, hi] = mf_plausible_range(nominal, keys[static_cast<std::size_t>(k)]);
+    fun.box[static_cast<std::size_t>(k)] = {lo, hi, 10.0 * std::sqrt(static_cast<double>(n)) * force_rms * fun.inv_sigma / (hi - lo)};
+  }
+  const MfPeak pk = mf_pure_peak(fit.tir, MfDirection::longitudinal, fz);
+  if (!(pk.slip > 0.0)) {
+    out.why_not = "no peak of the fitted curve";
+    return out;
+  }
+  Eigen::VectorXd q0(PeakSlipFunctor::kFree);
+  for (int i = 0; i < PeakSlipFunctor::kFree; ++i) q0[i] = fit.tir.get(keys[static_cast<std::size_t>(i)]);
+  auto chi2_at = [&](double slip, Eigen::VectorXd& q) {
+    fun.slip = slip;
+    Eigen::LevenbergMarquardt<PeakSlipFunctor> lm(fun);
+    lm.parameters.maxfev = 400;
+    lm.parameters.xtol = 1e-10;
+    lm.parameters.ftol = 1e-12;
+    Eigen::VectorXd x = q;
+    lm.minimize(x);
+    Eigen::VectorXd r(fun.values());
+    if (fun(x, r) != 0) return kNaN;
+    q = x;
+    return r.squaredNorm();
+  };
+  // From the fitted slip outward on a geometric grid (steps of 3 %), each
+  // point started from its neighbour's coefficients, until chi2 has risen
+  // well past the threshold or the grid ends.
+  const double z2 = level_sigma * level_sigma, step = 1.03, s_min = 0.01, s_max = 0.6;
+  std::vector<std::pair<double, double>> pts;
+  Eigen::VectorXd qc = q0;
+  const double c0 = chi2_at(pk.slip, qc);
+  if (!std::isfinite(c0)) {
+    out.why_not = "no curve through the fitted peak";
+    return out;
+  }
+  pts.emplace_back(pk.slip, c0);
+  double cmin = c0;
+  for (int side : {-1, 1}) {
+    Eigen::VectorXd q = qc;
+    double s = pk.slip;
+    for (;;) {
+      s = side > 0 ? s * step : s / step;
+      if (s < s_min || s > s_max) break;
+      const double c = chi2_at(s, q);
+      if (!std::isfinite(c)) break;  // no curve of the box peaks here
+      pts.emplace_back(s, c);
+      cmin = std::min(cmin, c);
+      if (c - cmin > 4.0 * z2 + 10.0) break;
+    }
+  }
+  std::sort(pts.begin(), pts.end());
+  std::size_t ib = 0;
+  for (std::size_t i = 0; i < pts.size(); ++i) {
+    out.slip.push_back(pts[i].first);
+    out.delta_chi2.push_back(pts[i].second - cmin);
+    if (pts[i].second == cmin) ib = i;
+  }
+  out.best_slip = pts[ib].first;
+  // Walk out from the minimum to the first crossing of z2 on each side.
+  const auto& d = out.delta_chi2;
+  std::size_t i = ib;
+  while (i > 0 && d[i - 1] <= z2) --i;
+  if (i == 0) {
+    out.lo = out.slip[0];
+    out.lo_open = true;
+  } else {
+    out.lo = out.slip[i - 1] + (z2 - d[i - 1]) * (out.slip[i] - out.slip[i - 1]) / (d[i] - d[i - 1]);
+  }
+  std::size_t j = ib;
+  while (j + 1 < d.size() && d[j + 1] <= z2) ++j;
+  if (j + 1 == d.size()) {
+    out.hi = out.slip[j];
+    out.hi_open = true;
+  } else {
+    out.hi = out.slip[j] + (z2 - d[j]) * (out.slip[j + 1] - out.slip[j]) / (d[j + 1] - d[j]);
+  }
+  out.computed = true;
+  return out;
+}
+
 namespace {
 
 std::vector<MfSample> thin(const std::vector<const ExtractSample*>& v, int max_n) {
@@ -212,10 +435,17 @@ void fit_entry(ExtractEntry& e, const std::vector<const ExtractSample*>& v, MfDi
   }
   e.fz_ref_N = fz_sum / fz_n;
   MfFitOptions fo;
-  e.fit = fit_magic_formula(nominal, dir, thin(v, opt.max_samples), fo);
+  const std::vector<MfSample> samples = thin(v, opt.max_samples);
+  e.fit = fit_magic_formula(nominal, dir, samples, fo);
   e.fitted = true;
   e.peak = mf_peak_with_ci(e.fit, dir, e.fz_ref_N, fo);
   e.peak_reached = e.excited_slip_max >= e.peak.slip;
+  if (dir == MfDirection::longitudinal && opt.profile_slip_at_peak) {
+    e.slip_profile = profile_slip_at_peak(e.fit, nominal, samples, e.fz_ref_N, fo.ci_level_sigma);
+    // Reached only when the data also rule out a peak beyond the excited range.
+    if (e.slip_profile.computed)
+      e.peak_reached = e.peak_reached && !e.slip_profile.hi_open && e.slip_profile.hi <= e.excited_slip_max;
+  }
   e.mu_at_slip_max = mf_curve_with_sigma(e.fit, dir, e.fz_ref_N, e.excited_slip_max, fo);
   e.mu_peak_lower_bound = e.mu_at_slip_max.mu - fo.ci_level_sigma * e.mu_at_slip_max.sigma;
   // The rig: the plant's tire on the run's road, swept at three loads.
@@ -347,11 +577,23 @@ void write_extract(const std::string& out, const ExtractResult& r, const std::st
       return j;
     }
     j["peak_reached"] = e.peak_reached;
+    const SlipAtPeakProfile& pr = e.slip_profile;
     if (e.peak_reached) {
       j["mu_peak"] = e.peak.mu;
       j["mu_peak_ci"] = {e.peak.mu_lo, e.peak.mu_hi};
       j["slip_at_peak"] = e.peak.slip;
-      j["slip_at_peak_ci"] = {e.peak.slip_lo, e.peak.slip_hi};
+      // The profile interval when there is one (longitudinal; closed when reached).
+      if (pr.computed)
+        j["slip_at_peak_ci"] = {pr.lo_open ? Json(nullptr) : Json(pr.lo), Json(pr.hi)};
+      else
+        j["slip_at_peak_ci"] = {e.peak.slip_lo, e.peak.slip_hi};
+    } else if (pr.computed) {
+      // Not reached, with the profile: what the data say about the slip of
+      // the peak ([lo, null] when they give no upper bound).
+      j["mu_peak"] = nullptr;
+      j["mu_peak_ci"] = {e.mu_peak_lower_bound, nullptr};
+      j["slip_at_peak"] = nullptr;
+      j["slip_at_peak_ci"] = {pr.lo_open ? Json(nullptr) : Json(pr.lo), pr.hi_open ? Json(nullptr) : Json(pr.hi)};
     } else {
       // An extrapolation is not a measurement: the peak is at least the
       // fitted curve at the largest excited slip (its lower 90 % bound), at a
@@ -422,7 +664,15 @@ void write_extract(const std::string& out, const ExtractResult& r, const std::st
                                           {"nominal", e.fit.start[k]}};
     }
     j["mu_peak_sigma"] = e.peak.mu_sigma;
-    j["slip_at_peak_sigma"] = e.peak.slip_sigma;
+    j["slip_at_peak_sigma"] = e.peak.slip_sigma;  // delta method
+    j["slip_at_peak_delta_method_ci"] = {e.peak.slip_lo, e.peak.slip_hi};
+    if (e.slip_profile.computed) {
+      const SlipAtPeakProfile& pr = e.slip_profile;
+      j["slip_at_peak_profile"] = {{"best_slip", pr.best_slip}, {"lo", pr.lo}, {"hi", pr.hi}, {"lo_open", pr.lo_open},
+                                   {"hi_open", pr.hi_open}, {"slip", pr.slip}, {"delta_chi2", pr.delta_chi2}};
+    } else if (!e.slip_profile.why_not.empty()) {
+      j["slip_at_peak_profile"] = {{"why_not", e.slip_profile.why_not}};
+    }
     for (const auto& c : e.rig)
       j["rig"].push_back({{"fz_N", c.fz_N},
                           {"rmse_percent_of_peak", c.rmse_percent_of_peak},

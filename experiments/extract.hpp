@@ -41,6 +41,12 @@ struct ExtractOptions {
   // plant's wheels incline with the body: gamma = phi), so the fit sees the
   // tire at the camber it ran at and the rig compares at zero camber.
   bool camber_from_roll = true;
+  // Longitudinal: the 90 % interval of the slip of the peak by profile
+  // likelihood (profile_slip_at_peak) instead of the delta method, and the
+  // peak counted as reached only when that interval ends inside the excited
+  // range. Off: the delta method and "fitted slip of the peak <= largest
+  // excited slip" (before 2026-12-18).
+  bool profile_slip_at_peak = true;
 };
 
 // The columns the extraction reads, per wheel fl fr rl rr (NaN where absent).
@@ -76,6 +82,39 @@ struct ExtractSample {
 std::vector<ExtractSample> select_samples(const ExtractSeries& s, MfDirection dir, const ExtractOptions& opt,
                                           const std::array<bool, 4>& mirror);
 
+// The PEX1 that puts the braking-side peak of the pure-slip Fx curve of
+// `tir` (zero camber, road mu 1) at load fz at |kappa| = slip, every other
+// coefficient as in `tir`: at the peak the Magic Formula's argument is
+// C atan(phi) = -pi/2, so with u = Bx |kappa - SHx| the curvature is
+// E = (u - tan(pi / (2 C))) / (u - atan u) (4.E9-4.E17), and PEX1 follows
+// from 4.E14 at that load. NaN when no E gives a peak there (C <= 1, or a
+// degenerate B).
+double pex1_for_braking_peak(const TirFile& tir, double fz, double slip);
+
+// Profile likelihood of the slip of the peak kappa_p of a longitudinal fit at
+// load fz. For each kappa_p of a grid, PEX1 is eliminated by
+// pex1_for_braking_peak and the other five candidates (PDX1 PDX2 PKX1 PKX2
+// PCX1) are refitted by Levenberg-Marquardt to
+//   chi2(kappa_p) = |r|^2 / (f s^2) + sum over the fit's held keys of ((p - nominal) / prior sigma)^2
+// (s^2, f: the fit's residual variance and autocorrelation inflation; the
+// held keys are free under their prior, as the fit's interval assumes; every
+// key kept in its plausible box). The interval is {kappa_p : chi2 - min chi2
+// <= level^2}, linearly interpolated between grid points; a side that is
+// still inside at the end of the grid (|kappa| 0.01 .. 0.6, or where no
+// curve in the box peaks) is open: the data do not bound it. Unlike the
+// delta method, this does not assume that the slip of the peak is linear in
+// the coefficients, which fails on a flat top (E and C trade off).
+struct SlipAtPeakProfile {
+  bool computed = false;
+  std::string why_not;
+  double best_slip = 0.0;    // grid point of the smallest chi2
+  double lo = 0.0, hi = 0.0;  // the interval (an open side: the last grid point inside)
+  bool lo_open = false, hi_open = false;
+  std::vector<double> slip, delta_chi2;  // the profile, by increasing slip
+};
+SlipAtPeakProfile profile_slip_at_peak(const MfFitResult& fit, const TirFile& nominal,
+                                       const std::vector<MfSample>& samples, double fz, double level_sigma);
+
 // Fitted curve against the tire rig (the plant's tire swept at a load).
 struct RigComparison {
   double fz_N = 0.0;
@@ -96,7 +135,11 @@ struct ExtractEntry {
   // The data reach the fitted peak: the largest excited |slip| is at least
   // the fitted slip of the peak. When not, the peak is an extrapolation:
   // extract.json reports mu_peak null with the lower bound below.
+  // Longitudinal with profile_slip_at_peak: also the profile interval of the
+  // slip of the peak must close inside the excited range (the data rule out a
+  // peak beyond it).
   bool peak_reached = false;
+  SlipAtPeakProfile slip_profile;  // longitudinal (computed false otherwise)
   MfCurvePoint mu_at_slip_max;  // fitted curve at excited_slip_max and fz_ref
   double mu_peak_lower_bound = 0.0;  // mu_at_slip_max.mu - level x sigma
   MfFitResult fit;

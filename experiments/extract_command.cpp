@@ -67,18 +67,26 @@ int cmd_extract(int argc, char** argv) {
   write_extract(out, r, nominal_path.empty() ? tire : nominal_path, opt);
   write_extract_paths(dir, out, plant_tire, r.road_mu);
   auto line = [](const char* kind, const ExtractEntry& e) {
+    std::string prof;
+    if (e.slip_profile.computed) {
+      char b[160];
+      std::snprintf(b, sizeof b, "; slip of peak 90 %% (profile) [%s, %s]",
+                    e.slip_profile.lo_open ? "open" : std::to_string(e.slip_profile.lo).substr(0, 6).c_str(),
+                    e.slip_profile.hi_open ? "open" : std::to_string(e.slip_profile.hi).substr(0, 6).c_str());
+      prof = b;
+    }
     std::string held;
     for (const auto& h : e.fit.held) held += (held.empty() ? "" : ",") + h.key;
     if (held.empty()) held = "none";
     if (e.fitted && e.peak_reached)
-      std::printf("%s %s: mu_peak %.4f [%.4f, %.4f] at slip %.4f, %d samples, rig: peak %+.2f %%, slip %+.2f %%, RMSE %.2f %% of peak; held at nominal: %s\n",
+      std::printf("%s %s: mu_peak %.4f [%.4f, %.4f] at slip %.4f, %d samples, rig: peak %+.2f %%, slip %+.2f %%, RMSE %.2f %% of peak; held at nominal: %s%s\n",
                   kind, e.name.c_str(), e.peak.mu, e.peak.mu_lo, e.peak.mu_hi, e.peak.slip, e.samples,
                   e.rig[1].mu_peak_error_percent, e.rig[1].slip_at_peak_error_percent, e.rig[1].rmse_percent_of_peak,
-                  held.c_str());
+                  held.c_str(), prof.c_str());
     else if (e.fitted)
-      std::printf("%s %s: peak not reached (largest excited slip %.4f): mu_peak >= %.4f (extrapolated %.4f [%.4f, %.4f] at slip %.4f), %d samples, rig: RMSE %.2f %% of peak over the excited range; held at nominal: %s\n",
+      std::printf("%s %s: peak not reached (largest excited slip %.4f): mu_peak >= %.4f (extrapolated %.4f [%.4f, %.4f] at slip %.4f), %d samples, rig: RMSE %.2f %% of peak over the excited range; held at nominal: %s%s\n",
                   kind, e.name.c_str(), e.excited_slip_max, e.mu_peak_lower_bound, e.peak.mu, e.peak.mu_lo, e.peak.mu_hi,
-                  e.peak.slip, e.samples, e.rig[1].rmse_percent_of_peak, held.c_str());
+                  e.peak.slip, e.samples, e.rig[1].rmse_percent_of_peak, held.c_str(), prof.c_str());
     else
       std::printf("%s %s: no fit (%s)\n", kind, e.name.c_str(), e.why_not.c_str());
   };

@@ -4,6 +4,8 @@
 #include "experiments/extract.hpp"
 
 #include <cmath>
+#include <cstdio>
+#include <random>
 #include <string>
 
 #include <gtest/gtest.h>
@@ -169,6 +171,120 @@ TEST(Extract, DropsSamplesNearWheelLock) {
     if (e.t < 4.8) ++before;
   }
   EXPECT_GE(before, 400);  // 0.5 .. 4.8 s at 100 Hz are kept
+}
+
+
+// The closed form behind the profile: PEX1 from pex1_for_braking_peak puts
+// the braking-side peak of the pure-slip curve (MagicFormula::peak_fx's
+// search) at the requested slip, for tires of several MF versions, loads
+// and slips.
+TEST(Extract, PeakSlipClosedFormPutsTheBrakingPeakThere) {
+  int checked = 0;
+  for (const char* f : {"Chrono_Sedan_Pac02Tire.tir", "PacejkaBook_Defaults.tir", "reference_tire_tvd3.tir",
+                        "TNO_car205_60R15.tir", "MFevaljl_MagicFormula52_Parameters.tir"}) {
+    const TirFile base = load_tir_file(std::string(GRIPLAB_SOURCE_DIR) + "/data/tires/" + f);
+    for (double fz : {1500.0, 3000.0, 4500.0, 6500.0})
+      for (double slip : {0.06, 0.1, 0.15, 0.2, 0.3}) {
+        const double pe1 = pex1_for_braking_peak(base, fz, slip);
+        if (!std::isfinite(pe1)) continue;
+        TirFile t = base;
+        t.set("PEX1", pe1);
+        // E at this load must be below 1 for a peak (4.E14's clip); skip the curves that have none.
+        const MfPeak pk = mf_pure_peak(t, MfDirection::longitudinal, fz);
+        if (pk.slip >= 0.999) continue;
+        EXPECT_NEAR(pk.slip, slip, 1e-5) << f << " fz " << fz;
+        ++checked;
+      }
+  }
+  EXPECT_GE(checked, 60);
+}
+
+// A braking ramp of one wheel (fl) on a known tire: kappa from 0 to
+// -kappa_end over 10 s at 100 Hz, 4 kN plus a little load transfer, Fx with
+// white noise of sigma_N (the EKBF's Fx noise scale is 100-150 N).
+ExtractSeries braking_ramp(const TirFile& tir, double kappa_end, double sigma_N, unsigned seed) {
+  ExtractSeries s = synthetic(tir, 10.0, [](double) { return 0.0; });
+  MagicFormula mf(tir);
+  std::mt19937 rng(seed);
+  std::normal_distribution<double> noise(0.0, sigma_N);
+  auto& w = s.wheel[0];
+  for (std::size_t i = 0; i < s.t.size(); ++i) {
+    const double k = -kappa_end * s.t[i] / 10.0;
+    w.kappa[i] = k;
+    w.alpha[i] = 0.0;
+    w.fz[i] = 4000.0 + 2000.0 * std::abs(k);
+    w.fx_true[i] = mf.eval_d(w.fz[i], k, 0.0, 0.0, 20.0).fx;
+    w.fx[i] = w.fx_true[i] + noise(rng);
+  }
+  return s;
+}
+
+// The sedan's tire has a flat top (Fx within 1 % of its peak over kappa
+// 0.11 .. 0.15). A ramp that stops at 0.8 x the slip of the peak (as
+// characterise_braking does) must not report a peak; its profile interval
+// must cover the true slip of the peak at about the nominal rate. A ramp
+// through the peak (a slip-controlled rig) reports it reached, with a
+// closed interval that covers it.
+TEST(Extract, FlatTopSlipOfPeakWithinItsProfileInterval) {
+  const TirFile tir = load_tir_file(kTire);
+  const double fz_mid = 4000.0 + 2000.0 * 0.06;
+  const double kp = mf_pure_peak(tir, MfDirection::longitudinal, fz_mid).slip;
+  ASSERT_GT(kp, 0.13);
+  const int seeds = 12;
+  int covered_short = 0, covered_long = 0, old_rule_reached = 0, delta_short = 0, open_short = 0;
+  for (int seed = 1; seed <= seeds; ++seed) {
+    {
+      const ExtractSeries s = braking_ramp(tir, 0.8 * kp, 130.0, static_cast<unsigned>(seed));
+      const ExtractResult r = run_extract(s, tir, ExtractOptions{});
+      const ExtractEntry& e = r.wheel[0];
+      ASSERT_TRUE(e.fitted) << e.why_not;
+      ASSERT_TRUE(e.slip_profile.computed) << e.slip_profile.why_not;
+      const double want = mf_pure_peak(tir, MfDirection::longitudinal, e.fz_ref_N).slip;
+      EXPECT_FALSE(e.peak_reached) << "seed " << seed << ": profile [" << e.slip_profile.lo << ", " << e.slip_profile.hi
+                                   << "], data to " << e.excited_slip_max;
+      if (e.excited_slip_max >= e.peak.slip) ++old_rule_reached;
+      if (e.slip_profile.lo <= want && (e.slip_profile.hi_open || want <= e.slip_profile.hi)) ++covered_short;
+      if (e.peak.slip_lo <= want && want <= e.peak.slip_hi) ++delta_short;
+      if (e.slip_profile.hi_open) ++open_short;
+      EXPECT_LE(e.slip_profile.lo, e.slip_profile.hi);
+    }
+    {
+      const ExtractSeries s = braking_ramp(tir, 2.0 * kp, 130.0, static_cast<unsigned>(100 + seed));
+      const ExtractResult r = run_extract(s, tir, ExtractOptions{});
+      const ExtractEntry& e = r.wheel[0];
+      ASSERT_TRUE(e.fitted) << e.why_not;
+      ASSERT_TRUE(e.slip_profile.computed) << e.slip_profile.why_not;
+      const double want = mf_pure_peak(tir, MfDirection::longitudinal, e.fz_ref_N).slip;
+      EXPECT_TRUE(e.peak_reached) << "seed " << seed;
+      EXPECT_FALSE(e.slip_profile.lo_open || e.slip_profile.hi_open);
+      EXPECT_LT(e.slip_profile.hi - e.slip_profile.lo, 0.3 * want);
+      if (e.slip_profile.lo <= want && want <= e.slip_profile.hi) ++covered_long;
+    }
+  }
+  // 90 % intervals: at least 9 of 12 (a binomial(12, 0.9) gives fewer in 2.6 % of cases).
+  EXPECT_GE(covered_short, 9);
+  EXPECT_GE(covered_long, 9);
+  RecordProperty("covered_short", covered_short);
+  RecordProperty("covered_long", covered_long);
+  RecordProperty("old_rule_reached", old_rule_reached);
+  std::printf("flat top: profile covers the slip of the peak in %d / %d (ramp to 0.8 kp) and %d / %d (to 2 kp); "
+              "the old rule called the short ramp's peak reached in %d / %d; the delta method's interval covers it in "
+              "%d / %d; the profile's upper side is open in %d / %d\n",
+              covered_short, seeds, covered_long, seeds, old_rule_reached, seeds, delta_short, seeds, open_short, seeds);
+}
+
+// Noise-free samples of the model itself: the profile collapses onto the
+// fitted (true) slip of the peak.
+TEST(Extract, NoiseFreeProfileIsTheTrueSlipOfThePeak) {
+  const TirFile tir = load_tir_file(kTire);
+  const ExtractSeries s = braking_ramp(tir, 0.3, 0.0, 1);
+  const ExtractResult r = run_extract(s, tir, ExtractOptions{});
+  const ExtractEntry& e = r.wheel[0];
+  ASSERT_TRUE(e.slip_profile.computed) << e.slip_profile.why_not;
+  const double want = mf_pure_peak(tir, MfDirection::longitudinal, e.fz_ref_N).slip;
+  EXPECT_TRUE(e.peak_reached);
+  EXPECT_NEAR(e.slip_profile.lo, want, 1e-3 * want);
+  EXPECT_NEAR(e.slip_profile.hi, want, 1e-3 * want);
 }
 
 }  // namespace

@@ -399,6 +399,7 @@ SlipAtPeakProfile profile_slip_at_peak(const MfFitResult& fit, const TirFile& no
   } else {
     out.hi = out.slip[j] + (z2 - d[j]) * (out.slip[j + 1] - out.slip[j]) / (d[j + 1] - d[j]);
   }
+  out.fit_outside = (!out.lo_open && pk.slip < out.lo) || (!out.hi_open && pk.slip > out.hi);
   out.computed = true;
   return out;
 }
@@ -669,7 +670,7 @@ void write_extract(const std::string& out, const ExtractResult& r, const std::st
     if (e.slip_profile.computed) {
       const SlipAtPeakProfile& pr = e.slip_profile;
       j["slip_at_peak_profile"] = {{"best_slip", pr.best_slip}, {"lo", pr.lo}, {"hi", pr.hi}, {"lo_open", pr.lo_open},
-                                   {"hi_open", pr.hi_open}, {"slip", pr.slip}, {"delta_chi2", pr.delta_chi2}};
+                                   {"hi_open", pr.hi_open}, {"fit_outside", pr.fit_outside}, {"slip", pr.slip}, {"delta_chi2", pr.delta_chi2}};
     } else if (!e.slip_profile.why_not.empty()) {
       j["slip_at_peak_profile"] = {{"why_not", e.slip_profile.why_not}};
     }

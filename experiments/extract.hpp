@@ -110,6 +110,11 @@ struct SlipAtPeakProfile {
   double best_slip = 0.0;    // grid point of the smallest chi2
   double lo = 0.0, hi = 0.0;  // the interval (an open side: the last grid point inside)
   bool lo_open = false, hi_open = false;
+  // The fit's own slip of the peak (held keys at nominal) lies outside the
+  // interval: letting the held keys move within their priors fits the data
+  // much better, i.e. the samples disagree with the nominal's held values
+  // (or carry a systematic error the noise model does not know).
+  bool fit_outside = false;
   std::vector<double> slip, delta_chi2;  // the profile, by increasing slip
 };
 SlipAtPeakProfile profile_slip_at_peak(const MfFitResult& fit, const TirFile& nominal,

@@ -70,9 +70,10 @@ int cmd_extract(int argc, char** argv) {
     std::string prof;
     if (e.slip_profile.computed) {
       char b[160];
-      std::snprintf(b, sizeof b, "; slip of peak 90 %% (profile) [%s, %s]",
+      std::snprintf(b, sizeof b, "; slip of peak 90 %% (profile) [%s, %s]%s",
                     e.slip_profile.lo_open ? "open" : std::to_string(e.slip_profile.lo).substr(0, 6).c_str(),
-                    e.slip_profile.hi_open ? "open" : std::to_string(e.slip_profile.hi).substr(0, 6).c_str());
+                    e.slip_profile.hi_open ? "open" : std::to_string(e.slip_profile.hi).substr(0, 6).c_str(),
+                    e.slip_profile.fit_outside ? " (the fit's own slip is outside it: the held keys disagree with the data)" : "");
       prof = b;
     }
     std::string held;

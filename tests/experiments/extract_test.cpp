@@ -285,6 +285,8 @@ TEST(Extract, NoiseFreeProfileIsTheTrueSlipOfThePeak) {
   EXPECT_TRUE(e.peak_reached);
   EXPECT_NEAR(e.slip_profile.lo, want, 1e-3 * want);
   EXPECT_NEAR(e.slip_profile.hi, want, 1e-3 * want);
+  EXPECT_FALSE(e.slip_profile.fit_outside);
+  EXPECT_FALSE(e.slip_profile.lo_open || e.slip_profile.hi_open);
 }
 
 }  // namespace

@@ -209,9 +209,32 @@ double pex1_for_braking_peak(const TirFile& tir, double fz, double slip) {
   return E / efac - tir.PEX2 * dfz - tir.PEX3 * dfz * dfz;
 }
 
+double pey1_for_lateral_peak(const TirFile& tir, double fz, double slip) {
+  using namespace mf_detail;
+  if (!(fz > 0.0) || !(slip > 0.0)) return kNaN;
+  TireInput<double> in;
+  in.fz = fz;
+  in.alpha = slip;
+  in.vx = tir.LONGVL;
+  const Common<double> c = common(tir, MfOptions{}, in, RoadScale{}, false);
+  const Fy0Out<double> y0 = fy0(tir, c, 0.0);  // By, Cy, SHy at zero camber (4.E19-4.E30)
+  if (!(y0.Cy > 1.0)) return kNaN;
+  const double ay = c.alpha_star + y0.SHy;
+  const double u = -y0.By * ay;  // -Fy > 0 on this side: By ay < 0
+  if (!(u > 0.0)) return kNaN;
+  const double E = (u - std::tan(M_PI / (2.0 * y0.Cy))) / (u - std::atan(u));
+  const double efac = (1.0 - tir.PEY3 * sgn(ay)) * tir.LEY;  // 4.E24 at gamma 0
+  if (!std::isfinite(E) || efac == 0.0) return kNaN;
+  return E / efac - tir.PEY2 * c.dfz;
+}
+
+double pe1_for_peak(const TirFile& tir, MfDirection dir, double fz, double slip) {
+  return dir == MfDirection::lateral ? pey1_for_lateral_peak(tir, fz, slip) : pex1_for_braking_peak(tir, fz, slip);
+}
+
 namespace {
 
-// chi2 of a longitudinal curve whose peak is held at |kappa| = slip (see
+// chi2 of a curve whose peak is held at |slip| = slip (see
 // profile_slip_at_peak): residuals of the samples in units of the fit's
 // effective noise, the held keys' prior rows, the plausible box.
 struct PeakSlipFunctor {
@@ -220,7 +243,9 @@ struct PeakSlipFunctor {
   using InputType = Eigen::VectorXd;
   using ValueType = Eigen::VectorXd;
   using JacobianType = Eigen::MatrixXd;
-  static constexpr int kFree = 5;  // PDX1 PDX2 PKX1 PKX2 PCX1 (mf_fit_keys order; PEX1 = index 5 eliminated)
+  static constexpr int kFree = 5;  // PD*1 PD*2 PK*1 PK*2 PC*1 (mf_fit_keys order; PE*1 = index 5 eliminated)
+
+  MfDirection dir = MfDirection::longitudinal;
 
   const TirFile* base = nullptr;  // the fit's tire (fitted and held values)
   const std::vector<MfSample>* samples = nullptr;
@@ -236,13 +261,13 @@ struct PeakSlipFunctor {
   int n() const { return static_cast<int>(samples->size()); }
   int values() const { return n() + static_cast<int>(priors.size()) + kMfFitKeys; }
 
-  // The tire at q with PEX1 from the peak condition; pe1 NaN: no such curve.
+  // The tire at q with PE*1 from the peak condition; pe1 NaN: no such curve.
   TirFile with(const Eigen::VectorXd& q, double* pe1) const {
     TirFile t = *base;
-    const auto& keys = mf_fit_keys(MfDirection::longitudinal);
+    const auto& keys = mf_fit_keys(dir);
     for (int i = 0; i < kFree; ++i) t.set(keys[static_cast<std::size_t>(i)], q[i]);
-    *pe1 = pex1_for_braking_peak(t, fz, slip);
-    if (std::isfinite(*pe1)) t.set("PEX1", *pe1);
+    *pe1 = pe1_for_peak(t, dir, fz, slip);
+    if (std::isfinite(*pe1)) t.set(keys[kFree], *pe1);
     return t;
   }
   static double outside(double v, const std::array<double, 3>& b) { return v > b[1] ? v - b[1] : v < b[0] ? v - b[0] : 0.0; }
@@ -254,7 +279,7 @@ struct PeakSlipFunctor {
     if (!std::isfinite(pe1)) return -1;
     for (int k = 0; k < n(); ++k) {
       const MfSample& s = (*samples)[static_cast<std::size_t>(k)];
-      r[k] = (mf_sample_force_gradient(t, MfDirection::longitudinal, s, {}, nullptr) - s.force) * inv_sigma;
+      r[k] = (mf_sample_force_gradient(t, dir, s, {}, nullptr) - s.force) * inv_sigma;
     }
     int row = n();
     for (const Prior& p : priors) r[row++] = (key_value(q, pe1, p.key) - p.value) * p.inv_sigma;
@@ -266,7 +291,7 @@ struct PeakSlipFunctor {
     double pe1 = kNaN;
     const TirFile t = with(q, &pe1);
     if (!std::isfinite(pe1)) return -1;
-    // dPEX1/dq by central differences of the closed form (cheap: one load).
+    // dPE*1/dq by central differences of the closed form (cheap: one load).
     double dpe[kFree];
     for (int i = 0; i < kFree; ++i) {
       const double h = 1e-6 * std::max(std::abs(q[i]), 1e-2);
@@ -281,7 +306,7 @@ struct PeakSlipFunctor {
     jac.setZero();
     double g[kMfFitKeys];
     for (int k = 0; k < n(); ++k) {
-      mf_sample_force_gradient(t, MfDirection::longitudinal, (*samples)[static_cast<std::size_t>(k)], {}, g);
+      mf_sample_force_gradient(t, dir, (*samples)[static_cast<std::size_t>(k)], {}, g);
       for (int i = 0; i < kFree; ++i) jac(k, i) = (g[i] + g[5] * dpe[i]) * inv_sigma;
     }
     auto key_row = [&](int row, int key, double w) {
@@ -299,10 +324,10 @@ struct PeakSlipFunctor {
 
 }  // namespace
 
-SlipAtPeakProfile profile_slip_at_peak(const MfFitResult& fit, const TirFile& nominal,
+SlipAtPeakProfile profile_slip_at_peak(const MfFitResult& fit, MfDirection dir, const TirFile& nominal,
                                        const std::vector<MfSample>& samples, double fz, double level_sigma) {
   SlipAtPeakProfile out;
-  const auto& keys = mf_fit_keys(MfDirection::longitudinal);
+  const auto& keys = mf_fit_keys(dir);
   const int n = static_cast<int>(samples.size());
   const double sig = fit.residual_sigma_N * std::sqrt(fit.covariance_inflation);
   double force_rms = 0.0;
@@ -313,6 +338,7 @@ SlipAtPeakProfile profile_slip_at_peak(const MfFitResult& fit, const TirFile& no
     return out;
   }
   PeakSlipFunctor fun;
+  fun.dir = dir;
   fun.base = &fit.tir;
   fun.samples = &samples;
   fun.fz = fz;
@@ -327,7 +353,7 @@ SlipAtPeakProfile profile_slip_at_peak(const MfFitResult& fit, const TirFile& no
     const auto [lo, hi] = mf_plausible_range(nominal, keys[static_cast<std::size_t>(k)]);
     fun.box[static_cast<std::size_t>(k)] = {lo, hi, 10.0 * std::sqrt(static_cast<double>(n)) * force_rms * fun.inv_sigma / (hi - lo)};
   }
-  const MfPeak pk = mf_pure_peak(fit.tir, MfDirection::longitudinal, fz);
+  const MfPeak pk = mf_pure_peak(fit.tir, dir, fz);
   if (!(pk.slip > 0.0)) {
     out.why_not = "no peak of the fitted curve";
     return out;
@@ -441,8 +467,8 @@ void fit_entry(ExtractEntry& e, const std::vector<const ExtractSample*>& v, MfDi
   e.fitted = true;
   e.peak = mf_peak_with_ci(e.fit, dir, e.fz_ref_N, fo);
   e.peak_reached = e.excited_slip_max >= e.peak.slip;
-  if (dir == MfDirection::longitudinal && opt.profile_slip_at_peak) {
-    e.slip_profile = profile_slip_at_peak(e.fit, nominal, samples, e.fz_ref_N, fo.ci_level_sigma);
+  if (dir == MfDirection::longitudinal ? opt.profile_slip_at_peak : opt.profile_slip_at_peak_lateral) {
+    e.slip_profile = profile_slip_at_peak(e.fit, dir, nominal, samples, e.fz_ref_N, fo.ci_level_sigma);
     // Reached only when the data also rule out a peak beyond the excited range.
     if (e.slip_profile.computed)
       e.peak_reached = e.peak_reached && !e.slip_profile.hi_open && e.slip_profile.hi <= e.excited_slip_max;
@@ -583,7 +609,7 @@ void write_extract(const std::string& out, const ExtractResult& r, const std::st
       j["mu_peak"] = e.peak.mu;
       j["mu_peak_ci"] = {e.peak.mu_lo, e.peak.mu_hi};
       j["slip_at_peak"] = e.peak.slip;
-      // The profile interval when there is one (longitudinal; closed when reached).
+      // The profile interval when there is one (closed when reached).
       if (pr.computed)
         j["slip_at_peak_ci"] = {pr.lo_open ? Json(nullptr) : Json(pr.lo), Json(pr.hi)};
       else

@@ -41,12 +41,18 @@ struct ExtractOptions {
   // plant's wheels incline with the body: gamma = phi), so the fit sees the
   // tire at the camber it ran at and the rig compares at zero camber.
   bool camber_from_roll = true;
-  // Longitudinal: the 90 % interval of the slip of the peak by profile
-  // likelihood (profile_slip_at_peak) instead of the delta method, and the
-  // peak counted as reached only when that interval ends inside the excited
-  // range. Off: the delta method and "fitted slip of the peak <= largest
-  // excited slip" (before 2026-12-18).
+  // The 90 % interval of the slip of the peak by profile likelihood
+  // (profile_slip_at_peak) instead of the delta method, and the peak counted
+  // as reached only when that interval ends inside the excited range. Off:
+  // the delta method and "fitted slip of the peak <= largest excited slip"
+  // (before 2026-12-18).
   bool profile_slip_at_peak = true;
+  // The same for the lateral fits (off by default): on characterise_lateral's
+  // estimates the profile, with the held keys free under their priors,
+  // follows the EKBF's front-axle Fy bias (+3.5 % on the plateau) to
+  // [0.174, open] rad against the rig's 0.119, and would call the front
+  // peak not reached; on --truth it gives [0.116, 0.120] (rig 0.119).
+  bool profile_slip_at_peak_lateral = false;
 };
 
 // The columns the extraction reads, per wheel fl fr rl rr (NaN where absent).
@@ -91,10 +97,15 @@ std::vector<ExtractSample> select_samples(const ExtractSeries& s, MfDirection di
 // degenerate B).
 double pex1_for_braking_peak(const TirFile& tir, double fz, double slip);
 
-// Profile likelihood of the slip of the peak kappa_p of a longitudinal fit at
-// load fz. For each kappa_p of a grid, PEX1 is eliminated by
-// pex1_for_braking_peak and the other five candidates (PDX1 PDX2 PKX1 PKX2
-// PCX1) are refitted by Levenberg-Marquardt to
+// The same for the lateral curve at alpha > 0 (the side MagicFormula::peak_fy
+// searches): PEY1 that puts the peak of -Fy at alpha = slip, with
+// u = |By (tan alpha + SHy)| (4.E19-4.E30 at zero camber).
+double pey1_for_lateral_peak(const TirFile& tir, double fz, double slip);
+
+// Profile likelihood of the slip of the peak kappa_p (or alpha_p) of a fit
+// at load fz. For each kappa_p of a grid, PE*1 is eliminated by
+// pex1_for_braking_peak / pey1_for_lateral_peak and the other five
+// candidates (PD*1 PD*2 PK*1 PK*2 PC*1) are refitted by Levenberg-Marquardt to
 //   chi2(kappa_p) = |r|^2 / (f s^2) + sum over the fit's held keys of ((p - nominal) / prior sigma)^2
 // (s^2, f: the fit's residual variance and autocorrelation inflation; the
 // held keys are free under their prior, as the fit's interval assumes; every
@@ -117,7 +128,7 @@ struct SlipAtPeakProfile {
   bool fit_outside = false;
   std::vector<double> slip, delta_chi2;  // the profile, by increasing slip
 };
-SlipAtPeakProfile profile_slip_at_peak(const MfFitResult& fit, const TirFile& nominal,
+SlipAtPeakProfile profile_slip_at_peak(const MfFitResult& fit, MfDirection dir, const TirFile& nominal,
                                        const std::vector<MfSample>& samples, double fz, double level_sigma);
 
 // Fitted curve against the tire rig (the plant's tire swept at a load).
@@ -140,11 +151,11 @@ struct ExtractEntry {
   // The data reach the fitted peak: the largest excited |slip| is at least
   // the fitted slip of the peak. When not, the peak is an extrapolation:
   // extract.json reports mu_peak null with the lower bound below.
-  // Longitudinal with profile_slip_at_peak: also the profile interval of the
-  // slip of the peak must close inside the excited range (the data rule out a
-  // peak beyond it).
+  // With profile_slip_at_peak: also the profile interval of the slip of the
+  // peak must close inside the excited range (the data rule out a peak
+  // beyond it).
   bool peak_reached = false;
-  SlipAtPeakProfile slip_profile;  // longitudinal (computed false otherwise)
+  SlipAtPeakProfile slip_profile;
   MfCurvePoint mu_at_slip_max;  // fitted curve at excited_slip_max and fz_ref
   double mu_peak_lower_bound = 0.0;  // mu_at_slip_max.mu - level x sigma
   MfFitResult fit;

@@ -1,4 +1,5 @@
 // griplab extract DIR [--out DIR] [--truth] [--vehicle V.json] [--tire T.tir] [--nominal N.tir]
+//                    [--profile-lateral] [--no-profile]
 //
 // Force-slip data, Magic Formula fit and peak friction from a run's
 // (signals.csv) or an offline estimate's (estimates.csv) output; writes
@@ -38,7 +39,14 @@ int cmd_extract(int argc, char** argv) {
   app.add_option("--max-alpha-rate", opt.max_alpha_rate_radps, "max |d alpha/dt|, rad/s [0.05]");
   app.add_option("--max-kappa-rate", opt.max_kappa_rate_per_s, "max |d kappa/dt|, 1/s [0.3]");
   app.add_option("--min-excited", opt.min_excited_samples, "min excited samples for a fit [20]");
+  app.add_flag("--profile-lateral", opt.profile_slip_at_peak_lateral,
+               "also the lateral fits: profile-likelihood interval of the slip of the peak and the peak-reached rule "
+               "on it (as longitudinal) [off]");
+  bool no_profile = false;
+  app.add_flag("--no-profile", no_profile,
+               "longitudinal: delta-method interval of the slip of the peak and the old peak-reached rule");
   app.parse(argc, argv);
+  if (no_profile) opt.profile_slip_at_peak = false;
   namespace fs = std::filesystem;
   if (!fs::is_directory(dir)) throw InputError(dir + ": no such directory");
   if (out.empty()) out = dir;

@@ -174,11 +174,11 @@ TEST(Extract, DropsSamplesNearWheelLock) {
 }
 
 
-// The closed form behind the profile: PEX1 from pex1_for_braking_peak puts
-// the braking-side peak of the pure-slip curve (MagicFormula::peak_fx's
-// search) at the requested slip, for tires of several MF versions, loads
-// and slips.
-TEST(Extract, PeakSlipClosedFormPutsTheBrakingPeakThere) {
+// The closed forms behind the profile: PEX1 from pex1_for_braking_peak
+// (PEY1 from pey1_for_lateral_peak) puts the braking-side (alpha > 0) peak of
+// the pure-slip curve (MagicFormula::peak_fx / peak_fy's search) at the
+// requested slip, for tires of several MF versions, loads and slips.
+TEST(Extract, PeakSlipClosedFormPutsThePeakThere) {
   int checked = 0;
   for (const char* f : {"Chrono_Sedan_Pac02Tire.tir", "PacejkaBook_Defaults.tir", "reference_tire_tvd3.tir",
                         "TNO_car205_60R15.tir", "MFevaljl_MagicFormula52_Parameters.tir"}) {
@@ -197,6 +197,24 @@ TEST(Extract, PeakSlipClosedFormPutsTheBrakingPeakThere) {
       }
   }
   EXPECT_GE(checked, 60);
+  // Lateral: PEY1 from pey1_for_lateral_peak, the peak of -Fy at alpha > 0.
+  int checked_lat = 0;
+  for (const char* f : {"Chrono_Sedan_Pac02Tire.tir", "PacejkaBook_Defaults.tir", "reference_tire_tvd3.tir",
+                        "TNO_car205_60R15.tir", "MFevaljl_MagicFormula52_Parameters.tir"}) {
+    const TirFile base = load_tir_file(std::string(GRIPLAB_SOURCE_DIR) + "/data/tires/" + f);
+    for (double fz : {1500.0, 3000.0, 4500.0, 6500.0})
+      for (double slip : {0.06, 0.1, 0.15, 0.2, 0.3}) {
+        const double pe1 = pey1_for_lateral_peak(base, fz, slip);
+        if (!std::isfinite(pe1)) continue;
+        TirFile t = base;
+        t.set("PEY1", pe1);
+        const MfPeak pk = mf_pure_peak(t, MfDirection::lateral, fz);
+        if (pk.slip >= 0.999) continue;
+        EXPECT_NEAR(pk.slip, slip, 1e-5) << f << " fz " << fz;
+        ++checked_lat;
+      }
+  }
+  EXPECT_GE(checked_lat, 60);
 }
 
 // A braking ramp of one wheel (fl) on a known tire: kappa from 0 to
@@ -287,6 +305,26 @@ TEST(Extract, NoiseFreeProfileIsTheTrueSlipOfThePeak) {
   EXPECT_NEAR(e.slip_profile.hi, want, 1e-3 * want);
   EXPECT_FALSE(e.slip_profile.fit_outside);
   EXPECT_FALSE(e.slip_profile.lo_open || e.slip_profile.hi_open);
+}
+
+// The lateral profile (option profile_slip_at_peak_lateral; the axle sum of
+// two wheels with their loads and sides): on the slow ramp of a known tire it
+// is closed around the true slip angle of the peak; off, no profile.
+TEST(Extract, LateralProfileOnASlowRampIsTheTrueSlipAngleOfThePeak) {
+  const TirFile tir = load_tir_file(kTire);
+  const ExtractSeries s = synthetic(tir, 10.0, slow_ramp);
+  ExtractOptions opt;
+  EXPECT_FALSE(run_extract(s, tir, opt).axle[0].slip_profile.computed);
+  opt.profile_slip_at_peak_lateral = true;
+  const ExtractResult r = run_extract(s, tir, opt);
+  const ExtractEntry& e = r.axle[0];
+  ASSERT_TRUE(e.slip_profile.computed) << e.slip_profile.why_not;
+  const double want = mf_pure_peak(tir, MfDirection::lateral, e.fz_ref_N).slip;
+  EXPECT_TRUE(e.peak_reached);
+  EXPECT_FALSE(e.slip_profile.lo_open || e.slip_profile.hi_open);
+  EXPECT_LE(e.slip_profile.lo, want + 1e-3 * want);
+  EXPECT_GE(e.slip_profile.hi, want - 1e-3 * want);
+  EXPECT_LT(e.slip_profile.hi - e.slip_profile.lo, 0.02 * want);
 }
 
 }  // namespace

@@ -385,7 +385,8 @@ SlipAtPeakProfile profile_slip_at_peak(const MfFitResult& fit, MfDirection dir, 
     return out;
   }
   pts.emplace_back(pk.slip, c0);
-  double cmin = c0;
+  double cmin = c0, s_best = pk.slip;
+  Eigen::VectorXd q_best = qc;
   for (int side : {-1, 1}) {
     Eigen::VectorXd q = qc;
     double s = pk.slip;
@@ -395,9 +396,21 @@ SlipAtPeakProfile profile_slip_at_peak(const MfFitResult& fit, MfDirection dir, 
       const double c = chi2_at(s, q);
       if (!std::isfinite(c)) break;  // no curve of the box peaks here
       pts.emplace_back(s, c);
-      cmin = std::min(cmin, c);
+      if (c < cmin) {
+        cmin = c;
+        s_best = s;
+        q_best = q;
+      }
       if (c - cmin > 4.0 * z2 + 10.0) break;
     }
+  }
+  // The coefficients at the best point, against the fit's (which has the held keys at nominal).
+  {
+    double pe1 = kNaN;
+    fun.slip = s_best;
+    const TirFile tb = fun.with(q_best, &pe1);
+    for (const std::string& k : keys) out.best_values.emplace_back(k, tb.get(k));
+    out.chi2_at_fit_slip = c0 - cmin;
   }
   std::sort(pts.begin(), pts.end());
   std::size_t ib = 0;
@@ -696,7 +709,9 @@ void write_extract(const std::string& out, const ExtractResult& r, const std::st
     if (e.slip_profile.computed) {
       const SlipAtPeakProfile& pr = e.slip_profile;
       j["slip_at_peak_profile"] = {{"best_slip", pr.best_slip}, {"lo", pr.lo}, {"hi", pr.hi}, {"lo_open", pr.lo_open},
-                                   {"hi_open", pr.hi_open}, {"fit_outside", pr.fit_outside}, {"slip", pr.slip}, {"delta_chi2", pr.delta_chi2}};
+                                   {"hi_open", pr.hi_open}, {"fit_outside", pr.fit_outside},
+                                   {"delta_chi2_at_fit_slip", pr.chi2_at_fit_slip}, {"slip", pr.slip}, {"delta_chi2", pr.delta_chi2}};
+      for (const auto& [k, v] : pr.best_values) j["slip_at_peak_profile"]["best_values"][k] = v;
     } else if (!e.slip_profile.why_not.empty()) {
       j["slip_at_peak_profile"] = {{"why_not", e.slip_profile.why_not}};
     }

@@ -12,6 +12,7 @@
 #include <array>
 #include <optional>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "tire/mf_fit.hpp"
@@ -126,6 +127,8 @@ struct SlipAtPeakProfile {
   // much better, i.e. the samples disagree with the nominal's held values
   // (or carry a systematic error the noise model does not know).
   bool fit_outside = false;
+  double chi2_at_fit_slip = 0.0;  // chi2 - min chi2 at the fit's own slip of the peak
+  std::vector<std::pair<std::string, double>> best_values;  // the six candidates at the best grid point
   std::vector<double> slip, delta_chi2;  // the profile, by increasing slip
 };
 SlipAtPeakProfile profile_slip_at_peak(const MfFitResult& fit, MfDirection dir, const TirFile& nominal,

@@ -305,6 +305,13 @@ TEST(Extract, NoiseFreeProfileIsTheTrueSlipOfThePeak) {
   EXPECT_NEAR(e.slip_profile.hi, want, 1e-3 * want);
   EXPECT_FALSE(e.slip_profile.fit_outside);
   EXPECT_FALSE(e.slip_profile.lo_open || e.slip_profile.hi_open);
+  // Off: no profile, the old rule (fitted slip of the peak within the data).
+  ExtractOptions off;
+  off.profile_slip_at_peak = false;
+  const ExtractResult ro = run_extract(s, tir, off);
+  const ExtractEntry& o = ro.wheel[0];
+  EXPECT_FALSE(o.slip_profile.computed);
+  EXPECT_EQ(o.peak_reached, o.excited_slip_max >= o.peak.slip);
 }
 
 // The lateral profile (option profile_slip_at_peak_lateral; the axle sum of

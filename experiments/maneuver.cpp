@@ -53,6 +53,7 @@ constexpr TypeName kTypes[] = {
     {"cruise", ManeuverType::kCruise},
     {"profile", ManeuverType::kProfile},
     {"replay", ManeuverType::kReplay},
+    {"slip_sweep", ManeuverType::kSlipSweep},
 };
 
 Profile parse_profile(JsonObject& m, const std::string& key, double scale) {
@@ -79,7 +80,7 @@ Profile parse_profile(JsonObject& m, const std::string& key, double scale) {
 
 const char* maneuver_type_names() {
   return "straight_brake, brake_ramp, brake_in_turn, ramp_steer, sine_with_dwell, slowly_increasing_steer, double_lane_change, accelerate, "
-         "cruise, profile, replay";
+         "cruise, profile, replay, slip_sweep";
 }
 
 Maneuver parse_maneuver(JsonObject& m) {
@@ -163,6 +164,22 @@ Maneuver parse_maneuver(JsonObject& m) {
       out.hold_speed = rp.initial_speed;
       break;
     }
+    case T::kSlipSweep: {
+      const std::string axle = m.string_or("axle", "front");
+      if (axle == "front") out.sweep_axle = 0;
+      else if (axle == "rear") out.sweep_axle = 1;
+      else if (axle == "all") out.sweep_axle = 2;
+      else m.fail("axle", "expected front, rear or all");
+      out.slip_from = m.nonnegative_or("slip_from", 0.0);
+      out.slip_to = m.positive_or("slip_to", 0.3);
+      if (out.slip_to >= 1.0) m.fail("slip_to", "expected a slip below 1 (1 is a locked wheel)");
+      if (out.slip_from >= out.slip_to) m.fail("slip_from", "expected a slip below slip_to");
+      out.rate = m.positive_or("rate_per_s", 0.075);
+      out.release_speed = kph_to_mps(m.positive_or("release_speed_kph", 18.0));
+      out.loop_bandwidth = m.positive_or("loop_bandwidth_radps", -1.0);
+      out.hold_speed = hold_kph < 0 ? 0.0 : out.hold_speed;
+      break;
+    }
   }
   // Catches unit slips (Pa or kPa given as bar): brake systems stay below about 250 bar.
   if (out.pressure > bar_to_pa(1000.0)) m.fail("pressure_bar", "expected a brake pressure of at most 1000 bar");
@@ -184,7 +201,8 @@ double iso3888_2_centerline(double x, double offset, double vehicle_width) {
   return y_c;
 }
 
-DriverModel::DriverModel(const Maneuver& m, const VehicleParams& v, double initial_speed) : m_(m), v_(&v) {
+DriverModel::DriverModel(const Maneuver& m, const VehicleParams& v, double initial_speed)
+    : m_(m), v_(&v), sweep_ref_(std::numeric_limits<double>::quiet_NaN()), sweep_meas_(std::numeric_limits<double>::quiet_NaN()) {
   target_speed_ = m_.hold_speed < 0.0 ? initial_speed : m_.hold_speed;
   if (m_.type == ManeuverType::kDoubleLaneChange && m_.lane_offset < 0.0) {
     const double width_a = 1.1 * v.width + 0.25, width_b = v.width + 1.0;
@@ -197,7 +215,8 @@ double DriverModel::brake_onset() const {
   switch (m_.type) {
     case T::kStraightBrake:
     case T::kBrakeRamp:
-    case T::kBrakeInTurn: return m_.start;
+    case T::kBrakeInTurn:
+    case T::kSlipSweep: return m_.start;
     case T::kProfile: return m_.pressure_profile.first_time_above(0.0);
     case T::kReplay: return m_.pressure_profile.first_time_above(0.0);
     default: return std::numeric_limits<double>::quiet_NaN();
@@ -242,11 +261,68 @@ double DriverModel::path_steer(const TruthFrame& tr) const {
   return std::clamp(v_->steering_ratio * delta, -deg_to_rad(540.0), deg_to_rad(540.0));
 }
 
-DriverCommand DriverModel::command(double t, double dt, const TruthFrame& tr) {
+// Slip sweep. The swept wheel's spin, linearised about the operating point
+// (s = |kappa| = 1 - omega R / v, braking):
+//   ds/dt = b p - a (s - s0) + ...,  b = R k_b / (v I_w),  a = R^2 C_s / (v I_w),
+// with k_b the wheel's brake gain (N m/Pa), I_w its spin inertia and C_s =
+// d|Fx|/ds the tire's slope. Under pressure control alone (no slip feedback)
+// the pole -a crosses zero at the peak (C_s = 0) and past it the wheel locks;
+// a PI law p = K_p e + K_i int e, e = s_ref - s, places the closed loop at
+//   lambda^2 + (b K_p + a) lambda + b K_i = 0,
+// so K_p = 2 zeta w_n / b, K_i = w_n^2 / b (scheduled on the measured speed)
+// give the roots of lambda^2 + 2 zeta w_n lambda + w_n^2 when a is small,
+// and stay stable past the peak while 2 zeta w_n > |a| = R^2 |C_s| / (v I_w):
+// a falling slope of 0.3 Fz at 5 kN, R 0.3 m, I_w 1 kg m^2 and 5 m/s is
+// 27 1/s. w_n defaults to 1 / (5 brake_lag) (20 rad/s at 10 ms), well below
+// the hydraulics' and the control rate's bandwidths; zeta = 1. The ramp-
+// following error of this type-2 loop settles to the load's drift alone.
+DriverCommand DriverModel::slip_sweep(double t, double dt, const SensorFrame* sen) {
+  DriverCommand c;
+  constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
+  sweep_ref_ = kNaN;
+  sweep_meas_ = kNaN;
+  const double tb = t - m_.start;
+  if (tb <= 0.0 || sweep_released_ || sen == nullptr || !sen->has(kHasVx) || !std::isfinite(sen->vx)) return c;
+  const double r = sen->has(kHasR) && std::isfinite(sen->r) ? sen->r : 0.0;
+  if (sen->vx < m_.release_speed) {
+    sweep_released_ = true;
+    return c;
+  }
+  // The larger measured slip of the swept wheels, each against its own
+  // ground speed (the sensor's vx less the yaw rate's share at the wheel).
+  double s = -std::numeric_limits<double>::infinity();
+  int ws = -1;
+  for (int w = 0; w < kNumWheels; ++w) {
+    if (m_.sweep_axle != 2 && axle_of(w) != m_.sweep_axle) continue;
+    if (!sen->has(omega_bit(w)) || !std::isfinite(sen->omega[w])) continue;
+    const double vw = sen->vx - r * v_->wheel_y(w);
+    const double sw = 1.0 - sen->omega[w] * v_->wheel_radius / vw;
+    if (sw > s) s = sw, ws = w;
+  }
+  if (ws < 0) return c;  // no wheel speed of the swept wheels: no brake
+  const double ref = std::min(m_.slip_to, m_.slip_from + m_.rate * tb);
+  sweep_ref_ = ref;
+  sweep_meas_ = s;
+  const double wn = m_.loop_bandwidth > 0.0 ? m_.loop_bandwidth : 1.0 / (5.0 * std::max(v_->brake_lag, 1e-3));
+  const double kb = v_->brake_gain[axle_of(ws)];
+  const double b = v_->wheel_radius * kb / (sen->vx * v_->wheel_inertia);  // 1/(s Pa)
+  const double kp = 2.0 * wn / b, ki = wn * wn / b;
+  const double e = ref - s;
+  const double pmax = v_->max_pressure;
+  // Integration stops while the output saturates in the direction of e.
+  const double p_try = kp * e + sweep_integral_ + ki * e * dt;
+  if (!((p_try >= pmax && e > 0.0) || (p_try <= 0.0 && e < 0.0)))
+    sweep_integral_ = std::clamp(sweep_integral_ + ki * e * dt, 0.0, pmax);
+  c.brake_pressure = std::clamp(kp * e + sweep_integral_, 0.0, pmax);
+  return c;
+}
+
+DriverCommand DriverModel::command(double t, double dt, const TruthFrame& tr, const SensorFrame* sensors) {
   using T = ManeuverType;
   DriverCommand c;
   const double tb = t - m_.start;
   switch (m_.type) {
+    case T::kSlipSweep: c = slip_sweep(t, dt, sensors); break;
     case T::kStraightBrake:
       c.brake_pressure = tb <= 0.0 ? 0.0 : (m_.ramp > 0.0 ? m_.pressure * std::min(1.0, tb / m_.ramp) : m_.pressure);
       break;

@@ -44,6 +44,7 @@ enum class ManeuverType {
   kCruise,            // hold speed, no excitation
   kProfile,           // user-given piecewise-linear steer, pressure, throttle
   kReplay,            // a measured log's steering, brake pressure and speed (experiments/replay.hpp)
+  kSlipSweep,         // pedal pressure regulates the measured slip of one axle along a slow ramp through the peak
 };
 
 struct Maneuver {
@@ -67,6 +68,14 @@ struct Maneuver {
   std::string replay_log, replay_mapping;  // absolute paths
   double replay_t_from = 0.0, replay_t_to = -1.0;  // s of the log (t_to < 0: to its end)
   double replay_initial_speed = -1.0;  // m/s, the log's first speed
+  // kSlipSweep: the slip magnitude |kappa| of the swept wheels (the larger of
+  // the axle's two, or of all four) follows slip_from + rate (t - start) up to
+  // slip_to, then holds it, until the measured speed falls below
+  // release_speed, where the pedal is released. rate here is 1/s.
+  int sweep_axle = 0;             // 0 front, 1 rear, 2 all four wheels
+  double slip_from = 0.0, slip_to = 0.3;
+  double release_speed = 5.0;     // m/s
+  double loop_bandwidth = -1.0;   // rad/s, natural frequency of the slip loop (<0: 1 / (5 brake_lag))
 };
 
 Maneuver parse_maneuver(JsonObject& m);
@@ -79,8 +88,17 @@ double iso3888_2_centerline(double x, double offset, double vehicle_width);
 class DriverModel {
  public:
   DriverModel(const Maneuver& m, const VehicleParams& v, double initial_speed);
-  // The command at time t; `truth` gives what a human driver perceives (position, heading, speed).
-  DriverCommand command(double t, double dt, const TruthFrame& truth);
+  // The command at time t; `truth` gives what a human driver perceives
+  // (position, heading, speed). `sensors` is the latest value of each sensor
+  // channel (what the test car's instrumentation reads); the slip sweep
+  // measures slip from it alone (wheel speeds, ground speed, yaw rate) and
+  // brakes nothing without a ground-speed reading.
+  DriverCommand command(double t, double dt, const TruthFrame& truth, const SensorFrame* sensors = nullptr);
+  // Slip sweep: the reference |kappa| and the measured |kappa| of the swept
+  // wheels (the larger) at the last command; NaN before the sweep, after its
+  // release and for the other maneuvers.
+  double sweep_reference() const { return sweep_ref_; }
+  double sweep_measured() const { return sweep_meas_; }
   // Time the brake pedal is first pressed (NaN when the maneuver does not brake).
   double brake_onset() const;
   // For sine with dwell: the end of the steering input (completion of steer), s (NaN otherwise).
@@ -94,6 +112,10 @@ class DriverModel {
   const VehicleParams* v_;
   double target_speed_ = 0.0;
   double speed_integral_ = 0.0;
+  DriverCommand slip_sweep(double t, double dt, const SensorFrame* sensors);
+  double sweep_integral_ = 0.0;  // Pa, the PI loop's integral part
+  bool sweep_released_ = false;
+  double sweep_ref_, sweep_meas_;
 };
 
 }  // namespace griplab

@@ -291,7 +291,7 @@ RunResult run_scenario(const Scenario& scenario, const RunOptions& opt) {
   for (long k = 0; k < n_steps; ++k) {
     const TruthFrame& tr = plant.truth();
     const double t = tr.t;
-    cmd = driver.command(t, dt, tr);
+    cmd = driver.command(t, dt, tr, &held);
 
     if (sensors.sample(tr, &frame)) {
       merge_fresh(frame, &held);

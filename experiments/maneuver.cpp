@@ -274,8 +274,15 @@ double DriverModel::path_steer(const TruthFrame& tr) const {
 // and stay stable past the peak while 2 zeta w_n > |a| = R^2 |C_s| / (v I_w):
 // a falling slope of 0.3 Fz at 5 kN, R 0.3 m, I_w 1 kg m^2 and 5 m/s is
 // 27 1/s. w_n defaults to 1 / (5 brake_lag) (20 rad/s at 10 ms), well below
-// the hydraulics' and the control rate's bandwidths; zeta = 1. The ramp-
-// following error of this type-2 loop settles to the load's drift alone.
+// the hydraulics' and the control rate's bandwidths; zeta = 1. Following a
+// ramp of rate r, the loop lags by r a / w_n^2: largest below the peak where
+// the tire is steep (0.02 at |kappa| 0.07 on the sedan dry at 0.075 1/s),
+// vanishing at the peak (a -> 0), so the top of the curve is swept at the
+// ramp's rate. The default rate 0.075 1/s (`rate_per_s`) is 4x below the
+// extraction's quasi-static limit (0.3 1/s); the force's relaxation lag in
+// slip, r sigma / v, is below 0.0075 (5 % of a 0.15 peak) for sigma <= 0.5 m
+// down to the release speed (5 m/s); and 0 -> 0.3 takes 4 s, what a stop
+// from 160 km/h lasts at 1 g (a road of less friction leaves more time).
 DriverCommand DriverModel::slip_sweep(double t, double dt, const SensorFrame* sen) {
   DriverCommand c;
   constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();

@@ -130,6 +130,14 @@ struct TireForceEstimate {
   // estimate is still built on them (not compensated): a consumer that
   // needs fresh speeds must not take them as such.
   std::uint32_t stale = 0;
+  // Per wheel: held by its brake (its last speed reading was 0, below the
+  // sensor's minimum, while its brake is applied). Its wheel equation no
+  // longer ties its Fx to a measured wheel acceleration, so its own fx (and
+  // fx_var) is not observable; the sum over the locked wheels is (the total
+  // through ax, minus the rolling wheels'): fx_locked_sum, with its variance
+  // from the covariance (cross terms included). 0 when no wheel is locked.
+  PerWheel<bool> locked{};
+  double fx_locked_sum = 0.0, fx_locked_sum_var = 0.0;
   double vx = 0.0, vy = 0.0, r = 0.0, p = 0.0, phi = 0.0;
   PerWheel<double> omega{};
   PerWheel<double> fx{};     // per-wheel longitudinal force, N

@@ -554,6 +554,15 @@ void TireForceEstimator::fill_estimate(const SensorFrame& s) {
   // Also unhealthy while the sensor checks hold a fault (sensor_health.hpp).
   e.healthy = !filter_.rejecting_for(p.max_reject_time) && !health_.fault(s.t);
   e.stale = stale_;
+  // Locked wheels (TireForceEstimate::locked) and the observable sum of their forces.
+  e.fx_locked_sum = e.fx_locked_sum_var = 0.0;
+  for (int w = 0; w < kNumWheels; ++w) {
+    e.locked[w] = reads_zero_[w] && u_.brake_torque[w] >= p.free_rolling_torque;
+    if (!e.locked[w]) continue;
+    e.fx_locked_sum += x(Model::kFx + w);
+    for (int o = 0; o < kNumWheels; ++o)
+      if (reads_zero_[o] && u_.brake_torque[o] >= p.free_rolling_torque) e.fx_locked_sum_var += P(Model::kFx + w, Model::kFx + o);
+  }
   for (int w = 0; w < kNumWheels; ++w) {
     if (info.rejected & (1u << (kZOmegaFL + w))) wheel_flag_t_[w] = s.t;
     e.wheel_consistent[w] = !(s.t - wheel_flag_t_[w] < kWheelQuiet) && !health_.wheel_fault(w, s.t) &&

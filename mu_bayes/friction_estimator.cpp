@@ -100,6 +100,7 @@ void parse_friction_keys(JsonObject& j, FrictionParams* p) {
   p->min_speed_mps = j.nonnegative_or("min_speed_mps", p->min_speed_mps);
   p->use_longitudinal = j.boolean_or("use_longitudinal", p->use_longitudinal);
   p->use_lateral = j.boolean_or("use_lateral", p->use_lateral);
+  p->pool_locked_wheels = j.boolean_or("pool_locked_wheels", p->pool_locked_wheels);
   p->confident_width = j.positive_or("confident_width", p->confident_width);
   p->min_excitation = j.nonnegative_or("min_excitation", p->min_excitation);
   p->lower_bound_loss = j.nonnegative_or("lower_bound_loss", p->lower_bound_loss);
@@ -490,6 +491,7 @@ void FrictionEstimator::reset() {
   hist_head_ = 0;
   hist_count_ = 0;
   observable_ = false;
+  pooled_ = {};
   distance_ = 0.0;
   belief_ = FrictionBelief{};
   PerWheel<Summary> own;
@@ -600,7 +602,8 @@ T min_of(const T* v, int n, T init, int h0) {
 
 // Fills ll[0..n) with wheel w's log-likelihood (longitudinal plus lateral);
 // false (and ll = 0) when the wheel gives no evidence.
-bool FrictionEstimator::likelihood(int w, const TireForceEstimate& est, bool evidence, float* ll) const {
+bool FrictionEstimator::likelihood(int w, const TireForceEstimate& est, bool evidence, double fx, double fx_var,
+                                   float* ll) const {
   const HypothesisBank& bank = *bank_;
   const int n = bank.size();
   const double fz = finite_or(est.fz[w], 0.0);
@@ -611,8 +614,12 @@ bool FrictionEstimator::likelihood(int w, const TireForceEstimate& est, bool evi
   // are what the filter got wrong.
   if (evidence && est.wheel_consistent[w] && fz >= params_.min_load_n && std::isfinite(kappa) &&
       std::isfinite(alpha)) {
-    use_x = params_.use_longitudinal && std::isfinite(est.fx[w]);
-    use_y = params_.use_lateral && std::isfinite(est.fy[w]);
+    use_x = params_.use_longitudinal && std::isfinite(fx);
+    // A locked wheel's Fy neither: with wheels locked on both sides their
+    // Fx difference is not observable, and the yaw balance books it as an
+    // axle Fy pair (measured: +2 kN per front wheel, sd 0.3 kN, on a
+    // straight stop with all four locked).
+    use_y = params_.use_lateral && std::isfinite(est.fy[w]) && !pooled_[w];
   }
   if (!use_x && !use_y) {
     std::fill_n(ll, n, 0.0f);
@@ -624,7 +631,7 @@ bool FrictionEstimator::likelihood(int w, const TireForceEstimate& est, bool evi
   const HypothesisBank::Cell load = bank.load_cell(fz), kc = bank.kappa_cell(kappa), ac = bank.alpha_cell(alpha);
   Direction x, y;
   if (use_x)
-    x = Direction(bank.fx_rows(load, kc), fz, bank.gxa(kc, ac), est.fx[w], std::max(finite_or(est.fx_var[w], 0.0), 0.0),
+    x = Direction(bank.fx_rows(load, kc), fz, bank.gxa(kc, ac), fx, std::max(finite_or(fx_var, 0.0), 0.0),
                   kappa, std::max(finite_or(est.kappa_var[w], 0.0), 0.0), fz_var, params_);
   if (use_y)
     y = Direction(bank.fy_rows(is_left(w) ? 0 : 1, load, ac), fz, bank.gyk(kc, ac), est.fy[w],
@@ -661,11 +668,15 @@ const FrictionBelief& FrictionEstimator::update(const TireForceEstimate& est, do
   observable_ = std::isfinite(est.vx) && std::abs(est.vx) >= params_.min_speed_mps;
   const bool evidence = step_ok && est.valid && est.healthy && observable_;
 
+  // The longitudinal force each wheel is scored on: its own, or a locked
+  // wheel's share of the locked wheels' observable sum (pool_locked).
+  PerWheel<double> fx_in = est.fx, fx_var_in = est.fx_var;
+  pool_locked(est, &fx_in, &fx_var_in);
   // Likelihoods and recent evidence, per wheel.
   alignas(32) PerWheel<std::array<float, kMaxFrictionHypotheses>> ll;
   for (int w = 0; w < kNumWheels; ++w) {
     double contrast = 0.0;
-    if (likelihood(w, est, evidence, ll[w].data())) {
+    if (likelihood(w, est, evidence, fx_in[w], fx_var_in[w], ll[w].data())) {
       const float* l = ll[w].data();
       contrast = w_eff * (static_cast<double>(max_of(l, n, l[0], 1)) - min_of(l, n, l[0], 1));
     }
@@ -738,6 +749,61 @@ const FrictionBelief& FrictionEstimator::update(const TireForceEstimate& est, do
   return belief_;
 }
 
+// Locked wheels (TireForceEstimate::locked): the EKBF's own Fx of a wheel
+// held by its brake is not observable (its random walk drifts until the
+// brake's capacity bounds it, and its variance can collapse there at a
+// wrong value), but the sum S over the locked wheels is. Each locked wheel
+// w is scored on its share of S,
+//   Fx_w = S F_w / sum_o F_o,   var = (F_w / sum_o F_o)^2 var(S),
+// F_o = Fz_o Gxa_o f(kappa_o, Fz_o) the nominal force of locked wheel o at
+// its own slip and load on one road: the hypothesis nearest the locked
+// wheels' load-weighted mean belief (the ratios of the curves between loads
+// at the locked slip hardly depend on mu). So the locked wheels are taken to
+// be on one road, as the same-track rule takes a rear's road to be its
+// front's: the sliding force mu Fz f_slide of that road is what S measures.
+// A single locked wheel's share is 1: its own force as the sum gives it.
+// A pooled wheel gives no lateral evidence (likelihood()).
+// Sets pooled_ (the rears' same-track mixture skips a pair that are both
+// pooled: both would count the same S).
+void FrictionEstimator::pool_locked(const TireForceEstimate& est, PerWheel<double>* fx, PerWheel<double>* fx_var) {
+  pooled_ = {};
+  if (!params_.pool_locked_wheels || !std::isfinite(est.fx_locked_sum) || !std::isfinite(est.fx_locked_sum_var)) return;
+  const HypothesisBank& bank = *bank_;
+  PerWheel<double> f{};
+  double fz_sum = 0.0, mu_ref = 0.0;
+  int n_locked = 0;
+  for (int w = 0; w < kNumWheels; ++w)
+    if (est.locked[w] && std::isfinite(est.fz[w]) && std::isfinite(est.kappa[w]) && std::isfinite(est.alpha[w])) {
+      ++n_locked;
+      fz_sum += std::max(est.fz[w], 0.0);
+      mu_ref += std::max(est.fz[w], 0.0) * belief_.wheel[w].mu_mean;
+    } else if (est.locked[w]) {
+      return;  // a locked wheel without a usable load or slip: no share for any
+    }
+  if (n_locked == 0 || !(fz_sum > 0.0)) return;
+  mu_ref /= fz_sum;
+  const int h = std::clamp(static_cast<int>(std::lround((mu_ref - bank.mu(0)) / bank.mu_step())), 0, bank.size() - 1);
+  double total = 0.0;
+  for (int w = 0; w < kNumWheels; ++w) {
+    if (!est.locked[w]) continue;
+    const double fz = std::max(est.fz[w], 0.0);
+    const HypothesisBank::Cell load = bank.load_cell(fz), kc = bank.kappa_cell(est.kappa[w]), ac = bank.alpha_cell(est.alpha[w]);
+    const HypothesisBank::Rows r = bank.fx_rows(load, kc);
+    const double lo = r.ws0 * r.a0[h] + r.ws1 * r.a1[h], hi = r.ws0 * r.b0[h] + r.ws1 * r.b1[h];
+    f[w] = fz * bank.gxa(kc, ac) * (r.wl0 * lo + r.wl1 * hi);
+    total += f[w];
+  }
+  if (!(std::abs(total) > 0.0)) return;
+  const double var_s = std::max(est.fx_locked_sum_var, 0.0);
+  for (int w = 0; w < kNumWheels; ++w) {
+    if (!est.locked[w]) continue;
+    const double share = f[w] / total;
+    (*fx)[w] = share * est.fx_locked_sum;
+    (*fx_var)[w] = share * share * var_s;
+    pooled_[w] = true;
+  }
+}
+
 // The confidence rule (fill_wheel) on the wheel's own posterior.
 bool FrictionEstimator::own_confident(int w, const Summary& own) const {
   const bool narrow = (own.hi - own.lo) <= params_.confident_width;
@@ -795,7 +861,8 @@ bool FrictionEstimator::report_posterior(int w, double floor_p) {
   // Rears: only evidence the front could act on itself: an unexcited
   // front's posterior (a free-rolling wheel while the rears drive) may have
   // drifted in the linear region, and would pull the rear's with it.
-  if (axle_of(w) == kFront || e >= 1.0 || !hist_conf_[delayed_slot_][is_left(w) ? 0 : 1]) {
+  if (axle_of(w) == kFront || e >= 1.0 || !hist_conf_[delayed_slot_][is_left(w) ? 0 : 1] ||
+      (pooled_[w] && pooled_[is_left(w) ? kFL : kFR])) {
     std::copy(p, p + n, q);
     return false;
   }

@@ -83,6 +83,11 @@ struct FrictionParams {
   double min_speed_mps = 2.0;
   bool use_longitudinal = true;
   bool use_lateral = true;
+  // Locked wheels (TireForceEstimate::locked, held by their brake): their
+  // own Fx is not observable, the sum over them is; each is scored on its
+  // share of that sum by the nominal sliding forces of one road (the
+  // locked wheels taken to be on one road). false: on the EKBF's own Fx.
+  bool pool_locked_wheels = true;
   // Output.
   double confident_width = 0.15;     // 90 % interval narrower than this ...
   double min_excitation = 3.0;       // ... and recent evidence (nats) above this -> confident
@@ -267,7 +272,8 @@ class FrictionEstimator {
   struct Summary {  // of one posterior
     double mean = 0.0, map = 0.0, lo = 0.0, hi = 0.0;
   };
-  bool likelihood(int w, const TireForceEstimate& est, bool evidence, float* ll) const;
+  bool likelihood(int w, const TireForceEstimate& est, bool evidence, double fx, double fx_var, float* ll) const;
+  void pool_locked(const TireForceEstimate& est, PerWheel<double>* fx, PerWheel<double>* fx_var);
   void fill_wheel(int w, double fz, const Summary& rep, const Summary& own);
   bool report_posterior(int w, double floor_p);
   void record_fronts(const PerWheel<Summary>& own);
@@ -292,6 +298,7 @@ class FrictionEstimator {
   double distance_ = 0.0;               // m, integral of |vx| dt
   int delayed_slot_ = 0;                // the slot the rears use (an index: copies stay valid)
   bool observable_ = false;             // the last update's |vx| was at least min_speed_mps
+  PerWheel<bool> pooled_{};             // the last update scored this locked wheel on its share (pool_locked)
   struct StepConstants {                // of the last dt (update)
     bool valid = false;
     double dt = 0.0, gamma = 1.0, w_eff = 0.0, floor_p = 0.0, log_floor = -1e300;

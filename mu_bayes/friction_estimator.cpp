@@ -7,6 +7,7 @@
 #include <cmath>
 #include <cstdint>
 #include <cstring>
+#include <limits>
 #include <string>
 
 #include "common/error.hpp"
@@ -762,12 +763,23 @@ const FrictionBelief& FrictionEstimator::update(const TireForceEstimate& est, do
 // be on one road, as the same-track rule takes a rear's road to be its
 // front's: the sliding force mu Fz f_slide of that road is what S measures.
 // A single locked wheel's share is 1: its own force as the sum gives it.
-// A pooled wheel gives no lateral evidence (likelihood()).
+// One road only where the beliefs allow it: when a locked wheel's 90 %
+// interval does not hold that reference (split friction: a low-side wheel
+// would be given the high side's force), or the sum or a share is not
+// usable, no locked wheel gives evidence (their forces are not observable
+// one by one; the posterior only forgets).
+// A locked wheel gives no lateral evidence either (likelihood()).
 // Sets pooled_ (the rears' same-track mixture skips a pair that are both
-// pooled: both would count the same S).
+// locked: both would count the same S, or neither has evidence).
 void FrictionEstimator::pool_locked(const TireForceEstimate& est, PerWheel<double>* fx, PerWheel<double>* fx_var) {
   pooled_ = {};
-  if (!params_.pool_locked_wheels || !std::isfinite(est.fx_locked_sum) || !std::isfinite(est.fx_locked_sum_var)) return;
+  if (!params_.pool_locked_wheels) return;
+  for (int w = 0; w < kNumWheels; ++w)
+    if (est.locked[w]) {
+      pooled_[w] = true;
+      (*fx)[w] = std::numeric_limits<double>::quiet_NaN();  // no evidence unless shared below
+    }
+  if (!std::isfinite(est.fx_locked_sum) || !std::isfinite(est.fx_locked_sum_var)) return;
   const HypothesisBank& bank = *bank_;
   PerWheel<double> f{};
   double fz_sum = 0.0, mu_ref = 0.0;
@@ -782,6 +794,8 @@ void FrictionEstimator::pool_locked(const TireForceEstimate& est, PerWheel<doubl
     }
   if (n_locked == 0 || !(fz_sum > 0.0)) return;
   mu_ref /= fz_sum;
+  for (int w = 0; w < kNumWheels; ++w)
+    if (est.locked[w] && !(belief_.wheel[w].mu_lo <= mu_ref && mu_ref <= belief_.wheel[w].mu_hi)) return;
   const int h = std::clamp(static_cast<int>(std::lround((mu_ref - bank.mu(0)) / bank.mu_step())), 0, bank.size() - 1);
   double total = 0.0;
   for (int w = 0; w < kNumWheels; ++w) {
@@ -800,7 +814,6 @@ void FrictionEstimator::pool_locked(const TireForceEstimate& est, PerWheel<doubl
     const double share = f[w] / total;
     (*fx)[w] = share * est.fx_locked_sum;
     (*fx_var)[w] = share * share * var_s;
-    pooled_[w] = true;
   }
 }
 

@@ -44,9 +44,11 @@ double sum_posterior(const FrictionEstimator& e, int w) {
 
 TEST(FrictionParams, ParsesKeysAndRejectsUnknownOnes) {
   FrictionParams p;
-  Json j = parse_json_text(R"({"mu_step": 0.02, "memory_s": 2.0, "use_lateral": false})", "s.json");
+  EXPECT_TRUE(p.pool_locked_wheels);
+  Json j = parse_json_text(R"({"mu_step": 0.02, "memory_s": 2.0, "use_lateral": false, "pool_locked_wheels": false})", "s.json");
   JsonObject o(j, "s.json", "friction");
   parse_friction_keys(o, &p);
+  EXPECT_FALSE(p.pool_locked_wheels);
   EXPECT_DOUBLE_EQ(p.mu_step, 0.02);
   EXPECT_DOUBLE_EQ(p.memory_s, 2.0);
   EXPECT_FALSE(p.use_lateral);
@@ -1030,6 +1032,95 @@ TEST(FrictionEstimator, UpdateMatchesAPlainReferenceOfTheEquations) {
   // The run was informative: the fronts found their roads.
   EXPECT_NEAR(est.belief().wheel[kFR].mu_mean, 0.3, 0.1);
   EXPECT_NEAR(est.belief().wheel[kFL].mu_mean, 0.5, 0.1);
+}
+
+}  // namespace
+}  // namespace griplab
+
+namespace griplab {
+namespace {
+
+// Locked wheels (TireForceEstimate::locked): their own fx and fy are not
+// observable (here set to the kind of values the EKBF drifts to: +9 kN on a
+// braked wheel, an axle Fy pair of 2 kN, with collapsed variances), only
+// the sum of their Fx is. Each is scored on its share of that sum by the
+// nominal sliding forces: on one road of mu 0.4 every wheel's belief goes to
+// 0.4 (the shares are the bank's own curves, so the fixed point is exact up
+// to the grid). Without pooling the drifted forces drive the belief away
+// (the test can fail). On split friction (beliefs confident at 0.9 and 0.2
+// before the lock) the one-road share is refused and the locked wheels give
+// no evidence: their own posteriors follow pure forgetting, exactly those of
+// an estimator given no evidence at all.
+TEST_F(SyntheticTire, LockedWheelsAreScoredOnTheirShareOfTheObservableSum) {
+  const HypothesisBank& bank = **bank_;
+  const PerWheel<double> fz = {4000.0, 4000.0, 1500.0, 1500.0};
+  auto sliding = [&](double mu, double load) {  // nominal F at kappa = -1, N
+    std::array<float, kMaxFrictionHypotheses> f{}, d{};
+    bank.fx_row(load, -1.0, f.data(), d.data());
+    const int h = static_cast<int>(std::lround((mu - bank.mu(0)) / bank.mu_step()));
+    return load * f[h];
+  };
+  auto locked_estimate = [&](const PerWheel<double>& mu) {
+    TireForceEstimate e = base_estimate();
+    const PerWheel<double> drift = {9000.0, -6000.0, -5000.0, 3000.0};
+    e.fx_locked_sum = 0.0;
+    for (int w = 0; w < kNumWheels; ++w) {
+      e.fz[w] = fz[w];
+      e.kappa[w] = -1.0;
+      e.locked[w] = true;
+      e.fx[w] = drift[w];
+      e.fx_var[w] = 300.0 * 300.0;
+      e.fy[w] = 2000.0;
+      e.fy_var[w] = 300.0 * 300.0;
+      e.fx_locked_sum += sliding(mu[w], fz[w]);
+    }
+    e.fx_locked_sum_var = 50.0 * 50.0;
+    return e;
+  };
+  {
+    FrictionEstimator est = make();
+    const TireForceEstimate e = locked_estimate({0.4, 0.4, 0.4, 0.4});
+    for (int i = 0; i < 400; ++i) est.update(e, kDt);
+    for (int w = 0; w < kNumWheels; ++w) {
+      const WheelFriction& b = est.belief().wheel[w];
+      EXPECT_NEAR(b.mu_mean, 0.4, 0.03) << w;
+      EXPECT_LE(b.mu_lo, 0.4) << w;
+      EXPECT_GE(b.mu_hi, 0.4) << w;
+    }
+    FrictionParams off;
+    off.pool_locked_wheels = false;
+    FrictionEstimator raw(*bank_, off);
+    for (int i = 0; i < 400; ++i) raw.update(e, kDt);
+    double worst = 0.0;
+    for (int w = 0; w < kNumWheels; ++w) worst = std::max(worst, std::abs(raw.belief().wheel[w].mu_mean - 0.4));
+    EXPECT_GT(worst, 0.2);
+  }
+  {
+    // Split: rolling evidence at kappa = -1 first (not locked: own forces).
+    const PerWheel<double> mu = {0.9, 0.2, 0.9, 0.2};
+    FrictionEstimator est = make(), none = make();
+    TireForceEstimate e = locked_estimate(mu);
+    for (int w = 0; w < kNumWheels; ++w) {
+      e.locked[w] = false;
+      e.fx[w] = sliding(mu[w], fz[w]);
+      e.fx_var[w] = 100.0 * 100.0;
+      e.fy[w] = 0.0;
+    }
+    for (int i = 0; i < 400; ++i) {
+      est.update(e, kDt);
+      none.update(e, kDt);
+    }
+    for (int w = 0; w < kNumWheels; ++w) ASSERT_NEAR(est.belief().wheel[w].mu_mean, mu[w], 0.03) << w;
+    const TireForceEstimate locked = locked_estimate(mu);
+    TireForceEstimate invalid = locked;
+    invalid.valid = false;
+    for (int i = 0; i < 100; ++i) {
+      est.update(locked, kDt);
+      none.update(invalid, kDt);
+    }
+    for (int w = 0; w < kNumWheels; ++w)
+      for (int h = 0; h < bank.size(); ++h) ASSERT_EQ(est.own_posterior(w)[h], none.own_posterior(w)[h]) << w << " " << h;
+  }
 }
 
 }  // namespace

@@ -696,3 +696,59 @@ TEST(EstimatorParams, ScenarioKeysApplyAndUnknownKeysAreErrors) {
 
 }  // namespace
 }  // namespace griplab
+
+namespace griplab {
+namespace {
+
+// Straight braking with a pressure ramp into lock (mu 0.5, no ABS, default
+// sensors): a wheel is marked locked only while it really is slow (true
+// omega below 5 rad/s: the sensor's 2 rad/s plus the reading lag), every
+// wheel is marked once all four have been at rest for 0.1 s, and then the
+// published sum of the locked wheels' Fx (the observable combination) is
+// the plant's total within 5 % + 100 N, its variance positive and finite.
+TEST(EstimatorOnPlant, LockedWheelsAreMarkedAndTheirForceSumFollowsTheTruth) {
+  PlantConfig pc;
+  pc.vehicle = load_vehicle_file(std::string(GRIPLAB_SOURCE_DIR) + "/data/vehicles/sedan.json");
+  pc.road.mu = 0.5;
+  pc.initial_speed = 100.0 / 3.6;
+  VehiclePlant plant(pc);
+  SensorSuite sensors(SensorConfig{}, plant.vehicle(), 5);
+  TireForceEstimator est(estimator_params_from_vehicle(plant.vehicle()));
+  SensorFrame frame;
+  double rest_since = -1.0;
+  long all_rest = 0, all_marked = 0, wrong_mark = 0;
+  double worst_sum = 0.0;
+  for (double t = 0.0; t < 8.0; t += plant.dt()) {
+    Actuation a;
+    for (int w = 0; w < kNumWheels; ++w) a.pressure_cmd[w] = t < 1.0 ? 0.0 : 40e5 * (t - 1.0);
+    plant.step(a);
+    const TruthFrame& tr = plant.truth();
+    if (tr.vx < 5.0) break;
+    if (!sensors.sample(tr, &frame)) continue;
+    const TireForceEstimate& e = est.update(frame);
+    bool rest = true;
+    double sum = 0.0;
+    for (int w = 0; w < kNumWheels; ++w) {
+      rest = rest && std::abs(tr.omega[w]) < 1e-3;
+      sum += tr.fx[w];
+      if (e.locked[w] && !(std::abs(tr.omega[w]) < 5.0)) ++wrong_mark;
+    }
+    rest_since = rest ? (rest_since < 0.0 ? t : rest_since) : -1.0;
+    if (rest_since < 0.0 || t - rest_since < 0.1) continue;
+    ++all_rest;
+    const bool marked = e.locked[kFL] && e.locked[kFR] && e.locked[kRL] && e.locked[kRR];
+    all_marked += marked;
+    if (!marked) continue;
+    ASSERT_TRUE(std::isfinite(e.fx_locked_sum_var) && e.fx_locked_sum_var > 0.0) << t;
+    worst_sum = std::max(worst_sum, std::abs(e.fx_locked_sum - sum) / (0.05 * std::abs(sum) + 100.0));
+  }
+  std::printf("all wheels at rest: %ld samples, all marked locked %ld; wrongly marked %ld; worst sum error / (5 %% + 100 N) %.2f\n",
+              all_rest, all_marked, wrong_mark, worst_sum);
+  ASSERT_GT(all_rest, 200);
+  EXPECT_EQ(wrong_mark, 0);
+  EXPECT_GE(all_marked, 0.95 * all_rest);
+  EXPECT_LE(worst_sum, 1.0);
+}
+
+}  // namespace
+}  // namespace griplab

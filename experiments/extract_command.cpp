@@ -1,4 +1,5 @@
 // griplab extract DIR [--out DIR] [--truth] [--vehicle V.json] [--tire T.tir] [--nominal N.tir]
+//                    [--profile-lateral] [--no-profile]
 //
 // Force-slip data, Magic Formula fit and peak friction from a run's
 // (signals.csv) or an offline estimate's (estimates.csv) output; writes
@@ -38,7 +39,14 @@ int cmd_extract(int argc, char** argv) {
   app.add_option("--max-alpha-rate", opt.max_alpha_rate_radps, "max |d alpha/dt|, rad/s [0.05]");
   app.add_option("--max-kappa-rate", opt.max_kappa_rate_per_s, "max |d kappa/dt|, 1/s [0.3]");
   app.add_option("--min-excited", opt.min_excited_samples, "min excited samples for a fit [20]");
+  app.add_flag("--profile-lateral", opt.profile_slip_at_peak_lateral,
+               "also the lateral fits: profile-likelihood interval of the slip of the peak and the peak-reached rule "
+               "on it (as longitudinal) [off]");
+  bool no_profile = false;
+  app.add_flag("--no-profile", no_profile,
+               "longitudinal: delta-method interval of the slip of the peak and the old peak-reached rule");
   app.parse(argc, argv);
+  if (no_profile) opt.profile_slip_at_peak = false;
   namespace fs = std::filesystem;
   if (!fs::is_directory(dir)) throw InputError(dir + ": no such directory");
   if (out.empty()) out = dir;
@@ -67,18 +75,27 @@ int cmd_extract(int argc, char** argv) {
   write_extract(out, r, nominal_path.empty() ? tire : nominal_path, opt);
   write_extract_paths(dir, out, plant_tire, r.road_mu);
   auto line = [](const char* kind, const ExtractEntry& e) {
+    std::string prof;
+    if (e.slip_profile.computed) {
+      char b[160];
+      std::snprintf(b, sizeof b, "; slip of peak 90 %% (profile) [%s, %s]%s",
+                    e.slip_profile.lo_open ? "open" : std::to_string(e.slip_profile.lo).substr(0, 6).c_str(),
+                    e.slip_profile.hi_open ? "open" : std::to_string(e.slip_profile.hi).substr(0, 6).c_str(),
+                    e.slip_profile.fit_outside ? " (the fit's own slip is outside it: the held keys disagree with the data)" : "");
+      prof = b;
+    }
     std::string held;
     for (const auto& h : e.fit.held) held += (held.empty() ? "" : ",") + h.key;
     if (held.empty()) held = "none";
     if (e.fitted && e.peak_reached)
-      std::printf("%s %s: mu_peak %.4f [%.4f, %.4f] at slip %.4f, %d samples, rig: peak %+.2f %%, slip %+.2f %%, RMSE %.2f %% of peak; held at nominal: %s\n",
+      std::printf("%s %s: mu_peak %.4f [%.4f, %.4f] at slip %.4f, %d samples, rig: peak %+.2f %%, slip %+.2f %%, RMSE %.2f %% of peak; held at nominal: %s%s\n",
                   kind, e.name.c_str(), e.peak.mu, e.peak.mu_lo, e.peak.mu_hi, e.peak.slip, e.samples,
                   e.rig[1].mu_peak_error_percent, e.rig[1].slip_at_peak_error_percent, e.rig[1].rmse_percent_of_peak,
-                  held.c_str());
+                  held.c_str(), prof.c_str());
     else if (e.fitted)
-      std::printf("%s %s: peak not reached (largest excited slip %.4f): mu_peak >= %.4f (extrapolated %.4f [%.4f, %.4f] at slip %.4f), %d samples, rig: RMSE %.2f %% of peak over the excited range; held at nominal: %s\n",
+      std::printf("%s %s: peak not reached (largest excited slip %.4f): mu_peak >= %.4f (extrapolated %.4f [%.4f, %.4f] at slip %.4f), %d samples, rig: RMSE %.2f %% of peak over the excited range; held at nominal: %s%s\n",
                   kind, e.name.c_str(), e.excited_slip_max, e.mu_peak_lower_bound, e.peak.mu, e.peak.mu_lo, e.peak.mu_hi,
-                  e.peak.slip, e.samples, e.rig[1].rmse_percent_of_peak, held.c_str());
+                  e.peak.slip, e.samples, e.rig[1].rmse_percent_of_peak, held.c_str(), prof.c_str());
     else
       std::printf("%s %s: no fit (%s)\n", kind, e.name.c_str(), e.why_not.c_str());
   };

@@ -11,6 +11,14 @@
 
 #include "common/error.hpp"
 
+// The run-time dispatched AVX2 versions of the per-step loops (x86-64 with
+// GCC or Clang: function-level target attributes, no -march).
+#if defined(__x86_64__) && (defined(__GNUC__) || defined(__clang__))
+#define GRIPLAB_MU_AVX2 1
+#else
+#define GRIPLAB_MU_AVX2 0
+#endif
+
 namespace griplab {
 
 namespace {
@@ -35,6 +43,25 @@ inline float exp_nonpositive(float x) {
   std::memcpy(&scale, &bits, sizeof scale);
   return e2f * scale;
 }
+
+#if GRIPLAB_MU_AVX2
+// exp_nonpositive in four lanes: the same operations on each lane.
+typedef float F4 __attribute__((vector_size(16)));
+typedef std::int32_t I4 __attribute__((vector_size(16)));
+inline F4 exp_nonpositive4(F4 x) {
+  x = x > -87.0f ? x : F4{} - 87.0f;
+  const F4 t = x * 1.44269504f;
+  const I4 k = __builtin_convertvector(t + 128.0f, I4) - 128;
+  const F4 g = (t - __builtin_convertvector(k, F4)) - 0.5f;
+  const F4 y = g * 0.69314718f;
+  const F4 e2f = 1.41421356f *
+      (1.0f + y * (1.0f + y * (0.5f + y * (1.0f / 6 + y * (1.0f / 24 + y * (1.0f / 120 + y * (1.0f / 720)))))));
+  const I4 bits = (k + 127) << 23;
+  F4 scale;
+  std::memcpy(&scale, &bits, sizeof scale);
+  return e2f * scale;
+}
+#endif
 
 // ln(v) for normal v > 0 in float, branch-free so that the loop over
 // hypotheses vectorises: v = 2^e m, m in [1, 2), ln m = 2 atanh(s),
@@ -352,7 +379,17 @@ FrictionEstimator::FrictionEstimator(std::shared_ptr<const HypothesisBank> bank,
       std::abs(bank_->mu_step() - p.mu_step) > 1e-12)
     throw InputError("friction: the hypothesis bank was built for another mu grid");
   hist_p_.assign(static_cast<std::size_t>(kTrackHistory) * 2 * kMaxFrictionHypotheses, 0.0f);
+  avx2_ = avx2_available();
   reset();
+}
+
+bool FrictionEstimator::avx2_available() {
+#if GRIPLAB_MU_AVX2
+  static const bool has = __builtin_cpu_supports("avx2");
+  return has;
+#else
+  return false;
+#endif
 }
 
 namespace {
@@ -473,6 +510,179 @@ struct SummaryLanes {
   }
 };
 
+
+using Likelihoods = PerWheel<std::array<float, kMaxFrictionHypotheses>>;      // [wheel][h]
+using LogPosterior = std::array<PerWheel<double>, kMaxFrictionHypotheses>;    // [h][wheel]
+using Posteriors = PerWheel<std::array<double, kMaxFrictionHypotheses>>;      // [wheel][h]
+
+// What the four-wheel recursion reads (FrictionEstimator::update).
+struct PassInput {
+  const HypothesisBank* bank = nullptr;
+  const Likelihoods* ll = nullptr;
+  double gamma = 1.0, w_eff = 0.0, floor_p = 0.0, log_floor = -1e300;
+};
+
+// log p <- gamma log p + w l, then normalise, floor and summarise, for the
+// four wheels at once: each step below is, per wheel, the same operations
+// in the same order as one loop over the hypotheses (so each wheel's sums
+// keep their order), and the four wheels' chains run side by side (they
+// vectorise across the wheels). Updates lp (log posterior) and p (the
+// posteriors); returns the running sums of the own summaries.
+SummaryLanes posterior_pass(const PassInput& in, LogPosterior* lp_io, Posteriors* p_out) {
+  const HypothesisBank& bank = *in.bank;
+  const int n = bank.size();
+  const Likelihoods& ll = *in.ll;
+  LogPosterior& lp = *lp_io;
+  const double floor_p = in.floor_p, log_floor = in.log_floor;
+  PerWheel<double> m, s{}, s2{}, inv_s, iv, shift, log_s2;
+  {
+    const Lanes2 g = splat2(in.gamma), we = splat2(in.w_eff);
+    Lanes2 m01 = splat2(-1e300), m23 = m01;
+    for (int h = 0; h < n; ++h) {
+      const Lanes2 l01 = {static_cast<double>(ll[0][h]), static_cast<double>(ll[1][h])};
+      const Lanes2 l23 = {static_cast<double>(ll[2][h]), static_cast<double>(ll[3][h])};
+      const Lanes2 v01 = g * load2(&lp[h][0]) + we * l01;
+      const Lanes2 v23 = g * load2(&lp[h][2]) + we * l23;
+      store2(&lp[h][0], v01);
+      store2(&lp[h][2], v23);
+      m01 = max2(m01, v01);
+      m23 = max2(m23, v23);
+    }
+    store2(&m[0], m01);
+    store2(&m[2], m23);
+  }
+  alignas(16) std::array<PerWheel<double>, kMaxFrictionHypotheses> pt;  // p, [h][wheel]
+  for (int h = 0; h < n; ++h)
+    for (int w = 0; w < kNumWheels; ++w) {
+      const double v = exp_nonpositive(static_cast<float>(lp[h][w] - m[w]));
+      pt[h][w] = v;
+      s[w] += v;
+    }
+  // Floor: every hypothesis keeps at least the probability that the surface
+  // changed to it during dt, so that a new surface is picked up at once.
+  for (int w = 0; w < kNumWheels; ++w) inv_s[w] = 1.0 / s[w];
+  for (int h = 0; h < n; ++h)
+    for (int w = 0; w < kNumWheels; ++w) {
+      const double v = std::max(pt[h][w] * inv_s[w], floor_p);
+      pt[h][w] = v;
+      s2[w] += v;
+    }
+  for (int w = 0; w < kNumWheels; ++w) {
+    iv[w] = 1.0 / s2[w];
+    shift[w] = m[w] + std::log(s[w]);
+    log_s2[w] = std::log(s2[w]);
+  }
+  // Normalised, with the running sums of the own summaries (summarize()).
+  for (int h = 0; h < n; ++h)
+    for (int w = 0; w < kNumWheels; ++w) {
+      pt[h][w] *= iv[w];
+      lp[h][w] = std::max(lp[h][w] - shift[w], log_floor) - log_s2[w];
+    }
+  SummaryLanes sl;
+  sl.start(pt[0]);
+  for (int h = 0; h < n; ++h) sl.step(pt[h], bank.mu(h), h);
+  for (int h = 0; h < n; ++h)
+    for (int w = 0; w < kNumWheels; ++w) (*p_out)[w][h] = pt[h][w];
+  return sl;
+}
+
+#if GRIPLAB_MU_AVX2
+// The AVX2 version of posterior_pass (run-time dispatched: avx2_available):
+// one wheel per lane of a 4-double vector, the same IEEE operations in the
+// same order per wheel as posterior_pass (no FMA: target "avx2" does not
+// enable it, so nothing is contracted), so the same bits. The passes that
+// only read what an earlier pass finished are fused (normalisation, summary
+// step and the copy to p), which changes no value.
+typedef double V4d __attribute__((vector_size(32)));
+typedef float V4f __attribute__((vector_size(16)));
+__attribute__((target("avx2"), always_inline)) inline V4d load4(const double* p) {
+  V4d v;
+  std::memcpy(&v, p, sizeof v);
+  return v;
+}
+__attribute__((target("avx2"), always_inline)) inline void store4(double* p, V4d v) { std::memcpy(p, &v, sizeof v); }
+
+__attribute__((target("avx2"))) SummaryLanes posterior_pass_avx2(const PassInput& in, LogPosterior* lp_io,
+                                                                  Posteriors* p_out) {
+  const HypothesisBank& bank = *in.bank;
+  const int n = bank.size();
+  const Likelihoods& ll = *in.ll;
+  double* lp = &(*lp_io)[0][0];  // [h][wheel], 4 doubles a hypothesis
+  const V4d g = V4d{} + in.gamma, we = V4d{} + in.w_eff;
+  V4d m = V4d{} - 1e300;
+  for (int h = 0; h < n; ++h) {
+    const V4f lf = {ll[0][h], ll[1][h], ll[2][h], ll[3][h]};
+    const V4d v = g * load4(lp + 4 * h) + we * __builtin_convertvector(lf, V4d);
+    store4(lp + 4 * h, v);
+    m = m < v ? v : m;  // std::max(m, v)
+  }
+  alignas(32) std::array<PerWheel<double>, kMaxFrictionHypotheses> pt;  // p, [h][wheel]
+  double* ptd = &pt[0][0];
+  V4d s = V4d{};
+  for (int h = 0; h < n; ++h) {
+    const V4d v = __builtin_convertvector(exp_nonpositive4(__builtin_convertvector(load4(lp + 4 * h) - m, V4f)), V4d);
+    store4(ptd + 4 * h, v);
+    s += v;
+  }
+  const V4d inv_s = 1.0 / s, floor_p = V4d{} + in.floor_p;
+  V4d s2 = V4d{};
+  for (int h = 0; h < n; ++h) {
+    V4d v = load4(ptd + 4 * h) * inv_s;
+    v = v < floor_p ? floor_p : v;  // std::max(v, floor_p)
+    store4(ptd + 4 * h, v);
+    s2 += v;
+  }
+  alignas(32) PerWheel<double> sa, s2a, ma, shift, log_s2;
+  store4(sa.data(), s);
+  store4(s2a.data(), s2);
+  store4(ma.data(), m);
+  for (int w = 0; w < kNumWheels; ++w) {
+    shift[w] = ma[w] + std::log(sa[w]);
+    log_s2[w] = std::log(s2a[w]);
+  }
+  const V4d iv = 1.0 / s2, sh = load4(shift.data()), ls2 = load4(log_s2.data()), lfl = V4d{} + in.log_floor;
+  // Normalisation, summary step (SummaryLanes::step) and the copy to p.
+  constexpr double kLo = SummaryLanes::kLo, kHi = SummaryLanes::kHi;
+  const V4d zero = V4d{};
+  V4d mean = zero, pmax = load4(ptd) * iv, hmax = zero, c = zero, clo = zero, chi = zero;
+  V4d hlo = zero - 1.0, hhi = hlo;
+  Posteriors& p = *p_out;
+  for (int h = 0; h < n; ++h) {
+    const V4d ph = load4(ptd + 4 * h) * iv;
+    V4d l = load4(lp + 4 * h) - sh;
+    l = l < lfl ? lfl : l;  // std::max(l, log_floor)
+    store4(lp + 4 * h, l - ls2);
+    const double hd = h;
+    mean += ph * bank.mu(h);
+    const auto up = ph > pmax;
+    pmax = up ? ph : pmax;
+    hmax = up ? zero + hd : hmax;
+    const V4d cn = c + ph;
+    const auto lo = (hlo < 0.0) & (cn >= kLo);
+    hlo = lo ? zero + hd : hlo;
+    clo = lo ? c : clo;
+    const auto hi = (hhi < 0.0) & (cn >= kHi);
+    hhi = hi ? zero + hd : hhi;
+    chi = hi ? c : chi;
+    c = cn;
+    p[0][h] = ph[0];
+    p[1][h] = ph[1];
+    p[2][h] = ph[2];
+    p[3][h] = ph[3];
+  }
+  SummaryLanes sl;
+  store4(sl.mean.data(), mean);
+  store4(sl.pmax.data(), pmax);
+  store4(sl.hmax.data(), hmax);
+  store4(sl.c.data(), c);
+  store4(sl.hlo.data(), hlo);
+  store4(sl.clo.data(), clo);
+  store4(sl.hhi.data(), hhi);
+  store4(sl.chi.data(), chi);
+  return sl;
+}
+#endif
+
 }  // namespace
 
 void FrictionEstimator::reset() {
@@ -573,6 +783,20 @@ void wheel_likelihood(int n, const Direction& x, const Direction& y, float* ll) 
   }
 }
 
+#if GRIPLAB_MU_AVX2
+// wheel_likelihood compiled for AVX2 (8 hypotheses a vector; no FMA): the
+// same operations per hypothesis, so the same bits.
+template <bool kX, bool kY>
+__attribute__((target("avx2"))) void wheel_likelihood_avx2(int n, const Direction& x, const Direction& y, float* ll) {
+  for (int h = 0; h < n; ++h) {
+    float l = 0.0f;
+    if (kX) l -= x.term(h);
+    if (kY) l -= y.term(h);
+    ll[h] = l;
+  }
+}
+#endif
+
 // std::max over v[0..n) in four interleaved lanes, each as a sequential
 // std::max, then the lanes: the same value as one sequential pass (max is
 // exact; a NaN is skipped unless it is the starting value, in both), but
@@ -633,6 +857,19 @@ bool FrictionEstimator::likelihood(int w, const TireForceEstimate& est, bool evi
   // Whole groups of 4 hypotheses (no scalar tail): the rows are padded with
   // zeros to a multiple of 8 (HypothesisBank::stride_) and ll has
   // kMaxFrictionHypotheses (a multiple of 4) entries; ll[n..n4) is not read.
+#if GRIPLAB_MU_AVX2
+  if (avx2_) {
+    // Whole groups of 8 (the rows' padding; ll[n..n8) is not read either).
+    const int n8 = (n + 7) & ~7;
+    if (use_x && use_y)
+      wheel_likelihood_avx2<true, true>(n8, x, y, ll);
+    else if (use_x)
+      wheel_likelihood_avx2<true, false>(n8, x, y, ll);
+    else
+      wheel_likelihood_avx2<false, true>(n8, x, y, ll);
+    return true;
+  }
+#endif
   const int n4 = (n + 3) & ~3;
   if (use_x && use_y)
     wheel_likelihood<true, true>(n4, x, y, ll);
@@ -673,60 +910,21 @@ const FrictionBelief& FrictionEstimator::update(const TireForceEstimate& est, do
   }
 
   // log p <- gamma log p + w l, then normalise (Ray 1995: recursive Bayes;
-  // gamma and w as in the header), for the four wheels at once: each step
-  // below is, per wheel, the same operations in the same order as one loop
-  // over the hypotheses (so each wheel's sums keep their order), and the four
-  // wheels' chains run side by side (they vectorise across the wheels).
+  // gamma and w as in the header), for the four wheels at once
+  // (posterior_pass; its AVX2 version gives the same bits).
   const HypothesisBank& bank = *bank_;
-  PerWheel<double> m, s{}, s2{}, inv_s, iv, shift, log_s2;
-  {
-    const Lanes2 g = splat2(gamma), we = splat2(w_eff);
-    Lanes2 m01 = splat2(-1e300), m23 = m01;
-    for (int h = 0; h < n; ++h) {
-      const Lanes2 l01 = {static_cast<double>(ll[0][h]), static_cast<double>(ll[1][h])};
-      const Lanes2 l23 = {static_cast<double>(ll[2][h]), static_cast<double>(ll[3][h])};
-      const Lanes2 v01 = g * load2(&lp_[h][0]) + we * l01;
-      const Lanes2 v23 = g * load2(&lp_[h][2]) + we * l23;
-      store2(&lp_[h][0], v01);
-      store2(&lp_[h][2], v23);
-      m01 = max2(m01, v01);
-      m23 = max2(m23, v23);
-    }
-    store2(&m[0], m01);
-    store2(&m[2], m23);
-  }
-  alignas(16) std::array<PerWheel<double>, kMaxFrictionHypotheses> pt;  // p, [h][wheel]
-  for (int h = 0; h < n; ++h)
-    for (int w = 0; w < kNumWheels; ++w) {
-      const double v = exp_nonpositive(static_cast<float>(lp_[h][w] - m[w]));
-      pt[h][w] = v;
-      s[w] += v;
-    }
-  // Floor: every hypothesis keeps at least the probability that the surface
-  // changed to it during dt, so that a new surface is picked up at once.
-  for (int w = 0; w < kNumWheels; ++w) inv_s[w] = 1.0 / s[w];
-  for (int h = 0; h < n; ++h)
-    for (int w = 0; w < kNumWheels; ++w) {
-      const double v = std::max(pt[h][w] * inv_s[w], floor_p);
-      pt[h][w] = v;
-      s2[w] += v;
-    }
-  for (int w = 0; w < kNumWheels; ++w) {
-    iv[w] = 1.0 / s2[w];
-    shift[w] = m[w] + std::log(s[w]);
-    log_s2[w] = std::log(s2[w]);
-  }
-  // Normalised, with the running sums of the own summaries (summarize()).
-  for (int h = 0; h < n; ++h)
-    for (int w = 0; w < kNumWheels; ++w) {
-      pt[h][w] *= iv[w];
-      lp_[h][w] = std::max(lp_[h][w] - shift[w], log_floor) - log_s2[w];
-    }
-  SummaryLanes sl;
-  sl.start(pt[0]);
-  for (int h = 0; h < n; ++h) sl.step(pt[h], bank.mu(h), h);
-  for (int h = 0; h < n; ++h)
-    for (int w = 0; w < kNumWheels; ++w) p_[w][h] = pt[h][w];
+  PassInput in;
+  in.bank = &bank;
+  in.ll = &ll;
+  in.gamma = gamma;
+  in.w_eff = w_eff;
+  in.floor_p = floor_p;
+  in.log_floor = log_floor;
+#if GRIPLAB_MU_AVX2
+  const SummaryLanes sl = avx2_ ? posterior_pass_avx2(in, &lp_, &p_) : posterior_pass(in, &lp_, &p_);
+#else
+  const SummaryLanes sl = posterior_pass(in, &lp_, &p_);
+#endif
   PerWheel<Summary> own;
   for (int w = 0; w < kNumWheels; ++w) own[w] = sl.finish<Summary>(bank, w, p_[w].data(), &lp_[0][w], kNumWheels);
   // The fronts' own posteriors at the spot the rears roll over now.

@@ -263,6 +263,15 @@ class FrictionEstimator {
   const HypothesisBank& bank() const { return *bank_; }
   const FrictionParams& params() const { return params_; }
 
+  // The per-step loops (likelihood, recursion, summaries) have an AVX2
+  // version, chosen at run time where the CPU has AVX2 (x86-64; no FMA, no
+  // -march): the same IEEE operations in the same order per wheel and
+  // hypothesis, so the same bits as the SSE2 / scalar version
+  // (tests/mu_bayes checks it). On by default where available.
+  static bool avx2_available();
+  void use_avx2(bool on) { avx2_ = on && avx2_available(); }
+  bool uses_avx2() const { return avx2_; }
+
  private:
   struct Summary {  // of one posterior
     double mean = 0.0, map = 0.0, lo = 0.0, hi = 0.0;
@@ -278,7 +287,7 @@ class FrictionEstimator {
   FrictionParams params_;
   // Log posterior (normalised), [h][wheel]: the per-step recursion runs over
   // the four wheels at once (each wheel's sums keep their order).
-  alignas(16) std::array<PerWheel<double>, kMaxFrictionHypotheses> lp_{};
+  alignas(32) std::array<PerWheel<double>, kMaxFrictionHypotheses> lp_{};
   PerWheel<std::array<double, kMaxFrictionHypotheses>> p_{};   // posterior from the wheel's own evidence
   PerWheel<std::array<double, kMaxFrictionHypotheses>> q_{};   // reported posterior (rears: with the front's)
   PerWheel<double> excitation_{};
@@ -297,6 +306,7 @@ class FrictionEstimator {
     double dt = 0.0, gamma = 1.0, w_eff = 0.0, floor_p = 0.0, log_floor = -1e300;
   };
   StepConstants step_;
+  bool avx2_ = false;                   // use the AVX2 loops (use_avx2)
 };
 
 }  // namespace griplab

@@ -1032,5 +1032,106 @@ TEST(FrictionEstimator, UpdateMatchesAPlainReferenceOfTheEquations) {
   EXPECT_NEAR(est.belief().wheel[kFL].mu_mean, 0.5, 0.1);
 }
 
+// The AVX2 loops (chosen at run time) against the generic ones: the same
+// bits in every output after every update, over grids of several sizes
+// (not multiples of 4 or 8, and 126 hypotheses), both directions, one
+// direction, no memory, no floor, the same-track rule with and without a
+// delay, and the inputs that change the code path (surface jumps, low-speed
+// gaps, invalid / unhealthy estimates, inconsistent wheels, low and huge
+// loads, NaN forces, slips, variances and loads, dt of 0, NaN, < 0, 0.02).
+bool same_bits(double a, double b) { return std::memcmp(&a, &b, sizeof a) == 0; }
+
+TEST(FrictionEstimator, Avx2LoopsGiveTheSameBitsAsTheGenericOnes) {
+  if (!FrictionEstimator::avx2_available()) GTEST_SKIP() << "no AVX2 on this CPU";
+  const MagicFormula nominal(load_tir_file(kNominalTire)), truth(load_tir_file(kTruthTire));
+  for (int cfg = 0; cfg < 9; ++cfg) {
+    FrictionParams p;
+    if (cfg == 1) p.mu_step = 0.01;                          // 126 hypotheses
+    if (cfg == 2) p.mu_step = 0.1;                           // 13
+    if (cfg == 3) p.mu_max = 1.35;                           // 27
+    if (cfg == 4) p.track_mismatch_prob = 1.0;               // rears on their own evidence
+    if (cfg == 5) p.wheelbase_m = 2.7;                       // delayed same-track evidence
+    if (cfg == 6) p.use_lateral = false, p.memory_s = 0.0;   // x only, no forgetting
+    if (cfg == 7) p.use_longitudinal = false, p.transition_rate_hz = 0.0;  // y only, no floor
+    if (cfg == 8) p.mu_step = 0.07, p.min_speed_mps = 0.0;   // 18
+    auto bank = std::make_shared<const HypothesisBank>(nominal_from_magic_formula(nominal), p);
+    FrictionEstimator gen(bank, p), vec(bank, p);
+    gen.use_avx2(false);
+    ASSERT_FALSE(gen.uses_avx2());
+    ASSERT_TRUE(vec.uses_avx2());
+    const int n = bank->size();
+    std::mt19937_64 rng(100 + cfg);
+    std::normal_distribution<double> N(0.0, 1.0);
+    std::uniform_real_distribution<double> U(0.0, 1.0);
+    double mu_side[2] = {0.9, 0.4};
+    long mixed = 0;
+    for (int i = 0; i < 1500; ++i) {
+      const double t = i * kDt;
+      if (i % 500 == 250) mu_side[0] = 0.1 + 1.1 * U(rng), mu_side[1] = 0.1 + 1.1 * U(rng);
+      TireForceEstimate e;
+      e.t = t;
+      e.valid = !(i > 100 && i < 110);
+      e.healthy = !(i > 1200 && i < 1230);
+      e.vx = (i % 700 > 600 && i % 700 < 640) ? 1.0 + 0.5 * U(rng) : 25.0 - 0.01 * i;
+      for (int w = 0; w < kNumWheels; ++w) {
+        const double mu = mu_side[is_left(w) ? 0 : 1];
+        const double fz = (w < 2 ? 4500.0 : 2800.0) * (1.0 + 0.3 * std::sin(0.01 * i + w));
+        const double phase = std::fmod(t, 3.0);
+        double kappa = phase < 0.5 ? 0.002 * N(rng) : -0.1 * std::sqrt(mu) * (1.0 + 0.8 * std::sin(2 * M_PI * 5 * t + w));
+        if (i % 900 > 850) kappa = -0.6 - 0.3 * U(rng);  // locked
+        const double alpha = (phase > 2.0 ? 0.08 : 0.02) * std::sin(1.3 * t + w) + 0.003 * N(rng);
+        const auto fr = truth.eval_d(fz, kappa, alpha, 0.0, 25.0, road_for_mu(mu), !is_left(w));
+        e.fz[w] = fz * (1.0 + 0.05 * N(rng));
+        e.kappa[w] = kappa + 0.004 * N(rng);
+        e.alpha[w] = alpha + 0.003 * N(rng);
+        e.fx[w] = fr.fx + 150.0 * N(rng);
+        e.fy[w] = fr.fy + 150.0 * N(rng);
+        e.fx_var[w] = e.fy_var[w] = 150.0 * 150.0 * (1.0 + U(rng));
+        e.kappa_var[w] = 1.6e-5 * (1.0 + U(rng));
+        e.alpha_var[w] = 1e-5;
+        e.fz_var[w] = 200.0 * 200.0;
+        e.wheel_consistent[w] = (i + 97 * w) % 600 >= 15;
+      }
+      if (i % 500 == 20) e.fz[i % 4] = 100.0;
+      if (i % 433 == 7) e.fx[i % 4] = std::nan("");
+      if (i % 437 == 9) e.fy[(i + 1) % 4] = std::nan("");
+      if (i % 311 == 3) e.kappa[(i + 2) % 4] = std::nan("");
+      if (i % 313 == 5) e.alpha[(i + 3) % 4] = std::nan("");
+      if (i % 317 == 11) e.fx_var[i % 4] = std::nan("");
+      if (i % 319 == 13) e.fz[(i + 1) % 4] = std::nan("");
+      if (i % 331 == 17) e.fz_var[(i + 2) % 4] = std::nan("");
+      if (i % 341 == 19) e.kappa_var[(i + 3) % 4] = -1.0;
+      if (i % 347 == 21) e.fz[i % 4] = 30000.0;
+      if (i % 353 == 23) e.vx = std::nan("");
+      double dt = kDt;
+      if (i % 400 == 123) dt = 0.0;
+      if (i % 401 == 124) dt = std::nan("");
+      if (i % 402 == 125) dt = -kDt;
+      if (i % 300 > 280) dt = 4 * kDt;
+      const FrictionBelief& a = gen.update(e, dt);
+      const FrictionBelief& b = vec.update(e, dt);
+      for (int w = 0; w < kNumWheels; ++w) {
+        const WheelFriction &x = a.wheel[w], &y = b.wheel[w];
+        const double fa[] = {x.mu_map, x.mu_mean, x.mu_lo, x.mu_hi, x.fx_peak, x.fy_peak, x.kappa_peak, x.alpha_peak,
+                             gen.excitation(w)};
+        const double fb[] = {y.mu_map, y.mu_mean, y.mu_lo, y.mu_hi, y.fx_peak, y.fy_peak, y.kappa_peak, y.alpha_peak,
+                             vec.excitation(w)};
+        for (int k = 0; k < 9; ++k) ASSERT_TRUE(same_bits(fa[k], fb[k])) << "cfg " << cfg << " update " << i << " wheel " << w << " field " << k;
+        ASSERT_EQ(x.confident, y.confident) << "cfg " << cfg << " update " << i << " wheel " << w;
+        for (int h = 0; h < n; ++h) {
+          ASSERT_TRUE(same_bits(gen.posterior(w)[h], vec.posterior(w)[h])) << "cfg " << cfg << " update " << i << " wheel " << w << " h " << h;
+          ASSERT_TRUE(same_bits(gen.own_posterior(w)[h], vec.own_posterior(w)[h])) << "cfg " << cfg << " update " << i << " wheel " << w << " h " << h;
+        }
+        if (w >= 2 && !same_bits(gen.posterior(w)[0], gen.own_posterior(w)[0])) ++mixed;
+      }
+    }
+    // The run reached the paths it is meant to: evidence and the same-track mixture.
+    EXPECT_GT(gen.excitation(kFL) + gen.excitation(kRR), 0.0) << "cfg " << cfg;
+    if (cfg != 4) {
+      EXPECT_GT(mixed, 100) << "cfg " << cfg;
+    }
+  }
+}
+
 }  // namespace
 }  // namespace griplab

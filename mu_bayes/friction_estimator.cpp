@@ -495,7 +495,9 @@ struct SummaryLanes {
     const int hm = static_cast<int>(hmax[w]);
     r.map = bank.mu(hm);
     if (hm > 0 && hm < n - 1) {
-      const double a = lp[(hm - 1) * lp_stride], b = lp[hm * lp_stride], cc = lp[(hm + 1) * lp_stride];
+      // lp == nullptr: the log posterior is taken here, at the three points only.
+      auto lg = [&](int h) { return lp ? lp[h * lp_stride] : std::log(std::max(p[h], 1e-300)); };
+      const double a = lg(hm - 1), b = lg(hm), cc = lg(hm + 1);
       const double den = a - 2.0 * b + cc;
       if (den < 0.0) r.map += std::clamp(0.5 * (a - cc) / den, -0.5, 0.5) * step;
     }
@@ -510,6 +512,66 @@ struct SummaryLanes {
   }
 };
 
+
+// FrictionEstimator::report_posterior's same-track mixture for both rear
+// wheels at once (one per lane), with the running sums of their summaries
+// (summarize() with lp == nullptr; SummaryLanes' entries kRL and kRR):
+// per rear the same operations in the same order as report_posterior and
+// then summarize. p: own posteriors, pf: the fronts' kept ones, q: out.
+SummaryLanes mix_rears(const HypothesisBank& bank, const double* pl, const double* pr, const float* fl,
+                       const float* fr, double e, double floor_p, double* ql, double* qr) {
+  const int n = bank.size();
+  const Lanes2 keep = splat2(1.0 - e), u = splat2(e / n), fp = splat2(floor_p);
+  alignas(16) std::array<Lanes2, kMaxFrictionHypotheses> q;
+  Lanes2 s = splat2(0.0);
+  for (int h = 0; h < n; ++h) {
+    const Lanes2 p = {pl[h], pr[h]}, f = {static_cast<double>(fl[h]), static_cast<double>(fr[h])};
+    q[h] = p * (keep * f + u);
+    s += q[h];
+  }
+  const Lanes2 inv_s = 1.0 / s;
+  Lanes2 s2 = splat2(0.0);
+  for (int h = 0; h < n; ++h) {
+    const Lanes2 v = q[h] * inv_s;
+    q[h] = v < fp ? fp : v;  // std::max(v, floor_p)
+    s2 += q[h];
+  }
+  const Lanes2 inv_s2 = 1.0 / s2, zero = splat2(0.0);
+  Lanes2 mean = zero, pmax = q[0] * inv_s2, hmax = zero, c = zero, clo = zero, chi = zero;
+  Lanes2 hlo = splat2(-1.0), hhi = hlo;
+  for (int h = 0; h < n; ++h) {
+    const Lanes2 ph = q[h] * inv_s2;
+    ql[h] = ph[0];
+    qr[h] = ph[1];
+    const Lanes2 hd = splat2(h);
+    mean += ph * bank.mu(h);
+    const auto up = ph > pmax;
+    pmax = up ? ph : pmax;
+    hmax = up ? hd : hmax;
+    const Lanes2 cn = c + ph;
+    const auto lo = (hlo < 0.0) & (cn >= SummaryLanes::kLo);
+    hlo = lo ? hd : hlo;
+    clo = lo ? c : clo;
+    const auto hi = (hhi < 0.0) & (cn >= SummaryLanes::kHi);
+    hhi = hi ? hd : hhi;
+    chi = hi ? c : chi;
+    c = cn;
+  }
+  SummaryLanes sl;
+  auto put = [](PerWheel<double>& dst, Lanes2 v) {
+    dst[kRL] = v[0];
+    dst[kRR] = v[1];
+  };
+  put(sl.mean, mean);
+  put(sl.pmax, pmax);
+  put(sl.hmax, hmax);
+  put(sl.c, c);
+  put(sl.hlo, hlo);
+  put(sl.clo, clo);
+  put(sl.hhi, hhi);
+  put(sl.chi, chi);
+  return sl;
+}
 
 using Likelihoods = PerWheel<std::array<float, kMaxFrictionHypotheses>>;      // [wheel][h]
 using LogPosterior = std::array<PerWheel<double>, kMaxFrictionHypotheses>;    // [h][wheel]
@@ -947,11 +1009,20 @@ bool FrictionEstimator::own_confident(int w, const Summary& own) const {
 // history, the reported posteriors and the belief (loads fz).
 void FrictionEstimator::publish(const PerWheel<double>& fz, double floor_p, const PerWheel<Summary>& own) {
   record_fronts(own);
+  // The reported posterior is the own one (fronts; rears without their
+  // front's evidence) or the same-track mixture, summarised on its own
+  // (both rears' mixtures at once when both mix: mix_rears).
+  PerWheel<Summary> rep = own;
+  const bool both = mixes(kRL) && mixes(kRR);
+  if (both) {
+    const SummaryLanes sl = mix_rears(*bank_, p_[kRL].data(), p_[kRR].data(), front_history(kRL), front_history(kRR),
+                                      params_.track_mismatch_prob, floor_p, q_[kRL].data(), q_[kRR].data());
+    for (int w : {kRL, kRR}) rep[w] = sl.finish<Summary>(*bank_, w, q_[w].data(), nullptr, 1);
+  }
   for (int w = 0; w < kNumWheels; ++w) {
-    // The reported posterior is the own one (fronts; rears without their
-    // front's evidence) or the same-track mixture, summarised on its own.
-    const bool mixed = report_posterior(w, floor_p);
-    fill_wheel(w, fz[w], mixed ? summarize<Summary>(*bank_, q_[w].data(), nullptr, 1) : own[w], own[w]);
+    if (!(both && axle_of(w) == kRear) && report_posterior(w, floor_p))
+      rep[w] = summarize<Summary>(*bank_, q_[w].data(), nullptr, 1);
+    fill_wheel(w, fz[w], rep[w], own[w]);
   }
 }
 
@@ -985,20 +1056,28 @@ void FrictionEstimator::record_fronts(const PerWheel<Summary>& own) {
 //   q(h) ~ p_own(h) [(1 - e) p_front_own(h) + e / N]   (header, track_mismatch_prob),
 // floored like the own posterior so that a change of surface is picked up.
 // True when q is that mixture (false: q is a copy of p_own).
+bool FrictionEstimator::mixes(int w) const {
+  // Rears: only evidence the front could act on itself: an unexcited
+  // front's posterior (a free-rolling wheel while the rears drive) may have
+  // drifted in the linear region, and would pull the rear's with it.
+  return axle_of(w) == kRear && params_.track_mismatch_prob < 1.0 && hist_conf_[delayed_slot_][is_left(w) ? 0 : 1];
+}
+
+const float* FrictionEstimator::front_history(int w) const {
+  return hist_p_.data() + static_cast<std::size_t>(delayed_slot_) * 2 * kMaxFrictionHypotheses +
+         (is_left(w) ? 0 : kMaxFrictionHypotheses);
+}
+
 bool FrictionEstimator::report_posterior(int w, double floor_p) {
   const int n = bank_->size();
   const double* p = p_[w].data();
   double* q = q_[w].data();
   const double e = params_.track_mismatch_prob;
-  // Rears: only evidence the front could act on itself: an unexcited
-  // front's posterior (a free-rolling wheel while the rears drive) may have
-  // drifted in the linear region, and would pull the rear's with it.
-  if (axle_of(w) == kFront || e >= 1.0 || !hist_conf_[delayed_slot_][is_left(w) ? 0 : 1]) {
+  if (!mixes(w)) {
     std::copy(p, p + n, q);
     return false;
   }
-  const float* pf = hist_p_.data() + static_cast<std::size_t>(delayed_slot_) * 2 * kMaxFrictionHypotheses +
-                    (is_left(w) ? 0 : kMaxFrictionHypotheses);
+  const float* pf = front_history(w);
   const double u = e / n;
   double s = 0.0;
   for (int h = 0; h < n; ++h) {

@@ -279,6 +279,8 @@ class FrictionEstimator {
   bool likelihood(int w, const TireForceEstimate& est, bool evidence, float* ll) const;
   void fill_wheel(int w, double fz, const Summary& rep, const Summary& own);
   bool report_posterior(int w, double floor_p);
+  bool mixes(int w) const;                   // w's reported posterior is the same-track mixture
+  const float* front_history(int w) const;   // the kept own posterior of w's same-side front
   void record_fronts(const PerWheel<Summary>& own);
   bool own_confident(int w, const Summary& own) const;
   void publish(const PerWheel<double>& fz, double floor_p, const PerWheel<Summary>& own);

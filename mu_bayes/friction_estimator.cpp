@@ -45,21 +45,22 @@ inline float exp_nonpositive(float x) {
 }
 
 #if GRIPLAB_MU_AVX2
-// exp_nonpositive in four lanes: the same operations on each lane.
-typedef float F4 __attribute__((vector_size(16)));
-typedef std::int32_t I4 __attribute__((vector_size(16)));
-inline F4 exp_nonpositive4(F4 x) {
-  x = x > -87.0f ? x : F4{} - 87.0f;
-  const F4 t = x * 1.44269504f;
-  const I4 k = __builtin_convertvector(t + 128.0f, I4) - 128;
-  const F4 g = (t - __builtin_convertvector(k, F4)) - 0.5f;
-  const F4 y = g * 0.69314718f;
-  const F4 e2f = 1.41421356f *
+// exp_nonpositive in every lane of a float vector F (int vector I of the
+// same length), in place: the same operations on each lane.
+template <class F, class I>
+__attribute__((always_inline)) inline void exp_nonpositive_lanes(F* xp) {
+  F x = *xp;
+  x = x > -87.0f ? x : F{} - 87.0f;
+  const F t = x * 1.44269504f;
+  const I k = __builtin_convertvector(t + 128.0f, I) - 128;
+  const F g = (t - __builtin_convertvector(k, F)) - 0.5f;
+  const F y = g * 0.69314718f;
+  const F e2f = 1.41421356f *
       (1.0f + y * (1.0f + y * (0.5f + y * (1.0f / 6 + y * (1.0f / 24 + y * (1.0f / 120 + y * (1.0f / 720)))))));
-  const I4 bits = (k + 127) << 23;
-  F4 scale;
+  const I bits = (k + 127) << 23;
+  F scale;
   std::memcpy(&scale, &bits, sizeof scale);
-  return e2f * scale;
+  *xp = e2f * scale;
 }
 #endif
 
@@ -518,9 +519,13 @@ struct SummaryLanes {
 // (summarize() with lp == nullptr; SummaryLanes' entries kRL and kRR):
 // per rear the same operations in the same order as report_posterior and
 // then summarize. p: own posteriors, pf: the fronts' kept ones, q: out.
-SummaryLanes mix_rears(const HypothesisBank& bank, const double* pl, const double* pr, const float* fl,
-                       const float* fr, double e, double floor_p, double* ql, double* qr) {
+// (Inlined into mix_rears and, compiled for AVX2 with its one-instruction
+// selects, mix_rears_avx2.)
+__attribute__((always_inline)) inline SummaryLanes mix_rears_body(const HypothesisBank& bank, const double* pl,
+                                                                 const double* pr, const float* fl, const float* fr,
+                                                                 double e, double floor_p, double* ql, double* qr) {
   const int n = bank.size();
+  if (n < 1) __builtin_unreachable();  // validate_friction_params: at least 3 hypotheses
   const Lanes2 keep = splat2(1.0 - e), u = splat2(e / n), fp = splat2(floor_p);
   alignas(16) std::array<Lanes2, kMaxFrictionHypotheses> q;
   Lanes2 s = splat2(0.0);
@@ -557,21 +562,31 @@ SummaryLanes mix_rears(const HypothesisBank& bank, const double* pl, const doubl
     chi = hi ? c : chi;
     c = cn;
   }
+  static_assert(kRR == kRL + 1, "the rears are adjacent entries");
   SummaryLanes sl;
-  auto put = [](PerWheel<double>& dst, Lanes2 v) {
-    dst[kRL] = v[0];
-    dst[kRR] = v[1];
-  };
-  put(sl.mean, mean);
-  put(sl.pmax, pmax);
-  put(sl.hmax, hmax);
-  put(sl.c, c);
-  put(sl.hlo, hlo);
-  put(sl.clo, clo);
-  put(sl.hhi, hhi);
-  put(sl.chi, chi);
+  store2(&sl.mean[kRL], mean);
+  store2(&sl.pmax[kRL], pmax);
+  store2(&sl.hmax[kRL], hmax);
+  store2(&sl.c[kRL], c);
+  store2(&sl.hlo[kRL], hlo);
+  store2(&sl.clo[kRL], clo);
+  store2(&sl.hhi[kRL], hhi);
+  store2(&sl.chi[kRL], chi);
   return sl;
 }
+
+SummaryLanes mix_rears(const HypothesisBank& bank, const double* pl, const double* pr, const float* fl,
+                       const float* fr, double e, double floor_p, double* ql, double* qr) {
+  return mix_rears_body(bank, pl, pr, fl, fr, e, floor_p, ql, qr);
+}
+
+#if GRIPLAB_MU_AVX2
+__attribute__((target("avx2"))) SummaryLanes mix_rears_avx2(const HypothesisBank& bank, const double* pl,
+                                                             const double* pr, const float* fl, const float* fr,
+                                                             double e, double floor_p, double* ql, double* qr) {
+  return mix_rears_body(bank, pl, pr, fl, fr, e, floor_p, ql, qr);
+}
+#endif
 
 using Likelihoods = PerWheel<std::array<float, kMaxFrictionHypotheses>>;      // [wheel][h]
 using LogPosterior = std::array<PerWheel<double>, kMaxFrictionHypotheses>;    // [h][wheel]
@@ -657,6 +672,9 @@ SummaryLanes posterior_pass(const PassInput& in, LogPosterior* lp_io, Posteriors
 // step and the copy to p), which changes no value.
 typedef double V4d __attribute__((vector_size(32)));
 typedef float V4f __attribute__((vector_size(16)));
+typedef std::int32_t V4i __attribute__((vector_size(16)));
+typedef float V8f __attribute__((vector_size(32)));
+typedef std::int32_t V8i __attribute__((vector_size(32)));
 __attribute__((target("avx2"), always_inline)) inline V4d load4(const double* p) {
   V4d v;
   std::memcpy(&v, p, sizeof v);
@@ -681,9 +699,24 @@ __attribute__((target("avx2"))) SummaryLanes posterior_pass_avx2(const PassInput
   alignas(32) std::array<PerWheel<double>, kMaxFrictionHypotheses> pt;  // p, [h][wheel]
   double* ptd = &pt[0][0];
   V4d s = V4d{};
-  for (int h = 0; h < n; ++h) {
-    const V4d v = __builtin_convertvector(exp_nonpositive4(__builtin_convertvector(load4(lp + 4 * h) - m, V4f)), V4d);
-    store4(ptd + 4 * h, v);
+  int h2 = 0;
+  for (; h2 + 2 <= n; h2 += 2) {  // two hypotheses (8 lanes) per exp
+    const V4f a = __builtin_convertvector(load4(lp + 4 * h2) - m, V4f);
+    const V4f b = __builtin_convertvector(load4(lp + 4 * h2 + 4) - m, V4f);
+    V8f x = __builtin_shufflevector(a, b, 0, 1, 2, 3, 4, 5, 6, 7);
+    exp_nonpositive_lanes<V8f, V8i>(&x);
+    const V4d va = __builtin_convertvector(__builtin_shufflevector(x, x, 0, 1, 2, 3), V4d);
+    const V4d vb = __builtin_convertvector(__builtin_shufflevector(x, x, 4, 5, 6, 7), V4d);
+    store4(ptd + 4 * h2, va);
+    store4(ptd + 4 * h2 + 4, vb);
+    s += va;
+    s += vb;
+  }
+  if (h2 < n) {
+    V4f x = __builtin_convertvector(load4(lp + 4 * h2) - m, V4f);
+    exp_nonpositive_lanes<V4f, V4i>(&x);
+    const V4d v = __builtin_convertvector(x, V4d);
+    store4(ptd + 4 * h2, v);
     s += v;
   }
   const V4d inv_s = 1.0 / s, floor_p = V4d{} + in.floor_p;
@@ -1015,8 +1048,14 @@ void FrictionEstimator::publish(const PerWheel<double>& fz, double floor_p, cons
   PerWheel<Summary> rep = own;
   const bool both = mixes(kRL) && mixes(kRR);
   if (both) {
+#if GRIPLAB_MU_AVX2
+    const SummaryLanes sl = (avx2_ ? mix_rears_avx2 : mix_rears)(
+        *bank_, p_[kRL].data(), p_[kRR].data(), front_history(kRL), front_history(kRR), params_.track_mismatch_prob,
+        floor_p, q_[kRL].data(), q_[kRR].data());
+#else
     const SummaryLanes sl = mix_rears(*bank_, p_[kRL].data(), p_[kRR].data(), front_history(kRL), front_history(kRR),
                                       params_.track_mismatch_prob, floor_p, q_[kRL].data(), q_[kRR].data());
+#endif
     for (int w : {kRL, kRR}) rep[w] = sl.finish<Summary>(*bank_, w, q_[w].data(), nullptr, 1);
   }
   for (int w = 0; w < kNumWheels; ++w) {

@@ -15,11 +15,14 @@ namespace {
 
 using namespace griplab;
 
+// range(0): mu_step in thousandths; range(1): 1 = the run-time choice (AVX2
+// where the CPU has it), 0 = the generic (SSE2) loops.
 void BM_FrictionUpdate(benchmark::State& state) {
   const MagicFormula tire(load_tir_file(std::string(GRIPLAB_SOURCE_DIR) + "/data/tires/Chrono_Sedan_Pac02Tire.tir"));
   FrictionParams p;
   p.mu_step = state.range(0) / 1000.0;
   FrictionEstimator est(tire, p);
+  if (state.range(1) == 0) est.use_avx2(false);
   constexpr int kFrames = 256;
   std::array<TireForceEstimate, kFrames> frames{};
   for (int i = 0; i < kFrames; ++i) {
@@ -49,8 +52,9 @@ void BM_FrictionUpdate(benchmark::State& state) {
     i = (i + 1) % kFrames;
   }
   state.counters["hypotheses"] = est.bank().size();
+  state.counters["avx2"] = est.uses_avx2();
 }
-BENCHMARK(BM_FrictionUpdate)->Arg(25)->Arg(50)->Arg(10);
+BENCHMARK(BM_FrictionUpdate)->Args({25, 1})->Args({50, 1})->Args({10, 1})->Args({50, 0});
 
 void BM_FrictionBankBuild(benchmark::State& state) {
   const MagicFormula tire(load_tir_file(std::string(GRIPLAB_SOURCE_DIR) + "/data/tires/Chrono_Sedan_Pac02Tire.tir"));

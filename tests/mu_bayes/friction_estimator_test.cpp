@@ -1039,8 +1039,9 @@ TEST(FrictionEstimator, UpdateMatchesAPlainReferenceOfTheEquations) {
 // (not multiples of 4 or 8, and 126 hypotheses), both directions, one
 // direction, no memory, no floor, the same-track rule with and without a
 // delay, and the inputs that change the code path (surface jumps, low-speed
-// gaps, invalid / unhealthy estimates, inconsistent wheels, low and huge
-// loads, NaN forces, slips, variances and loads, dt of 0, NaN, < 0, 0.02).
+// gaps, invalid / unhealthy estimates, inconsistent wheels, locked wheels
+// (pooled), low and huge loads, NaN forces, slips, variances and loads, dt
+// of 0, NaN, < 0, 0.02).
 bool same_bits(double a, double b) { return std::memcmp(&a, &b, sizeof a) == 0; }
 
 TEST(FrictionEstimator, Avx2LoopsGiveTheSameBitsAsTheGenericOnes) {
@@ -1093,7 +1094,10 @@ TEST(FrictionEstimator, Avx2LoopsGiveTheSameBitsAsTheGenericOnes) {
         e.alpha_var[w] = 1e-5;
         e.fz_var[w] = 200.0 * 200.0;
         e.wheel_consistent[w] = (i + 97 * w) % 600 >= 15;
+        e.locked[w] = i % 900 > 850 && (i / 900 + w) % 3 != 0;  // pooled locked-wheel evidence
+        if (e.locked[w]) e.fx_locked_sum += e.fx[w];
       }
+      e.fx_locked_sum_var = 4.0 * 150.0 * 150.0;
       if (i % 500 == 20) e.fz[i % 4] = 100.0;
       if (i % 433 == 7) e.fx[i % 4] = std::nan("");
       if (i % 437 == 9) e.fy[(i + 1) % 4] = std::nan("");

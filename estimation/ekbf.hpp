@@ -67,6 +67,16 @@
 #if defined(__SSE2__)
 #include <emmintrin.h>
 #endif
+// The AVX2 kernels (GCC/Clang on x86-64): compiled for AVX2 by a function
+// attribute and chosen at run time (no -march flag; the build runs on any
+// x86-64), without FMA so that they do the SSE2 kernels' operations.
+#if defined(__SSE2__) && defined(__x86_64__) && (defined(__GNUC__) || defined(__clang__))
+#define GRIPLAB_EKBF_AVX2 1
+#include <immintrin.h>
+#define GRIPLAB_TARGET_AVX2 __attribute__((target("avx2")))
+#else
+#define GRIPLAB_EKBF_AVX2 0
+#endif
 
 #include "estimation/estimator_params.hpp"
 
@@ -106,6 +116,11 @@ class Ekbf {
     std::array<bool, G> downweight = all_true();
     // The model's analytic Jacobians when it has them; false: AutoDiff.
     bool analytic_jacobian = true;
+    // The AVX2 kernels of the vector combinations when the processor has
+    // AVX2 (checked at run time); false: the SSE2 ones. Both do the same
+    // floating-point operations in the same order (no FMA): bitwise the
+    // same results either way.
+    bool avx2 = true;
   };
   static constexpr bool kModelHasAnalyticJacobian = HasAnalyticJacobian<Model>::value;
   // The largest covariance inflation factor (times reject_inflation) applied
@@ -128,7 +143,7 @@ class Ekbf {
     return a;
   }
 
-  Ekbf(const Model& model, const Config& config) : model_(model), c_(config) {
+  Ekbf(const Model& model, const Config& config) : model_(model), c_(config), avx2_(config.avx2 && cpu_has_avx2()) {
     for (int k = 1; k <= M && k <= 10; ++k) gate_[k] = chi_square_quantile(k, c_.gate_probability);
     chain_rows(&F_);  // the analytic path writes only the dense rows of F_
   }
@@ -297,6 +312,16 @@ class Ekbf {
   }
   const UpdateInfo& last_update() const { return info_; }
   const Config& config() const { return c_; }
+  // The AVX2 kernels are in use (Config::avx2 and the processor has AVX2).
+  bool uses_avx2() const { return avx2_; }
+  static bool cpu_has_avx2() {
+#if GRIPLAB_EKBF_AVX2
+    __builtin_cpu_init();
+    return __builtin_cpu_supports("avx2");
+#else
+    return false;
+#endif
+  }
   const Model& model() const { return model_; }
   const std::array<long, G>& rejections() const { return rejections_; }
   // Some group has been over the gate for at least `span` (a persistent
@@ -482,9 +507,100 @@ class Ekbf {
     }
   }
 
+#if GRIPLAB_EKBF_AVX2
+  // comb with AVX2 (no FMA): the vector in blocks of at most kCombQuads
+  // 4-vectors, the last block's remaining 2 and 1 elements as a pair and a
+  // single; each element gets the same multiplication and addition or
+  // subtraction, terms ascending, as in comb (bitwise the same result). The
+  // source operands are memory operands of vmulpd (no separate loads).
+  static constexpr int kCombQuads = 10;  // 10 accumulators, a broadcast and a temporary: 12 of 16 ymm registers
+  template <int Len, bool Sub, class Src>
+  GRIPLAB_TARGET_AVX2 static inline void comb_avx2(double* out, const double* init, const Src& src, const double* coef, int terms) {
+    comb_block_avx2<0, Len, Sub>(out, init, src, coef, terms);
+  }
+  template <int R0, int Len, bool Sub, class Src>
+  GRIPLAB_TARGET_AVX2 static inline void comb_block_avx2(double* out, const double* init, const Src& src, const double* coef, int terms) {
+    constexpr int kLeft = Len - R0;
+    if constexpr (kLeft > 0) {
+      constexpr int kQuads = kLeft / 4 < kCombQuads ? kLeft / 4 : kCombQuads;
+      constexpr bool kEnd = kQuads == kLeft / 4;            // this block ends the vector
+      constexpr bool kPair = kEnd && kLeft % 4 >= 2;        // then a pair at R0 + 4 kQuads
+      constexpr bool kOne = kEnd && kLeft % 2 == 1;         // and the last element
+      constexpr int P0 = R0 + 4 * kQuads;
+      __m256d acc[kQuads > 0 ? kQuads : 1];
+      __m128d pair = _mm_setzero_pd();
+      double one = 0.0;
+      int e = 0;
+      if (init) {
+#pragma GCC unroll 16
+        for (int b = 0; b < kQuads; ++b) acc[b] = _mm256_loadu_pd(init + R0 + 4 * b);
+        if constexpr (kPair) pair = _mm_loadu_pd(init + P0);
+        if constexpr (kOne) one = init[Len - 1];
+      } else {
+        const double* s = src(0);
+        const __m256d cc = _mm256_set1_pd(coef[0]);
+#pragma GCC unroll 16
+        for (int b = 0; b < kQuads; ++b) acc[b] = _mm256_mul_pd(_mm256_loadu_pd(s + R0 + 4 * b), cc);
+        if constexpr (kPair) pair = _mm_mul_pd(_mm_loadu_pd(s + P0), _mm256_castpd256_pd128(cc));
+        if constexpr (kOne) one = s[Len - 1] * coef[0];
+        e = 1;
+      }
+      for (; e < terms; ++e) {
+        const double* s = src(e);
+        const double c = coef[e];
+        const __m256d cc = _mm256_set1_pd(c);
+#pragma GCC unroll 16
+        for (int b = 0; b < kQuads; ++b) {
+          const __m256d t = _mm256_mul_pd(_mm256_loadu_pd(s + R0 + 4 * b), cc);
+          acc[b] = Sub ? _mm256_sub_pd(acc[b], t) : _mm256_add_pd(acc[b], t);
+        }
+        if constexpr (kPair) {
+          const __m128d t = _mm_mul_pd(_mm_loadu_pd(s + P0), _mm256_castpd256_pd128(cc));
+          pair = Sub ? _mm_sub_pd(pair, t) : _mm_add_pd(pair, t);
+        }
+        if constexpr (kOne) one = Sub ? one - s[Len - 1] * c : one + s[Len - 1] * c;
+      }
+#pragma GCC unroll 16
+      for (int b = 0; b < kQuads; ++b) _mm256_storeu_pd(out + R0 + 4 * b, acc[b]);
+      if constexpr (kPair) _mm_storeu_pd(out + P0, pair);
+      if constexpr (kOne) out[Len - 1] = one;
+      comb_block_avx2<kEnd ? Len : P0, Len, Sub>(out, init, src, coef, terms);
+    }
+  }
+#endif
+  // comb with the AVX2 kernel when the filter uses it (a call per
+  // combination), else the SSE2 one.
+  template <int Len, bool Sub, class Src>
+  inline void comb_any(double* out, const double* init, const Src& src, const double* coef, int terms) const {
+#if GRIPLAB_EKBF_AVX2
+    if (avx2_) return comb_avx2<Len, Sub>(out, init, src, coef, terms);
+#endif
+    comb<Len, Sub>(out, init, src, coef, terms);
+  }
+
   // Y = X F' for the structured F: column r < kDenseRows is the combination
   // of X's columns at row r's nonzeros (ascending), a chain column a copy.
-  static void mul_xft(const SparseRows& F, const StateMat& X, StateMat* Y) {
+  // (The AVX2 forms: the same loops with the AVX2 kernel, compiled for AVX2.)
+  static void mul_xft(const SparseRows& F, const StateMat& X, StateMat* Y) { mul_xft_t<false>(F, X, Y); }
+#if GRIPLAB_EKBF_AVX2
+  GRIPLAB_TARGET_AVX2 static void mul_xft_avx2(const SparseRows& F, const StateMat& X, StateMat* Y) { mul_xft_t<true>(F, X, Y); }
+#endif
+  void mul_xft_any(const SparseRows& F, const StateMat& X, StateMat* Y) const {
+#if GRIPLAB_EKBF_AVX2
+    if (avx2_) return mul_xft_avx2(F, X, Y);
+#endif
+    mul_xft(F, X, Y);
+  }
+  // comb or (Avx) comb_avx2.
+  template <bool Avx, int Len, bool Sub, class Src>
+  __attribute__((always_inline)) static inline void comb_isa(double* out, const double* init, const Src& src, const double* coef, int terms) {
+#if GRIPLAB_EKBF_AVX2
+    if constexpr (Avx) return comb_avx2<Len, Sub>(out, init, src, coef, terms);
+#endif
+    comb<Len, Sub>(out, init, src, coef, terms);
+  }
+  template <bool Avx>
+  __attribute__((always_inline)) static inline void mul_xft_t(const SparseRows& F, const StateMat& X, StateMat* Y) {
     const double* x = X.data();
     for (int r = 0; r < D; ++r) {
       const int e0 = F.start[r], e1 = F.start[r + 1];
@@ -493,7 +609,7 @@ class Ekbf {
         continue;
       }
       const int* col = F.col.data() + e0;
-      comb<N, false>(Y->col(r).data(), nullptr, [x, col](int e) { return x + N * col[e]; }, F.val.data() + e0, e1 - e0);
+      comb_isa<Avx, N, false>(Y->col(r).data(), nullptr, [x, col](int e) { return x + N * col[e]; }, F.val.data() + e0, e1 - e0);
     }
     for (int i = D; i < N; ++i) {
       const int src = Model::chain_source(i);
@@ -505,7 +621,20 @@ class Ekbf {
   using Cols = std::array<const double*, N>;
   // Y = X F' as its columns: the dense ones formed in *Y (as mul_xft), a
   // chain column X's column at its source, or zero (no copies).
-  static Cols mul_xft_cols(const SparseRows& F, const StateMat& X, StateMat* Y) {
+  static Cols mul_xft_cols(const SparseRows& F, const StateMat& X, StateMat* Y) { return mul_xft_cols_t<false>(F, X, Y); }
+#if GRIPLAB_EKBF_AVX2
+  GRIPLAB_TARGET_AVX2 static Cols mul_xft_cols_avx2(const SparseRows& F, const StateMat& X, StateMat* Y) {
+    return mul_xft_cols_t<true>(F, X, Y);
+  }
+#endif
+  Cols mul_xft_cols_any(const SparseRows& F, const StateMat& X, StateMat* Y) const {
+#if GRIPLAB_EKBF_AVX2
+    if (avx2_) return mul_xft_cols_avx2(F, X, Y);
+#endif
+    return mul_xft_cols(F, X, Y);
+  }
+  template <bool Avx>
+  __attribute__((always_inline)) static inline Cols mul_xft_cols_t(const SparseRows& F, const StateMat& X, StateMat* Y) {
     const double* x = X.data();
     Cols c;
     for (int r = 0; r < D; ++r) {
@@ -516,7 +645,7 @@ class Ekbf {
         continue;
       }
       const int* col = F.col.data() + e0;
-      comb<N, false>(Y->col(r).data(), nullptr, [x, col](int e) { return x + N * col[e]; }, F.val.data() + e0, e1 - e0);
+      comb_isa<Avx, N, false>(Y->col(r).data(), nullptr, [x, col](int e) { return x + N * col[e]; }, F.val.data() + e0, e1 - e0);
     }
     for (int i = D; i < N; ++i) {
       const int src = Model::chain_source(i);
@@ -587,9 +716,91 @@ class Ekbf {
         o[j + N * i] = s;
       }
   }
-  // out = Y + Y' (each element one addition: exactly symmetric).
-  static void sym_sum(const Cols& Y, StateMat* out) {
-    sym_pass(Y, out, [](auto, auto v, int) { return v; });
+#if GRIPLAB_EKBF_AVX2
+  // sym_pass with AVX2 in 4 x 4 blocks (the transposed block by unpacking
+  // and lane permutes), the rows from N rounded down to a multiple of 4 by
+  // `fn` one element at a time; `op` computes four rows of a column at once
+  // with the operations `fn` does for each element (op.quad(v, off), the
+  // element at off and the three below it). A diagonal block is symmetric
+  // (its inputs are), so it is stored once.
+  template <class Op, class Fn>
+  GRIPLAB_TARGET_AVX2 static void sym_pass_avx2(const Cols& y, StateMat* out, const Op& op, Fn&& fn) {
+    double* o = out->data();
+    constexpr int E = N & ~3;
+    for (int j = 0; j < E; j += 4)
+      for (int i = j; i < E; i += 4) {
+        __m256d v[4], s[4];
+        {
+          const __m256d b0 = _mm256_loadu_pd(y[i] + j), b1 = _mm256_loadu_pd(y[i + 1] + j);
+          const __m256d b2 = _mm256_loadu_pd(y[i + 2] + j), b3 = _mm256_loadu_pd(y[i + 3] + j);
+          const __m256d t0 = _mm256_unpacklo_pd(b0, b1), t1 = _mm256_unpackhi_pd(b0, b1);
+          const __m256d t2 = _mm256_unpacklo_pd(b2, b3), t3 = _mm256_unpackhi_pd(b2, b3);
+          v[0] = _mm256_add_pd(_mm256_loadu_pd(y[j] + i), _mm256_permute2f128_pd(t0, t2, 0x20));
+          v[1] = _mm256_add_pd(_mm256_loadu_pd(y[j + 1] + i), _mm256_permute2f128_pd(t1, t3, 0x20));
+          v[2] = _mm256_add_pd(_mm256_loadu_pd(y[j + 2] + i), _mm256_permute2f128_pd(t0, t2, 0x31));
+          v[3] = _mm256_add_pd(_mm256_loadu_pd(y[j + 3] + i), _mm256_permute2f128_pd(t1, t3, 0x31));
+        }
+        for (int k = 0; k < 4; ++k) s[k] = op.quad(v[k], i + N * (j + k));
+        for (int k = 0; k < 4; ++k) _mm256_storeu_pd(o + i + N * (j + k), s[k]);
+        if (i != j) {
+          const __m256d t0 = _mm256_unpacklo_pd(s[0], s[1]), t1 = _mm256_unpackhi_pd(s[0], s[1]);
+          const __m256d t2 = _mm256_unpacklo_pd(s[2], s[3]), t3 = _mm256_unpackhi_pd(s[2], s[3]);
+          _mm256_storeu_pd(o + j + N * i, _mm256_permute2f128_pd(t0, t2, 0x20));
+          _mm256_storeu_pd(o + j + N * (i + 1), _mm256_permute2f128_pd(t1, t3, 0x20));
+          _mm256_storeu_pd(o + j + N * (i + 2), _mm256_permute2f128_pd(t0, t2, 0x31));
+          _mm256_storeu_pd(o + j + N * (i + 3), _mm256_permute2f128_pd(t1, t3, 0x31));
+        }
+      }
+    for (int j = 0; j < N; ++j)
+      for (int i = std::max(j, E); i < N; ++i) {
+        const double v = y[j][i] + y[i][j];
+        const double s = fn(Lane1{}, v, i + N * j);
+        o[i + N * j] = s;
+        o[j + N * i] = s;
+      }
+  }
+#endif
+  // The four-row forms of the symmetric passes' element functions for
+  // sym_pass_avx2 (the same operations in the same order as the lambdas at
+  // their call sites).
+  struct SymSum4 {  // v
+#if GRIPLAB_EKBF_AVX2
+    GRIPLAB_TARGET_AVX2 __m256d quad(__m256d v, int) const { return v; }
+#endif
+  };
+  struct SymHalf4 {  // 0.5 v
+#if GRIPLAB_EKBF_AVX2
+    GRIPLAB_TARGET_AVX2 __m256d quad(__m256d v, int) const { return _mm256_mul_pd(_mm256_set1_pd(0.5), v); }
+#endif
+  };
+  struct SymNest4 {  // d1 + c v
+    const double* d1;
+    double c;
+#if GRIPLAB_EKBF_AVX2
+    GRIPLAB_TARGET_AVX2 __m256d quad(__m256d v, int off) const {
+      return _mm256_add_pd(_mm256_loadu_pd(d1 + off), _mm256_mul_pd(_mm256_set1_pd(c), v));
+    }
+#endif
+  };
+  struct SymStep4 {  // p + h (d1 + half_h v)
+    const double* p;
+    const double* d1;
+    double h, half_h;
+#if GRIPLAB_EKBF_AVX2
+    GRIPLAB_TARGET_AVX2 __m256d quad(__m256d v, int off) const {
+      const __m256d inner = _mm256_add_pd(_mm256_loadu_pd(d1 + off), _mm256_mul_pd(_mm256_set1_pd(half_h), v));
+      return _mm256_add_pd(_mm256_loadu_pd(p + off), _mm256_mul_pd(_mm256_set1_pd(h), inner));
+    }
+#endif
+  };
+  // sym_pass with the AVX2 form when the filter uses it.
+  template <class Op, class Fn>
+  void sym_pass_any(const Cols& y, StateMat* out, const Op& op, Fn&& fn) const {
+#if GRIPLAB_EKBF_AVX2
+    if (avx2_) return sym_pass_avx2(y, out, op, fn);
+#endif
+    (void)op;
+    sym_pass(y, out, fn);
   }
 #if defined(__SSE2__)
   // The 2 x 2 block of column-major src at rows i, i+1 and columns j, j+1,
@@ -650,7 +861,8 @@ class Ekbf {
       // (Y's chain columns are those of the product's X, so no pass writes
       // the matrix its product read: A, B, then P.)
       StateMat Y, D1, A, B;
-      sym_sum(mul_xft_cols(Fs, P_, &Y), &D1);
+      // (D1 = Y + Y': each element one addition, exactly symmetric.)
+      sym_pass_any(mul_xft_cols_any(Fs, P_, &Y), &D1, SymSum4{}, [](auto, auto v, int) { return v; });
       D1.diagonal() += c_.q;
       const double* d1 = D1.data();
       auto nest = [d1](double c) {
@@ -659,12 +871,13 @@ class Ekbf {
           return L::load(d1 + off) + L::splat(c) * v;
         };
       };
-      sym_pass(mul_xft_cols(Fs, D1, &Y), &A, nest(0.25 * h));
-      sym_pass(mul_xft_cols(Fs, A, &Y), &B, nest(h / 3.0));
-      const Cols yb = mul_xft_cols(Fs, B, &Y);
+      const double c_a = 0.25 * h, c_b = h / 3.0;
+      sym_pass_any(mul_xft_cols_any(Fs, D1, &Y), &A, SymNest4{d1, c_a}, nest(c_a));
+      sym_pass_any(mul_xft_cols_any(Fs, A, &Y), &B, SymNest4{d1, c_b}, nest(c_b));
+      const Cols yb = mul_xft_cols_any(Fs, B, &Y);
       const double* p = P_.data();
       const double half_h = 0.5 * h;
-      sym_pass(yb, &P_, [d1, p, h, half_h](auto lane, auto v, int off) {
+      sym_pass_any(yb, &P_, SymStep4{p, d1, h, half_h}, [d1, p, h, half_h](auto lane, auto v, int off) {
         using L = decltype(lane);
         return L::load(p + off) + L::splat(h) * (L::load(d1 + off) + L::splat(half_h) * v);
       });
@@ -678,17 +891,17 @@ class Ekbf {
       sparse_rows(F_, &Fs);
       const double h2 = 0.5 * h * h;
       StateMat U, V, Z;
-      mul_xft(Fs, P_, &U);
-      mul_xft(Fs, U, &V);
+      mul_xft_any(Fs, P_, &U);
+      mul_xft_any(Fs, U, &V);
       Z = P_ + h * U + h2 * V;
       transpose(Z, &P_);
-      mul_xft(Fs, P_, &U);
-      mul_xft(Fs, U, &V);
+      mul_xft_any(Fs, P_, &U);
+      mul_xft_any(Fs, U, &V);
       P_ = P_ + h * U + h2 * V;
       // Q_d = Q h + (F Q + Q F') h^2/2 + F Q F' h^3/3 (Van Loan, to O(h^3)),
       // F Q F' = (F Q) F' again over F's nonzeros.
       Z = F_ * c_.q.asDiagonal();
-      mul_xft(Fs, Z, &U);
+      mul_xft_any(Fs, Z, &U);
       P_.diagonal() += h * c_.q;
       P_ += (0.5 * h * h) * (Z + Z.transpose());
       P_ += (h * h * h / 3.0) * U;
@@ -727,7 +940,7 @@ class Ekbf {
         continue;
       }
       const int* k = nz[i].data();
-      comb<N, false>(t, kZero.data(), [p, k](int e) { return p + N * k[e]; }, hv[i].data(), n);
+      comb_any<N, false>(t, kZero.data(), [p, k](int e) { return p + N * k[e]; }, hv[i].data(), n);
     }
     // S on its lower triangle, mirrored (exactly symmetric).
     S_.resize(m_, m_);
@@ -748,7 +961,7 @@ class Ekbf {
 
   // P = (P + P') / 2 (the diagonal unchanged: 0.5 (2 a) = a exactly).
   void symmetrise() {
-    sym_pass(P_, &P_, [](auto lane, auto v, int) {
+    sym_pass_any(columns(P_), &P_, SymHalf4{}, [](auto lane, auto v, int) {
       using L = decltype(lane);
       return L::splat(0.5) * v;
     });
@@ -792,12 +1005,12 @@ class Ekbf {
         lrow[k] = L_(i, k);
         vi -= lrow[k] * v(k);
       }
-      comb<N, true>(wrow(i), &HP_(i, 0), wrow, lrow.data(), i);
+      comb_any<N, true>(wrow(i), &HP_(i, 0), wrow, lrow.data(), i);
       v(i) = vi;
       u[i] = vi / d[i];
       q += vi * u[i];
     }
-    comb<N, false>(x_.data(), x_.data(), wrow, u.data(), m);
+    comb_any<N, false>(x_.data(), x_.data(), wrow, u.data(), m);
     *nis = q;
     if (!p_symmetric_) symmetrise();
     // P -= W' D^-1 W on the lower triangle, then mirrored (P stays exactly
@@ -808,7 +1021,11 @@ class Ekbf {
     // the mirror), the column's rows held in registers over the m terms
     // (joseph_column). With N odd the last row is not formed column by
     // column: the last column is formed whole and mirrored into it.
-    joseph_column<0>(w, inv_d.data(), m);
+#if GRIPLAB_EKBF_AVX2
+    if (avx2_) joseph_avx2(w, inv_d.data(), m);
+    else
+#endif
+      joseph(w, inv_d.data(), m);
     constexpr int R = N & ~1;
     if constexpr (R < N)
       for (int j = 0; j < N - 1; ++j) P_(N - 1, j) = P_(j, N - 1);
@@ -816,9 +1033,14 @@ class Ekbf {
     return true;
   }
 
+  // The Joseph update's columns (SSE2 or AVX2 kernel).
+  void joseph(const double* w, const double* inv_d, int m) { joseph_column<0, false>(w, inv_d, m); }
+#if GRIPLAB_EKBF_AVX2
+  GRIPLAB_TARGET_AVX2 void joseph_avx2(const double* w, const double* inv_d, int m) { joseph_column<0, true>(w, inv_d, m); }
+#endif
   // Column J of the Joseph update P -= W' D^-1 W (fuse_ldl), then the next.
-  template <int J>
-  void joseph_column(const double* w, const double* inv_d, int m) {
+  template <int J, bool Avx>
+  __attribute__((always_inline)) inline void joseph_column(const double* w, const double* inv_d, int m) {
     if constexpr (J < N) {
       constexpr int R = N & ~1;  // rows formed column by column (all but the last of an odd N)
       constexpr int r0 = (R < N && J == N - 1) ? 0 : (J & ~1);
@@ -826,8 +1048,8 @@ class Ekbf {
       std::array<double, M> cj{};  // (zeroed: GCC cannot see that comb reads only the m set)
       for (int i = 0; i < m; ++i) cj[i] = w[i * N + J] * inv_d[i];
       double* pj = P_.col(J).data() + r0;
-      comb<end - r0, true>(pj, pj, [w](int i) { return w + i * N + r0; }, cj.data(), m);
-      joseph_column<J + 1>(w, inv_d, m);
+      comb_isa<Avx, end - r0, true>(pj, pj, [w](int i) { return w + i * N + r0; }, cj.data(), m);
+      joseph_column<J + 1, Avx>(w, inv_d, m);
     }
   }
 
@@ -946,6 +1168,7 @@ class Ekbf {
 
   Model model_;  // held by value: the filter is copyable
   Config c_;
+  bool avx2_ = false;  // the AVX2 kernels (Config::avx2 on an AVX2 processor)
   MeasVec r_ = MeasVec::Ones();  // this update's measurement variances
   double t_ = 0.0;
   StateVec x_ = StateVec::Zero();

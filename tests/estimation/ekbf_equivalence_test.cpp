@@ -337,5 +337,54 @@ TEST(EkbfEquivalence, AutoDiffFallbackMatchesTheReference) {
   check({FilterForm::kContinuousDiscrete, 0.005}, false);
 }
 
+// The AVX2 kernels (Config::avx2, chosen at run time) do the SSE2 kernels'
+// operations in the same order (no FMA): the two filters agree bit for bit
+// on every sample (x, P, NIS, flags) through ABS cycling, locked wheels, the
+// friction drop, the outlier with down-weighting and inflation, in both
+// forms at 1 kHz and 200 Hz (sub-steps). Skipped without AVX2.
+void check_avx2_bits(FilterForm form, double dt) {
+  if (!Filter::cpu_has_avx2()) GTEST_SKIP() << "no AVX2 on this processor";
+  EstimatorParams p = sedan_params();
+  p.form = form;
+  const std::vector<Sample> samples = truth_run(p, dt, 20.0);
+  Filter::Config ca = config_of<Filter::Config>(p, true), cs = ca;
+  ca.avx2 = true;
+  cs.avx2 = false;
+  Filter a(Model(p), ca), b(Model(p), cs);
+  ASSERT_TRUE(a.uses_avx2());
+  ASSERT_FALSE(b.uses_avx2());
+  Filter::StateVec x0 = Filter::StateVec::Zero();
+  x0(Model::kVx) = 35.0;
+  for (int w = 0; w < kNumWheels; ++w) x0(Model::kOmega + w) = samples.front().z(kZOmegaFL + w);
+  const Filter::StateMat P0 = Filter::StateVec::Constant(1.0).asDiagonal();
+  a.reset(samples.front().t, x0, P0);
+  b.reset(samples.front().t, x0, P0);
+  long differing = 0, rejected = 0;
+  for (std::size_t k = 0; k < samples.size(); ++k) {
+    const Sample& s = samples[k];
+    if (k > 0) {
+      a.predict(s.t, samples[k - 1].u);
+      b.predict(s.t, samples[k - 1].u);
+    }
+    const auto& ia = a.update(s.z, s.valid, s.u, s.r);
+    const auto& ib = b.update(s.z, s.valid, s.u, s.r);
+    const bool same = a.x() == b.x() && a.P() == b.P() && ia.nis == ib.nis && ia.used == ib.used && ia.rejected == ib.rejected;
+    differing += same ? 0 : 1;
+    rejected += ia.rejected ? 1 : 0;
+  }
+  std::printf("%s dt %.3f: %zu samples, %ld with AVX2 and SSE2 results not bitwise equal, %ld with a rejection\n",
+              form == FilterForm::kKalmanBucy ? "KB" : "CD", dt, samples.size(), differing, rejected);
+  EXPECT_EQ(differing, 0);
+  EXPECT_GT(rejected, 0);  // the gate and the down-weighting ran
+}
+TEST(EkbfAvx2, KalmanBucyKernelsGiveTheSse2Bits) {
+  check_avx2_bits(FilterForm::kKalmanBucy, 0.001);
+  check_avx2_bits(FilterForm::kKalmanBucy, 0.005);
+}
+TEST(EkbfAvx2, ContinuousDiscreteKernelsGiveTheSse2Bits) {
+  check_avx2_bits(FilterForm::kContinuousDiscrete, 0.001);
+  check_avx2_bits(FilterForm::kContinuousDiscrete, 0.005);
+}
+
 }  // namespace
 }  // namespace griplab

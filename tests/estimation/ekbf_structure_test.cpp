@@ -31,7 +31,7 @@ struct ChainModel {
   static constexpr int chain_source(int i) { return i < 3 + 2 * kPairs && (i - 3) % 2 == 0 ? i + 1 : -1; }
   static constexpr int group_of(int c) { return c == 0 ? 0 : 1; }
   struct Input {};
-  static constexpr int kB = Size > 19 ? 16 : 8;  // coupling coefficients per dense row (at least kActive - 3)
+  static constexpr int kB = Size > 35 ? 32 : Size > 19 ? 16 : 8;  // coupling coefficients per dense row (at least kActive - 3)
   static_assert(kActive - 3 <= kB, "ChainModel: too many coupled states");
   std::array<double, 3 * 3> a{};     // dense part of the dense rows
   std::array<double, 3 * kB> b{};    // coupling of the dense rows to the pair values and the last state
@@ -129,6 +129,66 @@ TEST(EkbfStructure, SizeTwentyFiveInTwoBlocksMatchesTheReference) {
 TEST(EkbfStructure, SizeFiveWithAnOddTailMatchesTheReference) {
   check_against_reference<ChainModel<5>>(FilterForm::kKalmanBucy);
   check_against_reference<ChainModel<5>>(FilterForm::kContinuousDiscrete);
+}
+
+// The AVX2 kernels (Config::avx2) against the SSE2 ones: bitwise the same x
+// and P after every predict and update, both forms, for sizes that end in
+// every way (4-vectors only, a pair, a single, both) and for 45..47 states,
+// longer than one block of 10 AVX2 4-vectors (the second block 1 4-vector
+// and the rest). Skipped without AVX2.
+template <class Model>
+void check_avx2_bits(FilterForm form) {
+  using Filter = Ekbf<Model>;
+  constexpr int N = Model::kN;
+  if (!Filter::cpu_has_avx2()) GTEST_SKIP() << "no AVX2 on this processor";
+  std::mt19937 rng(29 + N);
+  std::uniform_real_distribution<double> u(-1.0, 1.0);
+  Model m;
+  for (double& v : m.a) v = 3.0 * u(rng);
+  for (int r = 0; r < 3; ++r) m.a[3 * r + r] = -5.0;
+  for (double& v : m.b) v = u(rng);
+  typename Filter::Config fc;
+  fc.form = form;
+  for (int i = 0; i < N; ++i) fc.q(i) = 0.5 + 0.1 * i;
+  fc.r = Eigen::Vector3d(0.01, 0.02, 0.05);
+  typename Filter::Config fs = fc;
+  fs.avx2 = false;
+  Filter a(m, fc), b(m, fs);
+  ASSERT_TRUE(a.uses_avx2());
+  ASSERT_FALSE(b.uses_avx2());
+  Eigen::Matrix<double, N, N> A;
+  for (int i = 0; i < N; ++i)
+    for (int j = 0; j < N; ++j) A(i, j) = u(rng);
+  const Eigen::Matrix<double, N, N> P0 = A * A.transpose() + Eigen::Matrix<double, N, N>::Identity();
+  Eigen::Matrix<double, N, 1> x0;
+  for (int i = 0; i < N; ++i) x0(i) = u(rng);
+  a.reset(0.0, x0, P0);
+  b.reset(0.0, x0, P0);
+  int differing = 0;
+  for (int k = 1; k <= 200; ++k) {
+    const double t = 0.005 * k;
+    a.predict(t, {});
+    b.predict(t, {});
+    differing += a.P() == b.P() && a.x() == b.x() ? 0 : 1;
+    const Eigen::Vector3d z(std::sin(t), std::cos(3.0 * t), 0.5 * u(rng));
+    const std::uint32_t valid = k % 7 == 0 ? 0b001u : 0b111u;
+    a.update(z, valid, {});
+    b.update(z, valid, {});
+    differing += a.P() == b.P() && a.x() == b.x() && a.last_update().nis == b.last_update().nis ? 0 : 1;
+  }
+  EXPECT_EQ(differing, 0) << "N " << N;
+  EXPECT_GT(a.P().norm(), 0.0);
+}
+template <int... Sizes>
+void check_avx2_sizes() {
+  for (FilterForm form : {FilterForm::kKalmanBucy, FilterForm::kContinuousDiscrete}) (check_avx2_bits<ChainModel<Sizes>>(form), ...);
+}
+TEST(EkbfStructure, Avx2KernelsGiveTheSse2Bits) { check_avx2_sizes<5, 6, 7, 8, 9, 21, 25, 44, 45, 46, 47>(); }
+// The reference check for more than one block of AVX2 4-vectors (the
+// filter's default kernels on an AVX2 processor).
+TEST(EkbfStructure, SizeFortySevenMatchesTheReference) {
+  check_against_reference<ChainModel<47>>(FilterForm::kKalmanBucy);
+  check_against_reference<ChainModel<47>>(FilterForm::kContinuousDiscrete);
 }
 
 }  // namespace

@@ -259,9 +259,12 @@ class EstimationModel {
   }
   double rolling_speed_gain() const { return p_.wheel_radius / p_.rolling_resistance_speed; }                    // R / v_rr
 
-  // xdot = f(x, u); z = h(x, u) (z may be null).
+  // xdot = f(x, u); z = h(x, u) (z may be null). With cos_delta / sin_delta:
+  // also the cosine and sine of each wheel's steer angle (what f uses), so
+  // that a caller needing them does not compute them again.
   template <class S>
-  void evaluate(const StateT<S>& x, const Input& u, StateT<S>* xdot, MeasT<S>* z) const {
+  void evaluate(const StateT<S>& x, const Input& u, StateT<S>* xdot, MeasT<S>* z, PerWheel<S>* cos_delta = nullptr,
+                PerWheel<S>* sin_delta = nullptr) const {
     using std::cos;
     using std::sin;
     using std::tanh;
@@ -278,6 +281,8 @@ class EstimationModel {
     for (int w = 0; w < kNumWheels; ++w) {
       const int a = axle_of(w);
       const S c = cos(delta[w]), s = sin(delta[w]);
+      if (cos_delta) (*cos_delta)[w] = c;
+      if (sin_delta) (*sin_delta)[w] = s;
       const S fx = x(kFx + w), fy = fy_share(u, w) * x(kFy + a);
       const S Xw = fx * c - fy * s, Yw = fx * s + fy * c;
       const double xw = a == kFront ? p_.a : -p_.b;

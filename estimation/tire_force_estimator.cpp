@@ -437,7 +437,8 @@ void TireForceEstimator::fill_estimate(const SensorFrame& s) {
   // else the model's; the yaw and roll accelerations are the model's.
   Filter::StateVec xdot;
   Filter::MeasVec zp;  // h only when a measured acceleration is missing (its cost is that of f)
-  filter_.model().evaluate(x, u_, &xdot, s.has(kHasAx) && s.has(kHasAy) ? nullptr : &zp);
+  PerWheel<double> cos_delta, sin_delta;  // of the steer angles, for the slip kinematics below
+  filter_.model().evaluate(x, u_, &xdot, s.has(kHasAx) && s.has(kHasAy) ? nullptr : &zp, &cos_delta, &sin_delta);
   const double rdot = xdot(Model::kR), pdot = xdot(Model::kP), r = e.r, pr = e.p, phi = e.phi;
   const double ax_m = s.has(kHasAx) ? s.ax : zp(kZAx);
   const double ay_m = s.has(kHasAy) ? s.ay : zp(kZAy);
@@ -509,12 +510,10 @@ void TireForceEstimator::fill_estimate(const SensorFrame& s) {
   }
 
   // Slip kinematics, with first-order variances over (vx, vy, r, omega).
-  PerWheel<double> delta;
-  filter_.model().steer(x, u_, &delta);
   for (int w = 0; w < kNumWheels; ++w) {
     const int a = axle_of(w);
     const double xw = a == kFront ? p.a : -p.b, yw = side_sign(w) * 0.5 * p.track[a];
-    const double c = std::cos(delta[w]), sn = std::sin(delta[w]);
+    const double c = cos_delta[w], sn = sin_delta[w];
     const double vxw = e.vx - r * yw, vyw = e.vy + r * xw;
     const double vl = vxw * c + vyw * sn, vt = -vxw * sn + vyw * c;
     const double den = std::max(std::abs(vl), kSlipSpeedFloor);

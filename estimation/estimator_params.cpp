@@ -146,6 +146,11 @@ void parse_estimator_keys(JsonObject& est, EstimatorParams* p) {
   p->missing_reading_bound = est.boolean_or("missing_reading_bound", p->missing_reading_bound);
   p->locked_force_rate = est.number_or("locked_force_rate_per_s", p->locked_force_rate);
   if (!(p->locked_force_rate > 0.0 && p->locked_force_rate < 1e3)) est.fail("locked_force_rate_per_s", "expected a rate between 0 and 1000 per s (exclusive)");
+  p->adaptive_force_noise = est.boolean_or("adaptive_force_noise", p->adaptive_force_noise);
+  p->force_noise_gain = est.number_or("force_noise_gain", p->force_noise_gain);
+  if (!(p->force_noise_gain > 0.0 && p->force_noise_gain <= 2.0)) est.fail("force_noise_gain", "expected a gain in (0, 2]");
+  p->force_noise_max_scale = est.number_or("force_noise_max_scale", p->force_noise_max_scale);
+  if (!(p->force_noise_max_scale >= 1.0 && p->force_noise_max_scale <= 1e6)) est.fail("force_noise_max_scale", "expected a scale from 1 to 1e6");
   if (p->reject_inflation < 1.0) est.fail("reject_inflation", "expected a factor >= 1");
   p->sensor_checks = est.boolean_or("sensor_checks", p->sensor_checks);
   p->repeat_false_alarm = est.number_or("repeat_false_alarm", p->repeat_false_alarm);

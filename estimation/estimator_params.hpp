@@ -201,6 +201,22 @@ struct EstimatorParams {
   // gyro updates move its force and speed in the directions nothing else sees.
   bool missing_reading_bound = false;
   double locked_force_rate = 0.5;     // 1/s: sd of a locked wheel's dFx/dt over its static load
+  // Innovation-matched force process noise, per wheel (README, "the fault-free
+  // false alarm with the baseline ABS", sixth session). The dFx random walk of
+  // wheel w gets the extra intensity q_dfx (s_w - 1), added to P(dFx_w, dFx_w)
+  // before each prediction. Each fused reading of the wheel (nu its
+  // normalised innovation, G the one-channel gate chi2(1, gate_probability))
+  // multiplies s_w by min(nu^2 / G, 10)^g when it is over the gate and by
+  // exp(-g) when it is not; s_w in [1, force_noise_max_scale]. A filter that
+  // follows its wheels stays at s_w = 1 (bitwise the filter without it); one
+  // that has lost a wheel-tire transient (low-speed ABS cycling, where the
+  // force moves by kilonewtons in 20 ms while the random walk allows ~60 N per
+  // 10 ms) loosens that wheel's force until its readings are back inside the
+  // gate. Frozen while a sensor check holds a fault of the wheel or the common
+  // mode (sensor_health.hpp): a faulty reading must be flagged, not absorbed.
+  bool adaptive_force_noise = true;
+  double force_noise_gain = 0.5;          // g, per fused reading
+  double force_noise_max_scale = 1000.0;  // largest s_w
   // Sensor-level fault checks (estimation/sensor_health.hpp): repeats
   // (stuck, clipped), the gyro range, the wheel-speed rate bound and zero
   // test, and a CUSUM on the wheel speeds' common-mode normalised innovation.
@@ -235,6 +251,7 @@ EstimatorParams estimator_params_from_vehicle(const VehicleParams& v);
 //   sensor_checks (bool) [true], repeat_false_alarm [1e-6], gyro_range_radps [0 = unknown],
 //   wheel_cusum_drift [2], wheel_cusum_threshold [10], health_min_speed_mps [5],
 //   fault_hold_s [0.05], intermittent_window_s [0.1]
+//   adaptive_force_noise (bool) [true], force_noise_gain [0.5], force_noise_max_scale [1000]
 // Unknown key -> InputError naming it. Calls est.finish().
 void parse_estimator_keys(JsonObject& est, EstimatorParams* p);
 

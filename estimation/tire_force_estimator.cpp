@@ -79,7 +79,11 @@ constexpr double kSideslipAccel = 0.5;   // m/s^2: sd of dvy/dt in the kinematic
 }  // namespace
 
 TireForceEstimator::TireForceEstimator(const EstimatorParams& params)
-    : params_(params), filter_(EstimationModel(params), filter_config(params)), health_(params), pitch_(params) {
+    : params_(params),
+      filter_(EstimationModel(params), filter_config(params)),
+      health_(params),
+      pitch_(params),
+      wheel_gate_(chi_square_quantile(1, params.gate_probability)) {
   est_.mz_front = {std::numeric_limits<double>::quiet_NaN(), std::numeric_limits<double>::quiet_NaN()};
 }
 
@@ -163,6 +167,7 @@ const TireForceEstimate& TireForceEstimator::update(const SensorFrame& s) {
     filter_.reset(s.t, x0, sd.cwiseProduct(sd).asDiagonal());
     started_ = true;
   } else {
+    inflate_force_noise(s.t - filter_.time());
     filter_.predict(s.t, u_);
   }
   // Sensor-level checks (sensor_health.hpp): the torques over the interval
@@ -187,9 +192,42 @@ const TireForceEstimate& TireForceEstimator::update(const SensorFrame& s) {
     for (int c = 0; c < kEstMeasurements; ++c)
       nu[c] = info.innovation_var(c) > 0.0 ? info.innovation(c) / std::sqrt(info.innovation_var(c)) : 0.0;
     health_.after_update(info.used, nu, s.omega, filter_.x()(Model::kVx));
+    adapt_force_noise(s.t, info.used, nu);
   }
   fill_estimate(s);
   return est_;
+}
+
+// Innovation-matched force process noise (EstimatorParams::adaptive_force_noise).
+// The intensity q_dfx (s_w - 1) on top of the filter's own, as variance added
+// to dFx_w over the interval before it is propagated.
+void TireForceEstimator::inflate_force_noise(double dt) {
+  if (!params_.adaptive_force_noise || !(dt > 0.0)) return;
+  bool any = false;
+  for (int w = 0; w < kNumWheels; ++w) any = any || force_noise_scale_[w] > 1.0;
+  if (!any) return;
+  Filter::StateMat& P = filter_.mutable_P();
+  for (int w = 0; w < kNumWheels; ++w)
+    if (force_noise_scale_[w] > 1.0) P(Model::kDFx + w, Model::kDFx + w) += params_.q_dfx * (force_noise_scale_[w] - 1.0) * dt;
+}
+
+// Per wheel, each fused reading over the one-channel gate G raises s_w by
+// min(nu^2 / G, kMaxGrowth)^g, each inside it lowers s_w by exp(-g): s_w
+// grows while the wheel's readings keep leaving the gate (the filter has lost
+// the wheel-tire transient) and returns to 1 within a few readings once they
+// are back inside. Frozen while the sensor checks hold a fault of the wheel
+// or the common mode: a fault must be detected, not absorbed into the force.
+void TireForceEstimator::adapt_force_noise(double t, std::uint32_t used, const double* nu) {
+  if (!params_.adaptive_force_noise) return;
+  constexpr double kMaxGrowth = 10.0;  // nu^2 / G counts as at most this (one spike's effect is bounded)
+  const double g = params_.force_noise_gain;
+  for (int w = 0; w < kNumWheels; ++w) {
+    const int ch = kZOmegaFL + w;
+    if (!(used & (1u << ch)) || health_.wheel_fault(w, t)) continue;
+    const double e = nu[ch] * nu[ch];
+    const double step = e > wheel_gate_ ? std::pow(std::min(e / wheel_gate_, kMaxGrowth), g) : std::exp(-g);
+    force_noise_scale_[w] = std::clamp(force_noise_scale_[w] * step, 1.0, params_.force_noise_max_scale);
+  }
 }
 
 // The pitch model (pitch_model.hpp) to time t with its input held since the

@@ -55,6 +55,9 @@ class TireForceEstimator {
   const std::array<long, kEstGroups>& rejections() const { return filter_.rejections(); }
   // The sensor-level fault checks (what they excluded, their CUSUM).
   const SensorHealth& sensor_health() const { return health_; }
+  // Per wheel, the scale s_w of the adaptive force noise
+  // (EstimatorParams::adaptive_force_noise; 1: nothing added).
+  const PerWheel<double>& force_noise_scale() const { return force_noise_scale_; }
   // The pitch and heave model behind the normal loads' longitudinal transfer
   // (used when EstimatorParams::pitch_dynamics is set).
   const PitchModel& pitch_model() const { return pitch_; }
@@ -66,6 +69,11 @@ class TireForceEstimator {
   // Locked wheels (last reading 0, brake capacity above the tire's torque):
   // the pseudo-measurement dFx_w/dt = 0 (EstimatorParams::locked_hold).
   void hold_locked_forces(const SensorFrame& s, std::uint32_t used);
+  // Innovation-matched force process noise (EstimatorParams::adaptive_force_noise):
+  // the extra dFx variance over the interval dt before a prediction, and the
+  // per-wheel scale's update from the wheels' normalised innovations.
+  void inflate_force_noise(double dt);
+  void adapt_force_noise(double t, std::uint32_t used, const double* normalised_innovation);
   void pitch_to(double t);
   void set_pitch_input(double ax, double vx);
   // `wheels`: the measurement mask (a wheel excluded by the sensor checks gets none).
@@ -95,6 +103,8 @@ class TireForceEstimator {
   PerWheel<double> free_since_{-1.0, -1.0, -1.0, -1.0};
   PerWheel<bool> reads_zero_{};  // each wheel's last reading was 0 (below wheel_speed_min)
   PerWheel<double> last_reading_{};  // each wheel's last reading the sensor checks let through, rad/s
+  PerWheel<double> force_noise_scale_{1.0, 1.0, 1.0, 1.0};  // s_w of the adaptive force noise
+  double wheel_gate_ = 0.0;  // chi2(1, gate_probability): the gate of one wheel-speed channel
   PerWheel<double> wheel_flag_t_{-1e9, -1e9, -1e9, -1e9};  // last time each wheel's speed was over the gate  // since when each wheel has had no brake or drive torque  // shortest interval between readings seen, s
 };
 

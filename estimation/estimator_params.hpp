@@ -214,7 +214,12 @@ struct EstimatorParams {
   // 10 ms) loosens that wheel's force until its readings are back inside the
   // gate. Frozen while a sensor check holds a fault of the wheel or the common
   // mode (sensor_health.hpp): a faulty reading must be flagged, not absorbed.
-  bool adaptive_force_noise = true;
+  // Off by default: it removes the fault-free false alarm with the baseline
+  // ABS (unhealthy from 1.8 s, 4 seeds: 9.1 -> 2.4 %) but costs figures
+  // elsewhere (peak-aware worst-wheel Fx RMSE dry 13.2 -> 15.5 %, snow 42.5 ->
+  // 45.2 %; brake_jump_high_low peak-aware stop +1.2 %, its belief within
+  // 0.05 97.0 -> 95.0 %; brake_in_turn peak-aware seed 3 35.3 -> 44.1 m).
+  bool adaptive_force_noise = false;
   double force_noise_gain = 0.5;          // g, per fused reading
   double force_noise_max_scale = 1000.0;  // largest s_w
   // Sensor-level fault checks (estimation/sensor_health.hpp): repeats
@@ -251,7 +256,7 @@ EstimatorParams estimator_params_from_vehicle(const VehicleParams& v);
 //   sensor_checks (bool) [true], repeat_false_alarm [1e-6], gyro_range_radps [0 = unknown],
 //   wheel_cusum_drift [2], wheel_cusum_threshold [10], health_min_speed_mps [5],
 //   fault_hold_s [0.05], intermittent_window_s [0.1]
-//   adaptive_force_noise (bool) [true], force_noise_gain [0.5], force_noise_max_scale [1000]
+//   adaptive_force_noise (bool) [false], force_noise_gain [0.5], force_noise_max_scale [1000]
 // Unknown key -> InputError naming it. Calls est.finish().
 void parse_estimator_keys(JsonObject& est, EstimatorParams* p);
 

@@ -56,8 +56,9 @@ bool same_estimate(const TireForceEstimate& a, const TireForceEstimate& b) {
 }
 
 TEST(AdaptiveForceNoise, ScaleIsOneWhileConsistentAndFollowsItsRuleWhenAWheelLeavesTheGate) {
-  const EstimatorParams p = nominal();
-  ASSERT_TRUE(p.adaptive_force_noise);  // on by default
+  EstimatorParams p = nominal();
+  EXPECT_FALSE(p.adaptive_force_noise);  // off by default (README: what it costs)
+  p.adaptive_force_noise = true;
   EstimatorParams off = p;
   off.adaptive_force_noise = false;
   TireForceEstimator est(p), ref(off);
@@ -109,10 +110,10 @@ TEST(AdaptiveForceNoise, KeysApplyAndBadValuesAreErrors) {
   EstimatorParams p = nominal();
   EXPECT_EQ(p.force_noise_gain, 0.5);
   EXPECT_EQ(p.force_noise_max_scale, 1000.0);
-  Json j = {{"adaptive_force_noise", false}, {"force_noise_gain", 0.25}, {"force_noise_max_scale", 50.0}};
+  Json j = {{"adaptive_force_noise", true}, {"force_noise_gain", 0.25}, {"force_noise_max_scale", 50.0}};
   JsonObject o(j, "s.json", "estimator");
   parse_estimator_keys(o, &p);
-  EXPECT_FALSE(p.adaptive_force_noise);
+  EXPECT_TRUE(p.adaptive_force_noise);
   EXPECT_EQ(p.force_noise_gain, 0.25);
   EXPECT_EQ(p.force_noise_max_scale, 50.0);
   for (const Json& bad : {Json{{"force_noise_gain", 0.0}}, Json{{"force_noise_gain", 3.0}}, Json{{"force_noise_max_scale", 0.5}},

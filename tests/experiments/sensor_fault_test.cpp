@@ -304,6 +304,35 @@ TEST(SensorFaultClosedLoop, PeakAwareAbs) {
   GRIPLAB_TARGETS_DONE();
 }
 
+// The fault-free false alarm of the baseline ABS (BaselineAbs above, with the
+// default estimator) is a real loss of track below about 6 m/s, in deep ABS
+// cycling: the tire forces move by kilonewtons in 20 ms, faster than the force
+// random walk allows. With the innovation-matched force noise
+// (estimator.adaptive_force_noise, off by default: README) the filter keeps
+// track: the same fault-free runs are unhealthy in at most 5 % of the samples
+// from 0.3 s after the window (mean over the seeds; 9.1 % without it), and the
+// speed estimate stays within 1 m/s of the truth from 0.5 s after it.
+TEST(SensorFaultClosedLoop, AdaptiveForceNoiseRemovesTheBaselineFalseAlarm) {
+  std::vector<Override> ov = base_overrides("baseline");
+  ov.push_back({"estimator.adaptive_force_noise", "true"});
+  double sum_after = 0.0, worst_vx = 0.0;
+  for (int seed = 1; seed <= kSeeds; ++seed) {
+    std::vector<Override> o = ov;
+    o.push_back({"seed", std::to_string(seed)});
+    const SimRun r = simulate(kBrakeDry, o, "", kStart, kEnd);
+    ASSERT_TRUE(r.finite) << "seed " << seed;
+    const Outcome out = analyse(r, kStart + phase(seed), kEnd + phase(seed), false);
+    EXPECT_TRUE(out.actuation_finite) << "seed " << seed;
+    EXPECT_EQ(out.unhealthy_in_fault, 0.0) << "seed " << seed;
+    std::printf("seed %d: unhealthy in %.1f %% of the samples from %.4f s on, max vx error %.2f m/s\n", seed, 100.0 * out.unhealthy_after,
+                kEnd + phase(seed) + kSettle, out.vx_error_after);
+    sum_after += out.unhealthy_after;
+    worst_vx = std::max(worst_vx, out.vx_error_after);
+  }
+  EXPECT_LE(sum_after / kSeeds, 0.05);
+  EXPECT_LE(worst_vx, 1.0);
+}
+
 // Gyro saturation shows only where the yaw rate exceeds the range (in
 // straight braking r is about 0): braking in a turn (about 0.2 rad/s at
 // 80 km/h), with the range at 0.1 rad/s.

@@ -370,7 +370,7 @@ void BaselineAbs::step_wheel(const Input& in, int w, WheelState* ws) const {
 }
 
 void AxleLogic::apply(const PerWheel<bool>& limited, const PerWheel<double>& limit, double dt,
-                      PerWheel<double>* pressure, State* st) const {
+                      PerWheel<double>* pressure, State* st, double yaw_rate) const {
   PerWheel<double>& p = *pressure;
   // Front: yaw-moment build-up delay. Split friction shows as one front
   // wheel held by ABS far below the other's pressure (its limit below
@@ -379,9 +379,10 @@ void AxleLogic::apply(const PerWheel<bool>& limited, const PerWheel<double>& lim
   // two fronts cycle near the same level and each follows its own law.
   double low = 0.0, high = 0.0;
   bool split = false;
+  int hi = kFL;
   if (limited[kFL] || limited[kFR]) {
     const int lo = !limited[kFR] || (limited[kFL] && limit[kFL] <= limit[kFR]) ? kFL : kFR;
-    const int hi = lo == kFL ? kFR : kFL;
+    hi = lo == kFL ? kFR : kFL;
     low = limit[lo];
     high = p[hi];
     split = low < p_.yaw_moment_split_ratio * high;
@@ -394,7 +395,17 @@ void AxleLogic::apply(const PerWheel<bool>& limited, const PerWheel<double>& lim
       st->front_split = true;
       st->allowance = p_.yaw_moment_delay_initial;
     } else {
-      st->allowance += p_.yaw_moment_delay_rate * dt;
+      // Yaw-rate gate: while the car yaws towards the high-friction side
+      // faster than the gate (the driver's counter-steer is not holding it),
+      // the allowance shrinks at the build-up rate instead of growing, down
+      // to the initial difference. Unknown yaw rate or gate 0: it grows.
+      const double towards_high = side_sign(hi) * yaw_rate;
+      const bool yawing = p_.yaw_moment_yaw_rate_gate > 0.0 && std::isfinite(yaw_rate) &&
+                          towards_high > p_.yaw_moment_yaw_rate_gate;
+      if (yawing)
+        st->allowance = std::max(p_.yaw_moment_delay_initial, st->allowance - p_.yaw_moment_delay_rate * dt);
+      else
+        st->allowance += p_.yaw_moment_delay_rate * dt;
     }
     const double cap = low + st->allowance;
     p[kFL] = std::min(p[kFL], cap);

@@ -46,6 +46,8 @@
 // can counter-steer).
 #pragma once
 
+#include <limits>
+
 #include "common/frames.hpp"
 #include "common/wheel.hpp"
 #include "controllers/controller.hpp"
@@ -245,8 +247,10 @@ class AxleLogic {
     double allowance = 0.0;  // Pa
   };
   explicit AxleLogic(const ControllerParams& p) : p_(p) {}
+  // `yaw_rate`: the measured yaw rate, rad/s (NaN: unknown, the yaw-rate
+  // gate of the build-up delay does not act).
   void apply(const PerWheel<bool>& limited, const PerWheel<double>& limit, double dt, PerWheel<double>* pressure,
-             State* st) const;
+             State* st, double yaw_rate = std::numeric_limits<double>::quiet_NaN()) const;
 
  private:
   ControllerParams p_;

@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 
 #include "common/error.hpp"
 #include "common/units.hpp"
@@ -139,6 +140,7 @@ void parse_controller_keys(JsonObject& j, ControllerParams* p) {
   read(j, "yaw_moment_delay_rate_bar_per_s", &p->yaw_moment_delay_rate, bar, R::kNonnegative);
   read(j, "yaw_moment_delay_initial_bar", &p->yaw_moment_delay_initial, bar, R::kNonnegative);
   read(j, "yaw_moment_split_ratio", &p->yaw_moment_split_ratio, 1.0, R::kFraction);
+  read(j, "yaw_moment_yaw_rate_gate_radps", &p->yaw_moment_yaw_rate_gate, 1.0, R::kNonnegative);
   // Peak-aware ABS.
   read(j, "abs_target_slip_fraction", &p->abs_target_slip_fraction, 1.0, R::kPositive);
   read(j, "abs_speed_gain_per_s", &p->abs_speed_gain, 1.0, R::kNonnegative);
@@ -641,7 +643,10 @@ Actuation ControlStack::step(const ControlInputs& in) {
       status_.abs_phase[w] = bws.phase;
       status_.abs_follows[w] = q;
     }
-    m.axle.apply(limited, limit, dt, &pressure, &m.axle_st);
+    const double yaw_rate = in.sensors != nullptr && in.sensors->has(kHasR) && std::isfinite(in.sensors->r)
+                                ? in.sensors->r
+                                : std::numeric_limits<double>::quiet_NaN();
+    m.axle.apply(limited, limit, dt, &pressure, &m.axle_st, yaw_rate);
     if (hand_back) pressure = demand;
     for (int w = 0; w < kNumWheels; ++w) status_.abs_active[w] = pressure[w] < demand[w];
   }

@@ -106,6 +106,13 @@ struct ControllerParams {
   double yaw_moment_delay_rate = 40e5;    // front left-right pressure difference may grow at most this fast on split friction, Pa/s [yaw_moment_delay_rate_bar_per_s]
   double yaw_moment_delay_initial = 10e5; // difference allowed at once, Pa [yaw_moment_delay_initial_bar]
   double yaw_moment_split_ratio = 0.5;    // split friction: one front's ABS limit below this fraction of the other's pressure [yaw_moment_split_ratio]
+  // Yaw-rate gate of the build-up delay (all ABS modes; the gyro's yaw rate):
+  // while the car yaws towards the high-friction front's side faster than
+  // this, the allowed difference shrinks at yaw_moment_delay_rate instead of
+  // growing (0: off, the allowance grows with time only). Default: the ESC's
+  // yaw-rate dead band (esc_yaw_deadband_radps), the yaw error a production
+  // stability system tolerates before it brakes. rad/s [yaw_moment_yaw_rate_gate_radps]
+  double yaw_moment_yaw_rate_gate = 0.035;
 
   // --- peak-aware / oracle ABS (slip regulation at the belief's peak) ---
   double abs_target_slip_fraction = 0.95; // target |kappa| = fraction * kappa_peak [abs_target_slip_fraction]

@@ -10,6 +10,8 @@
 
 #include "controller_fixtures.hpp"
 
+#include "common/error.hpp"
+#include "common/json_io.hpp"
 #include "common/units.hpp"
 #include "controllers/abs_baseline.hpp"
 #include "controllers/controller.hpp"
@@ -71,6 +73,75 @@ TEST(AxleLogic, LeavesTwoFrontsLimitedAtSimilarLevelsAlone) {
   EXPECT_DOUBLE_EQ(pressure[kFL], bar_to_pa(10.0) + p.yaw_moment_delay_initial);
 }
 
+
+// The yaw-rate gate of the build-up delay: on a detected split (left front on
+// high friction) the allowance grows at yaw_moment_delay_rate while the car
+// does not yaw towards the high side faster than the gate, shrinks at the
+// same rate (down to the initial difference) while it does, and does not
+// act on a yaw rate towards the low side, an unknown yaw rate or a gate of 0.
+TEST(AxleLogic, TheYawRateGateStopsTheBuildUpWhileTheCarYawsTowardsTheHighSide) {
+  ControllerParams p;
+  ASSERT_GT(p.yaw_moment_yaw_rate_gate, 0.0);
+  const AxleLogic axle(p);
+  const double dt = 0.005;
+  const PerWheel<bool> limited{false, true, false, false};
+  const PerWheel<double> limit{0.0, bar_to_pa(10.0), 0.0, 0.0};
+  auto step = [&](AxleLogic::State* st, double r) {
+    PerWheel<double> pressure{bar_to_pa(150.0), bar_to_pa(10.0), 0.0, 0.0};
+    axle.apply(limited, limit, dt, &pressure, st, r);
+    return pressure[kFL] - limit[kFR];  // the difference the logic allowed
+  };
+  const double gate = p.yaw_moment_yaw_rate_gate;
+  AxleLogic::State st;
+  EXPECT_DOUBLE_EQ(step(&st, 0.0), p.yaw_moment_delay_initial);
+  for (int k = 0; k < 100; ++k) step(&st, 0.5 * gate);  // below the gate: grows
+  const double grown = p.yaw_moment_delay_initial + 100 * p.yaw_moment_delay_rate * dt;
+  EXPECT_NEAR(step(&st, 0.0) - p.yaw_moment_delay_rate * dt, grown, 1.0);
+  // Yawing left (towards the high-friction left front) above the gate: shrinks.
+  const double before = st.allowance;
+  step(&st, 2.0 * gate);
+  EXPECT_NEAR(st.allowance, before - p.yaw_moment_delay_rate * dt, 1e-6);
+  for (int k = 0; k < 1000; ++k) step(&st, 2.0 * gate);
+  EXPECT_DOUBLE_EQ(st.allowance, p.yaw_moment_delay_initial);  // not below the initial difference
+  // Towards the low side, unknown, or the gate off: it grows.
+  for (const double r : {-2.0 * gate, std::nan("")}) {
+    const double a0 = st.allowance;
+    step(&st, r);
+    EXPECT_NEAR(st.allowance, a0 + p.yaw_moment_delay_rate * dt, 1e-6) << r;
+  }
+  ControllerParams off = p;
+  off.yaw_moment_yaw_rate_gate = 0.0;
+  const AxleLogic axle_off(off);
+  AxleLogic::State st_off;
+  PerWheel<double> pressure{bar_to_pa(150.0), bar_to_pa(10.0), 0.0, 0.0};
+  axle_off.apply(limited, limit, dt, &pressure, &st_off, 1.0);
+  pressure = {bar_to_pa(150.0), bar_to_pa(10.0), 0.0, 0.0};
+  axle_off.apply(limited, limit, dt, &pressure, &st_off, 1.0);
+  EXPECT_NEAR(st_off.allowance, off.yaw_moment_delay_initial + off.yaw_moment_delay_rate * dt, 1e-6);
+  // Mirror: the right front on high friction, the car yawing right.
+  AxleLogic::State st_r;
+  const PerWheel<bool> limited_r{true, false, false, false};
+  const PerWheel<double> limit_r{bar_to_pa(10.0), 0.0, 0.0, 0.0};
+  for (int k = 0; k < 50; ++k) {
+    PerWheel<double> pr{bar_to_pa(10.0), bar_to_pa(150.0), 0.0, 0.0};
+    axle.apply(limited_r, limit_r, dt, &pr, &st_r, 0.0);
+  }
+  const double a_r = st_r.allowance;
+  PerWheel<double> pr{bar_to_pa(10.0), bar_to_pa(150.0), 0.0, 0.0};
+  axle.apply(limited_r, limit_r, dt, &pr, &st_r, -2.0 * gate);
+  EXPECT_NEAR(st_r.allowance, a_r - p.yaw_moment_delay_rate * dt, 1e-6);
+}
+
+TEST(AxleLogic, YawRateGateKeyParsesAndRejectsNegative) {
+  ControllerParams p;
+  const Json j_ok = parse_json_text(R"({"yaw_moment_yaw_rate_gate_radps": 0.07})", "s.json");
+  JsonObject ok(j_ok, "s.json", "controller");
+  parse_controller_keys(ok, &p);
+  EXPECT_DOUBLE_EQ(p.yaw_moment_yaw_rate_gate, 0.07);
+  const Json j_bad = parse_json_text(R"({"yaw_moment_yaw_rate_gate_radps": -1})", "s.json");
+  JsonObject bad(j_bad, "s.json", "controller");
+  EXPECT_THROW(parse_controller_keys(bad, &p), InputError);
+}
 
 // ---------------------------------------------------------------- signal loss
 

@@ -97,6 +97,11 @@ Maneuver parse_maneuver(JsonObject& m) {
   const T ty = out.type;
   out.start = m.nonnegative_or("start_s", ty == T::kCruise ? 0.0 : 0.5);
   out.follow_lane = m.boolean_or("follow_lane", false);
+  out.driver_yaw_gain = m.nonnegative_or("driver_yaw_gain", 0.0);
+  out.driver_delay = m.nonnegative_or("driver_delay_s", 0.0);
+  if (out.driver_delay > 1.0) m.fail("driver_delay_s", "expected at most 1 s");
+  out.driver_lag = m.nonnegative_or("driver_lag_s", 0.0);
+  out.driver_steer_rate = deg_to_rad(m.nonnegative_or("driver_steer_rate_deg_per_s", 0.0));
   const double hold_kph = m.number_or("hold_speed_kph", -1.0);
   out.hold_speed = hold_kph < 0 ? -1.0 : kph_to_mps(hold_kph);
   switch (ty) {
@@ -186,6 +191,7 @@ double iso3888_2_centerline(double x, double offset, double vehicle_width) {
 
 DriverModel::DriverModel(const Maneuver& m, const VehicleParams& v, double initial_speed) : m_(m), v_(&v) {
   target_speed_ = m_.hold_speed < 0.0 ? initial_speed : m_.hold_speed;
+  if (m_.driver_delay > 0.0) delay_line_.resize(static_cast<std::size_t>(std::ceil(m_.driver_delay / kDelayStep)) + 4);
   if (m_.type == ManeuverType::kDoubleLaneChange && m_.lane_offset < 0.0) {
     const double width_a = 1.1 * v.width + 0.25, width_b = v.width + 1.0;
     m_.lane_offset = 0.5 * width_b + 0.5 * width_a + 1.0;
@@ -227,10 +233,15 @@ double DriverModel::sine_with_dwell(double t) const {
   return 0.0;
 }
 
+namespace {
+constexpr double kPreviewMin = 6.0;   // m, shortest preview distance of the path follower
+constexpr double kPreviewTime = 0.6;  // s, preview time above kPreviewMin / kPreviewTime
+}  // namespace
+
 double DriverModel::path_steer(const TruthFrame& tr) const {
   // Pure pursuit on the reference centre line y_ref(x).
   const double L = v_->wheelbase();
-  const double ld = std::max(6.0, 0.6 * std::abs(tr.vx));
+  const double ld = std::max(kPreviewMin, kPreviewTime * std::abs(tr.vx));
   double y_ref = 0.0;
   const double x_t = tr.x + ld;
   if (m_.type == ManeuverType::kDoubleLaneChange) y_ref = iso3888_2_centerline(x_t - m_.start * target_speed_, m_.lane_offset, v_->width);
@@ -238,8 +249,50 @@ double DriverModel::path_steer(const TruthFrame& tr) const {
   const double c = std::cos(tr.psi), s = std::sin(tr.psi);
   const double dx = c * dxw + s * dyw, dy = -s * dxw + c * dyw;
   const double eta = std::atan2(dy, dx);
-  const double delta = std::atan(2.0 * L * std::sin(eta) / ld);
+  double delta = std::atan(2.0 * L * std::sin(eta) / ld);
+  if (m_.driver_yaw_gain > 0.0) {
+    const double v = std::max(1.0, std::abs(tr.vx));
+    const double kappa_aim = 2.0 * std::sin(eta) / ld;
+    // The gain L / v is held below the speed where the preview reaches its
+    // 6 m floor (10 m/s): there the follower stops scaling with speed, and
+    // r / v, noisy with the ABS's brake pulses, no longer is a curvature.
+    const double v_gain = std::max(v, kPreviewMin / kPreviewTime);
+    delta += m_.driver_yaw_gain * (L / v_gain) * (v * kappa_aim - tr.r);
+  }
   return std::clamp(v_->steering_ratio * delta, -deg_to_rad(540.0), deg_to_rad(540.0));
+}
+
+// The path follower as a person applies it: what the follower decided
+// driver_delay_s ago (perception and reaction), then no faster than
+// driver_steer_rate_deg_per_s at the wheel. Both off by default.
+double DriverModel::driver_output(double t, double steer, double dt) {
+  double out = steer;
+  if (!delay_line_.empty()) {
+    const std::size_t n = delay_line_.size();
+    if (delay_count_ == 0 || t - delay_line_[(delay_next_ + n - 1) % n].first >= kDelayStep - 1e-9) {
+      delay_line_[delay_next_] = {t, steer};
+      delay_next_ = (delay_next_ + 1) % n;
+      delay_count_ = std::min(delay_count_ + 1, n);
+    }
+    // Newest sample at least driver_delay_s old; before there is one, the first.
+    out = delay_line_[(delay_next_ + n - delay_count_) % n].second;
+    for (std::size_t k = 1; k <= delay_count_; ++k) {
+      const auto& smp = delay_line_[(delay_next_ + n - k) % n];
+      if (smp.first <= t - m_.driver_delay + 1e-9) {
+        out = smp.second;
+        break;
+      }
+    }
+  }
+  // Neuromuscular lag: first order towards the delayed decision.
+  if (m_.driver_lag > 0.0 && steer_started_ && dt > 0.0) out = steer_applied_ + (dt / (m_.driver_lag + dt)) * (out - steer_applied_);
+  if (m_.driver_steer_rate > 0.0 && steer_started_ && dt > 0.0) {
+    const double step = m_.driver_steer_rate * dt;
+    out = std::clamp(out, steer_applied_ - step, steer_applied_ + step);
+  }
+  steer_applied_ = out;
+  steer_started_ = true;
+  return out;
 }
 
 DriverCommand DriverModel::command(double t, double dt, const TruthFrame& tr) {
@@ -272,7 +325,7 @@ DriverCommand DriverModel::command(double t, double dt, const TruthFrame& tr) {
       target_speed_ = m_.speed_profile(t);
       break;
   }
-  if (m_.follow_lane || m_.type == T::kDoubleLaneChange) c.steer_sw = path_steer(tr);
+  if (m_.follow_lane || m_.type == T::kDoubleLaneChange) c.steer_sw = driver_output(t, path_steer(tr), dt);
   // Speed loop (PI on throttle) while the maneuver holds a speed and does not brake.
   const bool braking = c.brake_pressure > 0.0 || (m_.type == T::kBrakeInTurn && tb > 0.0);
   if (target_speed_ > 0.0 && !braking && m_.type != T::kAccelerate) {

@@ -61,6 +61,13 @@ struct Maneuver {
   double hold_speed = -1.0;       // m/s to hold with the speed loop (<0: the initial speed; 0: no speed loop)
   bool follow_lane = false;       // path follower holds y = 0 (split-friction braking)
   double lane_offset = 3.5;       // m: double lane change lateral offset (gate B centre)
+  // Path follower's yaw-rate loop (see DriverModel::path_steer): the road-wheel
+  // angle adds g * (L / v) * (v kappa_aim - r), kappa_aim the pure-pursuit arc's
+  // curvature, r the yaw rate the driver feels. 0: pure pursuit alone.
+  double driver_yaw_gain = 0.0;   // g, dimensionless [driver_yaw_gain]
+  double driver_delay = 0.0;      // s: the command the driver applies is this old [driver_delay_s]
+  double driver_lag = 0.0;        // s: first-order (neuromuscular) lag after the delay [driver_lag_s]
+  double driver_steer_rate = 0.0; // rad/s steering wheel, largest rate (0: unlimited) [driver_steer_rate_deg_per_s]
   Profile steer_profile, pressure_profile, throttle_profile;  // kProfile
   // kReplay: steer_profile and pressure_profile from the log, the speed loop follows speed_profile.
   Profile speed_profile;
@@ -90,7 +97,14 @@ class DriverModel {
  private:
   double sine_with_dwell(double t) const;
   double path_steer(const TruthFrame& truth) const;
+  double driver_output(double t, double steer, double dt);
+  static constexpr double kDelayStep = 1e-3;  // s between samples of the delay line
   Maneuver m_;
+  // Reaction delay line of the path follower (sized once, in the constructor).
+  std::vector<std::pair<double, double>> delay_line_;  // (t, steer) at least 1 ms apart
+  std::size_t delay_count_ = 0, delay_next_ = 0;
+  double steer_applied_ = 0.0;
+  bool steer_started_ = false;
   const VehicleParams* v_;
   double target_speed_ = 0.0;
   double speed_integral_ = 0.0;

@@ -85,13 +85,14 @@ TEST(BaselineAbsPlant, SplitFrictionKeepsTheLane) {
   for (std::size_t i = 0; i < t.rows(); ++i)
     if (vx[i] > 1.0) r_max = std::max(r_max, std::abs(yaw[i]));
   const double r_max_dps = r_max * 180.0 / M_PI;
-  GRIPLAB_TARGET(r_max_dps < 10.0, "split friction: largest yaw rate " << r_max_dps << " deg/s, target < 10");
+  // Issue 7, met since the split scenario's driver has a yaw-rate loop and
+  // a human delay and the build-up delay has its yaw-rate gate.
+  EXPECT_LT(r_max_dps, 10.0) << "split friction: largest yaw rate";
   const double lat = metric(r, "lateral_deviation_m");
-  GRIPLAB_TARGET(lat <= 0.5, "split friction: lateral deviation " << lat << " m, target <= 0.5");
+  EXPECT_LE(lat, 0.5) << "split friction: lateral deviation";
   // Without ABS the car leaves the lane (the bound above is not trivial).
   const RunResult off = run("brake_split", "off");
   EXPECT_GT(metric(off, "lateral_deviation_m"), 2.0 * lat);
-  GRIPLAB_TARGETS_DONE();
 }
 
 }  // namespace

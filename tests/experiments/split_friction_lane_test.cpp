@@ -9,13 +9,17 @@
 // - the path follower counter-steers towards the low-friction side (right,
 //   negative steering-wheel angle) and no more than its 540 deg limit;
 // - the peak-aware ABS stops no longer than the baseline (acceptance);
-// - targets (GRIPLAB_TARGET, reported as skipped with the measurement while
-//   unmet): lateral deviation at most 0.5 m and yaw rate below 10 deg/s.
+// - issue 7's bounds, for every controller: lateral deviation at most 0.5 m
+//   and yaw rate below 10 deg/s (met since the scenario's driver has a
+//   yaw-rate loop with a human delay and lag, and the build-up delay a
+//   yaw-rate gate; README "Split-friction braking and the lane");
+// - the car stays on its half of the road: the right wheels never reach the
+//   high-friction side (when they did, at y of about half the track, the
+//   split vanished mid-stop and the peak-aware stop swung by several metres
+//   with last-bit changes).
 // The baseline runs with the estimator off (it does not use it), the
 // peak-aware and oracle laws with it on, as `griplab compare` runs them.
 #include <gtest/gtest.h>
-
-#include "tests/target.hpp"
 
 #include <algorithm>
 #include <cmath>
@@ -42,6 +46,7 @@ struct SplitRun {
   double y_at_max = 0.0;     // signed y where |y| is largest, m
   double yaw_max_dps = 0.0;  // largest |r| while vx > 1 m/s
   double steer_min_deg = 0.0, steer_max_deg = 0.0;
+  bool right_on_high = false;  // fr or rr ever on the left (high-friction) road
 };
 
 SplitRun run(const std::string& abs) {
@@ -59,6 +64,8 @@ SplitRun run(const std::string& abs) {
   const auto& yaw = t.col("r_true");
   const auto& vx = t.col("vx_true");
   const auto& sw = t.col("steer_sw");
+  const auto& mu_fr = t.col("mu_fr_true");
+  const auto& mu_rr = t.col("mu_rr_true");
   double y_abs = -1.0;
   for (std::size_t i = 0; i < t.rows(); ++i) {
     if (std::abs(y[i]) > y_abs) {
@@ -68,6 +75,7 @@ SplitRun run(const std::string& abs) {
     if (vx[i] > 1.0) s.yaw_max_dps = std::max(s.yaw_max_dps, std::abs(yaw[i]) * 180.0 / M_PI);
     s.steer_min_deg = std::min(s.steer_min_deg, sw[i] * 180.0 / M_PI);
     s.steer_max_deg = std::max(s.steer_max_deg, sw[i] * 180.0 / M_PI);
+    if (mu_fr[i] > 0.5 || mu_rr[i] > 0.5) s.right_on_high = true;
   }
   return s;
 }
@@ -84,15 +92,14 @@ TEST(SplitFrictionLane, EveryAbsHoldsTheLaneWithThePathFollower) {
     // The driver counter-steers right, within the follower's limit.
     EXPECT_LT(s.steer_min_deg, -5.0) << abs;
     EXPECT_GE(s.steer_min_deg, -540.0) << abs;
-    GRIPLAB_TARGET(s.lateral <= 0.5, abs << ": split-friction lateral deviation " << s.lateral << " m, target <= 0.5");
-    GRIPLAB_TARGET(s.yaw_max_dps < 10.0, abs << ": split-friction largest yaw rate " << s.yaw_max_dps
-                                              << " deg/s, target < 10");
+    EXPECT_LE(s.lateral, 0.5) << abs << ": split-friction lateral deviation";
+    EXPECT_LT(s.yaw_max_dps, 10.0) << abs << ": split-friction largest yaw rate";
+    EXPECT_FALSE(s.right_on_high) << abs << ": a right wheel reached the high-friction side";
     if (std::string(abs) == "baseline") base = s;
     if (std::string(abs) == "peak_aware") peak = s;
   }
   // Acceptance: the peak-aware ABS stops no longer than the baseline.
   EXPECT_LE(peak.stop, base.stop);
-  GRIPLAB_TARGETS_DONE();
 }
 
 }  // namespace

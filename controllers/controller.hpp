@@ -109,10 +109,17 @@ struct ControllerParams {
   // Yaw-rate gate of the build-up delay (all ABS modes; the gyro's yaw rate):
   // while the car yaws towards the high-friction front's side faster than
   // this, the allowed difference shrinks at yaw_moment_delay_rate instead of
-  // growing (0: off, the allowance grows with time only). Default: the ESC's
-  // yaw-rate dead band (esc_yaw_deadband_radps), the yaw error a production
-  // stability system tolerates before it brakes. rad/s [yaw_moment_yaw_rate_gate_radps]
-  double yaw_moment_yaw_rate_gate = 0.035;
+  // growing (0: off, the allowance grows with time only). Off by default:
+  // measured with 0.035 (the ESC's yaw-rate dead band, esc_yaw_deadband_radps),
+  // volvo_v40 on split friction 0.79 / 1.84 / 0.81 m -> 0.48 / 0.52 / 0.50 m
+  // (baseline / peak-aware / oracle, with the split scenario's driver), the
+  // sedan's split stops +6 / +2 / +4 %, but it also acts on uniform roads (the
+  // split test fires transiently while the fronts cycle, and a gyro bias reads
+  // as yaw): with the baseline ABS on brake_dry, 4 seeds, the fault-free
+  // estimator was unhealthy in 11.6 % of the samples (9.1 % without) and the
+  // imu_bias_step and lost_samples faults left vx errors of 1.46 / 1.40 m/s
+  // (SensorFaultClosedLoop.BaselineAbs). rad/s [yaw_moment_yaw_rate_gate_radps]
+  double yaw_moment_yaw_rate_gate = 0.0;
 
   // --- peak-aware / oracle ABS (slip regulation at the belief's peak) ---
   double abs_target_slip_fraction = 0.95; // target |kappa| = fraction * kappa_peak [abs_target_slip_fraction]

@@ -81,7 +81,8 @@ TEST(AxleLogic, LeavesTwoFrontsLimitedAtSimilarLevelsAlone) {
 // act on a yaw rate towards the low side, an unknown yaw rate or a gate of 0.
 TEST(AxleLogic, TheYawRateGateStopsTheBuildUpWhileTheCarYawsTowardsTheHighSide) {
   ControllerParams p;
-  ASSERT_GT(p.yaw_moment_yaw_rate_gate, 0.0);
+  EXPECT_EQ(p.yaw_moment_yaw_rate_gate, 0.0);  // off by default
+  p.yaw_moment_yaw_rate_gate = 0.035;
   const AxleLogic axle(p);
   const double dt = 0.005;
   const PerWheel<bool> limited{false, true, false, false};

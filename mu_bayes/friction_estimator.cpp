@@ -12,6 +12,14 @@
 
 #include "common/error.hpp"
 
+// The run-time dispatched AVX2 versions of the per-step loops (x86-64 with
+// GCC or Clang: function-level target attributes, no -march).
+#if defined(__x86_64__) && (defined(__GNUC__) || defined(__clang__))
+#define GRIPLAB_MU_AVX2 1
+#else
+#define GRIPLAB_MU_AVX2 0
+#endif
+
 namespace griplab {
 
 namespace {
@@ -36,6 +44,26 @@ inline float exp_nonpositive(float x) {
   std::memcpy(&scale, &bits, sizeof scale);
   return e2f * scale;
 }
+
+#if GRIPLAB_MU_AVX2
+// exp_nonpositive in every lane of a float vector F (int vector I of the
+// same length), in place: the same operations on each lane.
+template <class F, class I>
+__attribute__((always_inline)) inline void exp_nonpositive_lanes(F* xp) {
+  F x = *xp;
+  x = x > -87.0f ? x : F{} - 87.0f;
+  const F t = x * 1.44269504f;
+  const I k = __builtin_convertvector(t + 128.0f, I) - 128;
+  const F g = (t - __builtin_convertvector(k, F)) - 0.5f;
+  const F y = g * 0.69314718f;
+  const F e2f = 1.41421356f *
+      (1.0f + y * (1.0f + y * (0.5f + y * (1.0f / 6 + y * (1.0f / 24 + y * (1.0f / 120 + y * (1.0f / 720)))))));
+  const I bits = (k + 127) << 23;
+  F scale;
+  std::memcpy(&scale, &bits, sizeof scale);
+  *xp = e2f * scale;
+}
+#endif
 
 // ln(v) for normal v > 0 in float, branch-free so that the loop over
 // hypotheses vectorises: v = 2^e m, m in [1, 2), ln m = 2 atanh(s),
@@ -354,7 +382,17 @@ FrictionEstimator::FrictionEstimator(std::shared_ptr<const HypothesisBank> bank,
       std::abs(bank_->mu_step() - p.mu_step) > 1e-12)
     throw InputError("friction: the hypothesis bank was built for another mu grid");
   hist_p_.assign(static_cast<std::size_t>(kTrackHistory) * 2 * kMaxFrictionHypotheses, 0.0f);
+  avx2_ = avx2_available();
   reset();
+}
+
+bool FrictionEstimator::avx2_available() {
+#if GRIPLAB_MU_AVX2
+  static const bool has = __builtin_cpu_supports("avx2");
+  return has;
+#else
+  return false;
+#endif
 }
 
 namespace {
@@ -460,7 +498,9 @@ struct SummaryLanes {
     const int hm = static_cast<int>(hmax[w]);
     r.map = bank.mu(hm);
     if (hm > 0 && hm < n - 1) {
-      const double a = lp[(hm - 1) * lp_stride], b = lp[hm * lp_stride], cc = lp[(hm + 1) * lp_stride];
+      // lp == nullptr: the log posterior is taken here, at the three points only.
+      auto lg = [&](int h) { return lp ? lp[h * lp_stride] : std::log(std::max(p[h], 1e-300)); };
+      const double a = lg(hm - 1), b = lg(hm), cc = lg(hm + 1);
       const double den = a - 2.0 * b + cc;
       if (den < 0.0) r.map += std::clamp(0.5 * (a - cc) / den, -0.5, 0.5) * step;
     }
@@ -474,6 +514,271 @@ struct SummaryLanes {
     return r;
   }
 };
+
+
+// FrictionEstimator::report_posterior's same-track mixture for both rear
+// wheels at once (one per lane), with the running sums of their summaries
+// (summarize() with lp == nullptr; SummaryLanes' entries kRL and kRR):
+// per rear the same operations in the same order as report_posterior and
+// then summarize. p: own posteriors, pf: the fronts' kept ones, q: out.
+// (Inlined into mix_rears and, compiled for AVX2 with its one-instruction
+// selects, mix_rears_avx2.)
+__attribute__((always_inline)) inline SummaryLanes mix_rears_body(const HypothesisBank& bank, const double* pl,
+                                                                 const double* pr, const float* fl, const float* fr,
+                                                                 double e, double floor_p, double* ql, double* qr) {
+  const int n = bank.size();
+  if (n < 1) __builtin_unreachable();  // validate_friction_params: at least 3 hypotheses
+  const Lanes2 keep = splat2(1.0 - e), u = splat2(e / n), fp = splat2(floor_p);
+  alignas(16) std::array<Lanes2, kMaxFrictionHypotheses> q;
+  Lanes2 s = splat2(0.0);
+  for (int h = 0; h < n; ++h) {
+    const Lanes2 p = {pl[h], pr[h]}, f = {static_cast<double>(fl[h]), static_cast<double>(fr[h])};
+    q[h] = p * (keep * f + u);
+    s += q[h];
+  }
+  const Lanes2 inv_s = 1.0 / s;
+  Lanes2 s2 = splat2(0.0);
+  for (int h = 0; h < n; ++h) {
+    const Lanes2 v = q[h] * inv_s;
+    q[h] = v < fp ? fp : v;  // std::max(v, floor_p)
+    s2 += q[h];
+  }
+  const Lanes2 inv_s2 = 1.0 / s2, zero = splat2(0.0);
+  Lanes2 mean = zero, pmax = q[0] * inv_s2, hmax = zero, c = zero, clo = zero, chi = zero;
+  Lanes2 hlo = splat2(-1.0), hhi = hlo;
+  for (int h = 0; h < n; ++h) {
+    const Lanes2 ph = q[h] * inv_s2;
+    ql[h] = ph[0];
+    qr[h] = ph[1];
+    const Lanes2 hd = splat2(h);
+    mean += ph * bank.mu(h);
+    const auto up = ph > pmax;
+    pmax = up ? ph : pmax;
+    hmax = up ? hd : hmax;
+    const Lanes2 cn = c + ph;
+    const auto lo = (hlo < 0.0) & (cn >= SummaryLanes::kLo);
+    hlo = lo ? hd : hlo;
+    clo = lo ? c : clo;
+    const auto hi = (hhi < 0.0) & (cn >= SummaryLanes::kHi);
+    hhi = hi ? hd : hhi;
+    chi = hi ? c : chi;
+    c = cn;
+  }
+  static_assert(kRR == kRL + 1, "the rears are adjacent entries");
+  SummaryLanes sl;
+  store2(&sl.mean[kRL], mean);
+  store2(&sl.pmax[kRL], pmax);
+  store2(&sl.hmax[kRL], hmax);
+  store2(&sl.c[kRL], c);
+  store2(&sl.hlo[kRL], hlo);
+  store2(&sl.clo[kRL], clo);
+  store2(&sl.hhi[kRL], hhi);
+  store2(&sl.chi[kRL], chi);
+  return sl;
+}
+
+SummaryLanes mix_rears(const HypothesisBank& bank, const double* pl, const double* pr, const float* fl,
+                       const float* fr, double e, double floor_p, double* ql, double* qr) {
+  return mix_rears_body(bank, pl, pr, fl, fr, e, floor_p, ql, qr);
+}
+
+#if GRIPLAB_MU_AVX2
+__attribute__((target("avx2"))) SummaryLanes mix_rears_avx2(const HypothesisBank& bank, const double* pl,
+                                                             const double* pr, const float* fl, const float* fr,
+                                                             double e, double floor_p, double* ql, double* qr) {
+  return mix_rears_body(bank, pl, pr, fl, fr, e, floor_p, ql, qr);
+}
+#endif
+
+using Likelihoods = PerWheel<std::array<float, kMaxFrictionHypotheses>>;      // [wheel][h]
+using LogPosterior = std::array<PerWheel<double>, kMaxFrictionHypotheses>;    // [h][wheel]
+using Posteriors = PerWheel<std::array<double, kMaxFrictionHypotheses>>;      // [wheel][h]
+
+// What the four-wheel recursion reads (FrictionEstimator::update).
+struct PassInput {
+  const HypothesisBank* bank = nullptr;
+  const Likelihoods* ll = nullptr;
+  double gamma = 1.0, w_eff = 0.0, floor_p = 0.0, log_floor = -1e300;
+};
+
+// log p <- gamma log p + w l, then normalise, floor and summarise, for the
+// four wheels at once: each step below is, per wheel, the same operations
+// in the same order as one loop over the hypotheses (so each wheel's sums
+// keep their order), and the four wheels' chains run side by side (they
+// vectorise across the wheels). Updates lp (log posterior) and p (the
+// posteriors); returns the running sums of the own summaries.
+SummaryLanes posterior_pass(const PassInput& in, LogPosterior* lp_io, Posteriors* p_out) {
+  const HypothesisBank& bank = *in.bank;
+  const int n = bank.size();
+  const Likelihoods& ll = *in.ll;
+  LogPosterior& lp = *lp_io;
+  const double floor_p = in.floor_p, log_floor = in.log_floor;
+  PerWheel<double> m, s{}, s2{}, inv_s, iv, shift, log_s2;
+  {
+    const Lanes2 g = splat2(in.gamma), we = splat2(in.w_eff);
+    Lanes2 m01 = splat2(-1e300), m23 = m01;
+    for (int h = 0; h < n; ++h) {
+      const Lanes2 l01 = {static_cast<double>(ll[0][h]), static_cast<double>(ll[1][h])};
+      const Lanes2 l23 = {static_cast<double>(ll[2][h]), static_cast<double>(ll[3][h])};
+      const Lanes2 v01 = g * load2(&lp[h][0]) + we * l01;
+      const Lanes2 v23 = g * load2(&lp[h][2]) + we * l23;
+      store2(&lp[h][0], v01);
+      store2(&lp[h][2], v23);
+      m01 = max2(m01, v01);
+      m23 = max2(m23, v23);
+    }
+    store2(&m[0], m01);
+    store2(&m[2], m23);
+  }
+  alignas(16) std::array<PerWheel<double>, kMaxFrictionHypotheses> pt;  // p, [h][wheel]
+  for (int h = 0; h < n; ++h)
+    for (int w = 0; w < kNumWheels; ++w) {
+      const double v = exp_nonpositive(static_cast<float>(lp[h][w] - m[w]));
+      pt[h][w] = v;
+      s[w] += v;
+    }
+  // Floor: every hypothesis keeps at least the probability that the surface
+  // changed to it during dt, so that a new surface is picked up at once.
+  for (int w = 0; w < kNumWheels; ++w) inv_s[w] = 1.0 / s[w];
+  for (int h = 0; h < n; ++h)
+    for (int w = 0; w < kNumWheels; ++w) {
+      const double v = std::max(pt[h][w] * inv_s[w], floor_p);
+      pt[h][w] = v;
+      s2[w] += v;
+    }
+  for (int w = 0; w < kNumWheels; ++w) {
+    iv[w] = 1.0 / s2[w];
+    shift[w] = m[w] + std::log(s[w]);
+    log_s2[w] = std::log(s2[w]);
+  }
+  // Normalised, with the running sums of the own summaries (summarize()).
+  for (int h = 0; h < n; ++h)
+    for (int w = 0; w < kNumWheels; ++w) {
+      pt[h][w] *= iv[w];
+      lp[h][w] = std::max(lp[h][w] - shift[w], log_floor) - log_s2[w];
+    }
+  SummaryLanes sl;
+  sl.start(pt[0]);
+  for (int h = 0; h < n; ++h) sl.step(pt[h], bank.mu(h), h);
+  for (int h = 0; h < n; ++h)
+    for (int w = 0; w < kNumWheels; ++w) (*p_out)[w][h] = pt[h][w];
+  return sl;
+}
+
+#if GRIPLAB_MU_AVX2
+// The AVX2 version of posterior_pass (run-time dispatched: avx2_available):
+// one wheel per lane of a 4-double vector, the same IEEE operations in the
+// same order per wheel as posterior_pass (no FMA: target "avx2" does not
+// enable it, so nothing is contracted), so the same bits. The passes that
+// only read what an earlier pass finished are fused (normalisation, summary
+// step and the copy to p), which changes no value.
+typedef double V4d __attribute__((vector_size(32)));
+typedef float V4f __attribute__((vector_size(16)));
+typedef std::int32_t V4i __attribute__((vector_size(16)));
+typedef float V8f __attribute__((vector_size(32)));
+typedef std::int32_t V8i __attribute__((vector_size(32)));
+__attribute__((target("avx2"), always_inline)) inline V4d load4(const double* p) {
+  V4d v;
+  std::memcpy(&v, p, sizeof v);
+  return v;
+}
+__attribute__((target("avx2"), always_inline)) inline void store4(double* p, V4d v) { std::memcpy(p, &v, sizeof v); }
+
+__attribute__((target("avx2"))) SummaryLanes posterior_pass_avx2(const PassInput& in, LogPosterior* lp_io,
+                                                                  Posteriors* p_out) {
+  const HypothesisBank& bank = *in.bank;
+  const int n = bank.size();
+  const Likelihoods& ll = *in.ll;
+  double* lp = &(*lp_io)[0][0];  // [h][wheel], 4 doubles a hypothesis
+  const V4d g = V4d{} + in.gamma, we = V4d{} + in.w_eff;
+  V4d m = V4d{} - 1e300;
+  for (int h = 0; h < n; ++h) {
+    const V4f lf = {ll[0][h], ll[1][h], ll[2][h], ll[3][h]};
+    const V4d v = g * load4(lp + 4 * h) + we * __builtin_convertvector(lf, V4d);
+    store4(lp + 4 * h, v);
+    m = m < v ? v : m;  // std::max(m, v)
+  }
+  alignas(32) std::array<PerWheel<double>, kMaxFrictionHypotheses> pt;  // p, [h][wheel]
+  double* ptd = &pt[0][0];
+  V4d s = V4d{};
+  int h2 = 0;
+  for (; h2 + 2 <= n; h2 += 2) {  // two hypotheses (8 lanes) per exp
+    const V4f a = __builtin_convertvector(load4(lp + 4 * h2) - m, V4f);
+    const V4f b = __builtin_convertvector(load4(lp + 4 * h2 + 4) - m, V4f);
+    V8f x = __builtin_shufflevector(a, b, 0, 1, 2, 3, 4, 5, 6, 7);
+    exp_nonpositive_lanes<V8f, V8i>(&x);
+    const V4d va = __builtin_convertvector(__builtin_shufflevector(x, x, 0, 1, 2, 3), V4d);
+    const V4d vb = __builtin_convertvector(__builtin_shufflevector(x, x, 4, 5, 6, 7), V4d);
+    store4(ptd + 4 * h2, va);
+    store4(ptd + 4 * h2 + 4, vb);
+    s += va;
+    s += vb;
+  }
+  if (h2 < n) {
+    V4f x = __builtin_convertvector(load4(lp + 4 * h2) - m, V4f);
+    exp_nonpositive_lanes<V4f, V4i>(&x);
+    const V4d v = __builtin_convertvector(x, V4d);
+    store4(ptd + 4 * h2, v);
+    s += v;
+  }
+  const V4d inv_s = 1.0 / s, floor_p = V4d{} + in.floor_p;
+  V4d s2 = V4d{};
+  for (int h = 0; h < n; ++h) {
+    V4d v = load4(ptd + 4 * h) * inv_s;
+    v = v < floor_p ? floor_p : v;  // std::max(v, floor_p)
+    store4(ptd + 4 * h, v);
+    s2 += v;
+  }
+  alignas(32) PerWheel<double> sa, s2a, ma, shift, log_s2;
+  store4(sa.data(), s);
+  store4(s2a.data(), s2);
+  store4(ma.data(), m);
+  for (int w = 0; w < kNumWheels; ++w) {
+    shift[w] = ma[w] + std::log(sa[w]);
+    log_s2[w] = std::log(s2a[w]);
+  }
+  const V4d iv = 1.0 / s2, sh = load4(shift.data()), ls2 = load4(log_s2.data()), lfl = V4d{} + in.log_floor;
+  // Normalisation, summary step (SummaryLanes::step) and the copy to p.
+  constexpr double kLo = SummaryLanes::kLo, kHi = SummaryLanes::kHi;
+  const V4d zero = V4d{};
+  V4d mean = zero, pmax = load4(ptd) * iv, hmax = zero, c = zero, clo = zero, chi = zero;
+  V4d hlo = zero - 1.0, hhi = hlo;
+  Posteriors& p = *p_out;
+  for (int h = 0; h < n; ++h) {
+    const V4d ph = load4(ptd + 4 * h) * iv;
+    V4d l = load4(lp + 4 * h) - sh;
+    l = l < lfl ? lfl : l;  // std::max(l, log_floor)
+    store4(lp + 4 * h, l - ls2);
+    const double hd = h;
+    mean += ph * bank.mu(h);
+    const auto up = ph > pmax;
+    pmax = up ? ph : pmax;
+    hmax = up ? zero + hd : hmax;
+    const V4d cn = c + ph;
+    const auto lo = (hlo < 0.0) & (cn >= kLo);
+    hlo = lo ? zero + hd : hlo;
+    clo = lo ? c : clo;
+    const auto hi = (hhi < 0.0) & (cn >= kHi);
+    hhi = hi ? zero + hd : hhi;
+    chi = hi ? c : chi;
+    c = cn;
+    p[0][h] = ph[0];
+    p[1][h] = ph[1];
+    p[2][h] = ph[2];
+    p[3][h] = ph[3];
+  }
+  SummaryLanes sl;
+  store4(sl.mean.data(), mean);
+  store4(sl.pmax.data(), pmax);
+  store4(sl.hmax.data(), hmax);
+  store4(sl.c.data(), c);
+  store4(sl.hlo.data(), hlo);
+  store4(sl.clo.data(), clo);
+  store4(sl.hhi.data(), hhi);
+  store4(sl.chi.data(), chi);
+  return sl;
+}
+#endif
 
 }  // namespace
 
@@ -576,6 +881,20 @@ void wheel_likelihood(int n, const Direction& x, const Direction& y, float* ll) 
   }
 }
 
+#if GRIPLAB_MU_AVX2
+// wheel_likelihood compiled for AVX2 (8 hypotheses a vector; no FMA): the
+// same operations per hypothesis, so the same bits.
+template <bool kX, bool kY>
+__attribute__((target("avx2"))) void wheel_likelihood_avx2(int n, const Direction& x, const Direction& y, float* ll) {
+  for (int h = 0; h < n; ++h) {
+    float l = 0.0f;
+    if (kX) l -= x.term(h);
+    if (kY) l -= y.term(h);
+    ll[h] = l;
+  }
+}
+#endif
+
 // std::max over v[0..n) in four interleaved lanes, each as a sequential
 // std::max, then the lanes: the same value as one sequential pass (max is
 // exact; a NaN is skipped unless it is the starting value, in both), but
@@ -641,6 +960,19 @@ bool FrictionEstimator::likelihood(int w, const TireForceEstimate& est, bool evi
   // Whole groups of 4 hypotheses (no scalar tail): the rows are padded with
   // zeros to a multiple of 8 (HypothesisBank::stride_) and ll has
   // kMaxFrictionHypotheses (a multiple of 4) entries; ll[n..n4) is not read.
+#if GRIPLAB_MU_AVX2
+  if (avx2_) {
+    // Whole groups of 8 (the rows' padding; ll[n..n8) is not read either).
+    const int n8 = (n + 7) & ~7;
+    if (use_x && use_y)
+      wheel_likelihood_avx2<true, true>(n8, x, y, ll);
+    else if (use_x)
+      wheel_likelihood_avx2<true, false>(n8, x, y, ll);
+    else
+      wheel_likelihood_avx2<false, true>(n8, x, y, ll);
+    return true;
+  }
+#endif
   const int n4 = (n + 3) & ~3;
   if (use_x && use_y)
     wheel_likelihood<true, true>(n4, x, y, ll);
@@ -685,60 +1017,21 @@ const FrictionBelief& FrictionEstimator::update(const TireForceEstimate& est, do
   }
 
   // log p <- gamma log p + w l, then normalise (Ray 1995: recursive Bayes;
-  // gamma and w as in the header), for the four wheels at once: each step
-  // below is, per wheel, the same operations in the same order as one loop
-  // over the hypotheses (so each wheel's sums keep their order), and the four
-  // wheels' chains run side by side (they vectorise across the wheels).
+  // gamma and w as in the header), for the four wheels at once
+  // (posterior_pass; its AVX2 version gives the same bits).
   const HypothesisBank& bank = *bank_;
-  PerWheel<double> m, s{}, s2{}, inv_s, iv, shift, log_s2;
-  {
-    const Lanes2 g = splat2(gamma), we = splat2(w_eff);
-    Lanes2 m01 = splat2(-1e300), m23 = m01;
-    for (int h = 0; h < n; ++h) {
-      const Lanes2 l01 = {static_cast<double>(ll[0][h]), static_cast<double>(ll[1][h])};
-      const Lanes2 l23 = {static_cast<double>(ll[2][h]), static_cast<double>(ll[3][h])};
-      const Lanes2 v01 = g * load2(&lp_[h][0]) + we * l01;
-      const Lanes2 v23 = g * load2(&lp_[h][2]) + we * l23;
-      store2(&lp_[h][0], v01);
-      store2(&lp_[h][2], v23);
-      m01 = max2(m01, v01);
-      m23 = max2(m23, v23);
-    }
-    store2(&m[0], m01);
-    store2(&m[2], m23);
-  }
-  alignas(16) std::array<PerWheel<double>, kMaxFrictionHypotheses> pt;  // p, [h][wheel]
-  for (int h = 0; h < n; ++h)
-    for (int w = 0; w < kNumWheels; ++w) {
-      const double v = exp_nonpositive(static_cast<float>(lp_[h][w] - m[w]));
-      pt[h][w] = v;
-      s[w] += v;
-    }
-  // Floor: every hypothesis keeps at least the probability that the surface
-  // changed to it during dt, so that a new surface is picked up at once.
-  for (int w = 0; w < kNumWheels; ++w) inv_s[w] = 1.0 / s[w];
-  for (int h = 0; h < n; ++h)
-    for (int w = 0; w < kNumWheels; ++w) {
-      const double v = std::max(pt[h][w] * inv_s[w], floor_p);
-      pt[h][w] = v;
-      s2[w] += v;
-    }
-  for (int w = 0; w < kNumWheels; ++w) {
-    iv[w] = 1.0 / s2[w];
-    shift[w] = m[w] + std::log(s[w]);
-    log_s2[w] = std::log(s2[w]);
-  }
-  // Normalised, with the running sums of the own summaries (summarize()).
-  for (int h = 0; h < n; ++h)
-    for (int w = 0; w < kNumWheels; ++w) {
-      pt[h][w] *= iv[w];
-      lp_[h][w] = std::max(lp_[h][w] - shift[w], log_floor) - log_s2[w];
-    }
-  SummaryLanes sl;
-  sl.start(pt[0]);
-  for (int h = 0; h < n; ++h) sl.step(pt[h], bank.mu(h), h);
-  for (int h = 0; h < n; ++h)
-    for (int w = 0; w < kNumWheels; ++w) p_[w][h] = pt[h][w];
+  PassInput in;
+  in.bank = &bank;
+  in.ll = &ll;
+  in.gamma = gamma;
+  in.w_eff = w_eff;
+  in.floor_p = floor_p;
+  in.log_floor = log_floor;
+#if GRIPLAB_MU_AVX2
+  const SummaryLanes sl = avx2_ ? posterior_pass_avx2(in, &lp_, &p_) : posterior_pass(in, &lp_, &p_);
+#else
+  const SummaryLanes sl = posterior_pass(in, &lp_, &p_);
+#endif
   PerWheel<Summary> own;
   for (int w = 0; w < kNumWheels; ++w) own[w] = sl.finish<Summary>(bank, w, p_[w].data(), &lp_[0][w], kNumWheels);
   // The fronts' own posteriors at the spot the rears roll over now.
@@ -828,11 +1121,26 @@ bool FrictionEstimator::own_confident(int w, const Summary& own) const {
 // history, the reported posteriors and the belief (loads fz).
 void FrictionEstimator::publish(const PerWheel<double>& fz, double floor_p, const PerWheel<Summary>& own) {
   record_fronts(own);
+  // The reported posterior is the own one (fronts; rears without their
+  // front's evidence) or the same-track mixture, summarised on its own
+  // (both rears' mixtures at once when both mix: mix_rears).
+  PerWheel<Summary> rep = own;
+  const bool both = mixes(kRL) && mixes(kRR);
+  if (both) {
+#if GRIPLAB_MU_AVX2
+    const SummaryLanes sl = (avx2_ ? mix_rears_avx2 : mix_rears)(
+        *bank_, p_[kRL].data(), p_[kRR].data(), front_history(kRL), front_history(kRR), params_.track_mismatch_prob,
+        floor_p, q_[kRL].data(), q_[kRR].data());
+#else
+    const SummaryLanes sl = mix_rears(*bank_, p_[kRL].data(), p_[kRR].data(), front_history(kRL), front_history(kRR),
+                                      params_.track_mismatch_prob, floor_p, q_[kRL].data(), q_[kRR].data());
+#endif
+    for (int w : {kRL, kRR}) rep[w] = sl.finish<Summary>(*bank_, w, q_[w].data(), nullptr, 1);
+  }
   for (int w = 0; w < kNumWheels; ++w) {
-    // The reported posterior is the own one (fronts; rears without their
-    // front's evidence) or the same-track mixture, summarised on its own.
-    const bool mixed = report_posterior(w, floor_p);
-    fill_wheel(w, fz[w], mixed ? summarize<Summary>(*bank_, q_[w].data(), nullptr, 1) : own[w], own[w]);
+    if (!(both && axle_of(w) == kRear) && report_posterior(w, floor_p))
+      rep[w] = summarize<Summary>(*bank_, q_[w].data(), nullptr, 1);
+    fill_wheel(w, fz[w], rep[w], own[w]);
   }
 }
 
@@ -866,21 +1174,31 @@ void FrictionEstimator::record_fronts(const PerWheel<Summary>& own) {
 //   q(h) ~ p_own(h) [(1 - e) p_front_own(h) + e / N]   (header, track_mismatch_prob),
 // floored like the own posterior so that a change of surface is picked up.
 // True when q is that mixture (false: q is a copy of p_own).
+bool FrictionEstimator::mixes(int w) const {
+  // Rears: only evidence the front could act on itself: an unexcited
+  // front's posterior (a free-rolling wheel while the rears drive) may have
+  // drifted in the linear region, and would pull the rear's with it. Nor
+  // a locked rear behind a locked front: both count the same pooled sum
+  // (pool_locked), or neither has evidence.
+  return axle_of(w) == kRear && params_.track_mismatch_prob < 1.0 && hist_conf_[delayed_slot_][is_left(w) ? 0 : 1] &&
+         !(pooled_[w] && pooled_[is_left(w) ? kFL : kFR]);
+}
+
+const float* FrictionEstimator::front_history(int w) const {
+  return hist_p_.data() + static_cast<std::size_t>(delayed_slot_) * 2 * kMaxFrictionHypotheses +
+         (is_left(w) ? 0 : kMaxFrictionHypotheses);
+}
+
 bool FrictionEstimator::report_posterior(int w, double floor_p) {
   const int n = bank_->size();
   const double* p = p_[w].data();
   double* q = q_[w].data();
   const double e = params_.track_mismatch_prob;
-  // Rears: only evidence the front could act on itself: an unexcited
-  // front's posterior (a free-rolling wheel while the rears drive) may have
-  // drifted in the linear region, and would pull the rear's with it.
-  if (axle_of(w) == kFront || e >= 1.0 || !hist_conf_[delayed_slot_][is_left(w) ? 0 : 1] ||
-      (pooled_[w] && pooled_[is_left(w) ? kFL : kFR])) {
+  if (!mixes(w)) {
     std::copy(p, p + n, q);
     return false;
   }
-  const float* pf = hist_p_.data() + static_cast<std::size_t>(delayed_slot_) * 2 * kMaxFrictionHypotheses +
-                    (is_left(w) ? 0 : kMaxFrictionHypotheses);
+  const float* pf = front_history(w);
   const double u = e / n;
   double s = 0.0;
   for (int h = 0; h < n; ++h) {

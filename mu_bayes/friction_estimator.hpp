@@ -268,6 +268,15 @@ class FrictionEstimator {
   const HypothesisBank& bank() const { return *bank_; }
   const FrictionParams& params() const { return params_; }
 
+  // The per-step loops (likelihood, recursion, summaries) have an AVX2
+  // version, chosen at run time where the CPU has AVX2 (x86-64; no FMA, no
+  // -march): the same IEEE operations in the same order per wheel and
+  // hypothesis, so the same bits as the SSE2 / scalar version
+  // (tests/mu_bayes checks it). On by default where available.
+  static bool avx2_available();
+  void use_avx2(bool on) { avx2_ = on && avx2_available(); }
+  bool uses_avx2() const { return avx2_; }
+
  private:
   struct Summary {  // of one posterior
     double mean = 0.0, map = 0.0, lo = 0.0, hi = 0.0;
@@ -276,6 +285,8 @@ class FrictionEstimator {
   void pool_locked(const TireForceEstimate& est, PerWheel<double>* fx, PerWheel<double>* fx_var);
   void fill_wheel(int w, double fz, const Summary& rep, const Summary& own);
   bool report_posterior(int w, double floor_p);
+  bool mixes(int w) const;                   // w's reported posterior is the same-track mixture
+  const float* front_history(int w) const;   // the kept own posterior of w's same-side front
   void record_fronts(const PerWheel<Summary>& own);
   bool own_confident(int w, const Summary& own) const;
   void publish(const PerWheel<double>& fz, double floor_p, const PerWheel<Summary>& own);
@@ -284,7 +295,7 @@ class FrictionEstimator {
   FrictionParams params_;
   // Log posterior (normalised), [h][wheel]: the per-step recursion runs over
   // the four wheels at once (each wheel's sums keep their order).
-  alignas(16) std::array<PerWheel<double>, kMaxFrictionHypotheses> lp_{};
+  alignas(32) std::array<PerWheel<double>, kMaxFrictionHypotheses> lp_{};
   PerWheel<std::array<double, kMaxFrictionHypotheses>> p_{};   // posterior from the wheel's own evidence
   PerWheel<std::array<double, kMaxFrictionHypotheses>> q_{};   // reported posterior (rears: with the front's)
   PerWheel<double> excitation_{};
@@ -304,6 +315,7 @@ class FrictionEstimator {
     double dt = 0.0, gamma = 1.0, w_eff = 0.0, floor_p = 0.0, log_floor = -1e300;
   };
   StepConstants step_;
+  bool avx2_ = false;                   // use the AVX2 loops (use_avx2)
 };
 
 }  // namespace griplab

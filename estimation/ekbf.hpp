@@ -599,8 +599,9 @@ class Ekbf {
 #endif
     comb<Len, Sub>(out, init, src, coef, terms);
   }
+  // The dense columns r < D of Y = X F' (F's rows r: sparse combinations of X's columns).
   template <bool Avx>
-  __attribute__((always_inline)) static inline void mul_xft_t(const SparseRows& F, const StateMat& X, StateMat* Y) {
+  __attribute__((always_inline)) static inline void xft_dense_rows(const SparseRows& F, const StateMat& X, StateMat* Y) {
     const double* x = X.data();
     for (int r = 0; r < D; ++r) {
       const int e0 = F.start[r], e1 = F.start[r + 1];
@@ -611,6 +612,10 @@ class Ekbf {
       const int* col = F.col.data() + e0;
       comb_isa<Avx, N, false>(Y->col(r).data(), nullptr, [x, col](int e) { return x + N * col[e]; }, F.val.data() + e0, e1 - e0);
     }
+  }
+  template <bool Avx>
+  __attribute__((always_inline)) static inline void mul_xft_t(const SparseRows& F, const StateMat& X, StateMat* Y) {
+    xft_dense_rows<Avx>(F, X, Y);
     for (int i = D; i < N; ++i) {
       const int src = Model::chain_source(i);
       if (src >= 0) Y->col(i) = X.col(src);
@@ -637,16 +642,8 @@ class Ekbf {
   __attribute__((always_inline)) static inline Cols mul_xft_cols_t(const SparseRows& F, const StateMat& X, StateMat* Y) {
     const double* x = X.data();
     Cols c;
-    for (int r = 0; r < D; ++r) {
-      const int e0 = F.start[r], e1 = F.start[r + 1];
-      c[r] = Y->col(r).data();
-      if (e0 == e1) {
-        Y->col(r).setZero();
-        continue;
-      }
-      const int* col = F.col.data() + e0;
-      comb_isa<Avx, N, false>(Y->col(r).data(), nullptr, [x, col](int e) { return x + N * col[e]; }, F.val.data() + e0, e1 - e0);
-    }
+    xft_dense_rows<Avx>(F, X, Y);
+    for (int r = 0; r < D; ++r) c[r] = Y->col(r).data();
     for (int i = D; i < N; ++i) {
       const int src = Model::chain_source(i);
       c[i] = src >= 0 ? x + N * src : kZero.data();

@@ -222,6 +222,26 @@ struct EstimatorParams {
   bool adaptive_force_noise = false;
   double force_noise_gain = 0.5;          // g, per fused reading
   double force_noise_max_scale = 1000.0;  // largest s_w
+  // Speed bound on s_w (health9b): the scale is only let grow where the
+  // wheel-tire mode outruns the filter. The mode's rate is C_kappa R^2 / (Iw v)
+  // with C_kappa = 10 Fz_static,w (the estimator's lower slip stiffness, as in
+  // the free-rolling pseudo-measurement); the filter's force bandwidth, for the
+  // chain jerk -> dFx -> Fx -> omega (gain R / Iw) seen by a wheel reading of sd
+  // sigma_omega every T s (the shortest reading interval seen), is
+  // omega_f = (q_dfx (R / Iw)^2 / (sigma_omega^2 T))^(1/6). They are equal at
+  // v_max,w = C_kappa R^2 / (Iw omega_f); since omega_f grows as the sixth root
+  // of the intensity, the scale that brings the bandwidth up to the mode's rate
+  // at speed v is (v_max,w / v)^6, and s_w is held at most
+  // max(1, (v_max,w / v)^6) (and force_noise_max_scale): 1 above v_max,w.
+  // Sedan: v_max 14 m/s (front), 11 m/s (rear). force_noise_max_speed > 0
+  // sets v_max for every wheel instead (m/s); 0: computed as above.
+  // Off by default (README, health9b): with it the default suite's stops and
+  // beliefs and brake_in_turn equal the filter without the rule, and the
+  // fault-free baseline false alarm is 2.7 %, but two sensor-fault targets
+  // that the unbounded rule holds are missed (imu_bias_step: baseline vx error
+  // after 1.16 m/s, limit 1.0; peak-aware stop +16.6 %, limit 15 %).
+  bool force_noise_speed_bound = false;
+  double force_noise_max_speed = 0.0;
   // Sensor-level fault checks (estimation/sensor_health.hpp): repeats
   // (stuck, clipped), the gyro range, the wheel-speed rate bound and zero
   // test, and a CUSUM on the wheel speeds' common-mode normalised innovation.
@@ -256,7 +276,8 @@ EstimatorParams estimator_params_from_vehicle(const VehicleParams& v);
 //   sensor_checks (bool) [true], repeat_false_alarm [1e-6], gyro_range_radps [0 = unknown],
 //   wheel_cusum_drift [2], wheel_cusum_threshold [10], health_min_speed_mps [5],
 //   fault_hold_s [0.05], intermittent_window_s [0.1]
-//   adaptive_force_noise (bool) [false], force_noise_gain [0.5], force_noise_max_scale [1000]
+//   adaptive_force_noise (bool) [false], force_noise_gain [0.5], force_noise_max_scale [1000],
+//   force_noise_speed_bound (bool) [false], force_noise_max_speed_mps [0 = from the estimator's parameters]
 // Unknown key -> InputError naming it. Calls est.finish().
 void parse_estimator_keys(JsonObject& est, EstimatorParams* p);
 

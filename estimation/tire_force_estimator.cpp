@@ -220,13 +220,35 @@ void TireForceEstimator::inflate_force_noise(double dt) {
 void TireForceEstimator::adapt_force_noise(double t, std::uint32_t used, const double* nu) {
   if (!params_.adaptive_force_noise) return;
   constexpr double kMaxGrowth = 10.0;  // nu^2 / G counts as at most this (one spike's effect is bounded)
-  const double g = params_.force_noise_gain;
+  const EstimatorParams& p = params_;
+  const double g = p.force_noise_gain;
+  if (p.force_noise_speed_bound && !(wheel_interval_ < kMaxWindow)) return;  // no reading interval yet: no bound, no adaptation
+  if (p.force_noise_speed_bound && wheel_interval_ != force_noise_vmax_interval_) {
+    // v_max,w = C_kappa R^2 / (Iw omega_f) (EstimatorParams::force_noise_max_speed).
+    const double gain = p.wheel_radius / p.wheel_inertia;
+    const double omega_f = std::pow(p.q_dfx * gain * gain / (p.sigma_omega * p.sigma_omega * wheel_interval_), 1.0 / 6.0);
+    const double L = p.a + p.b;
+    for (int w = 0; w < kNumWheels; ++w) {
+      const double fz_static = 0.5 * p.mass * kGravity * (axle_of(w) == kFront ? p.b : p.a) / L;
+      force_noise_vmax_[w] = p.force_noise_max_speed > 0.0
+                                 ? p.force_noise_max_speed
+                                 : kMinSlipStiffness * fz_static * p.wheel_radius * gain / omega_f;
+    }
+    force_noise_vmax_interval_ = wheel_interval_;
+  }
+  const double v = std::max(std::abs(filter_.x()(Model::kVx)), kSlipSpeedFloor);
   for (int w = 0; w < kNumWheels; ++w) {
     const int ch = kZOmegaFL + w;
-    if (!(used & (1u << ch)) || health_.wheel_fault(w, t)) continue;
+    const double ratio = force_noise_vmax_[w] / v;
+    const double r2 = ratio * ratio;
+    const double bound = p.force_noise_speed_bound ? std::clamp(r2 * r2 * r2, 1.0, p.force_noise_max_scale) : p.force_noise_max_scale;
+    if (!(used & (1u << ch)) || health_.wheel_fault(w, t)) {
+      force_noise_scale_[w] = std::min(force_noise_scale_[w], bound);
+      continue;
+    }
     const double e = nu[ch] * nu[ch];
     const double step = e > wheel_gate_ ? std::pow(std::min(e / wheel_gate_, kMaxGrowth), g) : std::exp(-g);
-    force_noise_scale_[w] = std::clamp(force_noise_scale_[w] * step, 1.0, params_.force_noise_max_scale);
+    force_noise_scale_[w] = std::clamp(force_noise_scale_[w] * step, 1.0, bound);
   }
 }
 

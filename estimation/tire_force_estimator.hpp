@@ -58,6 +58,9 @@ class TireForceEstimator {
   // Per wheel, the scale s_w of the adaptive force noise
   // (EstimatorParams::adaptive_force_noise; 1: nothing added).
   const PerWheel<double>& force_noise_scale() const { return force_noise_scale_; }
+  // Per wheel, v_max,w of the scale's speed bound (EstimatorParams::force_noise_max_speed);
+  // 0 until the reading interval is known.
+  const PerWheel<double>& force_noise_max_speed() const { return force_noise_vmax_; }
   // The pitch and heave model behind the normal loads' longitudinal transfer
   // (used when EstimatorParams::pitch_dynamics is set).
   const PitchModel& pitch_model() const { return pitch_; }
@@ -104,6 +107,10 @@ class TireForceEstimator {
   PerWheel<bool> reads_zero_{};  // each wheel's last reading was 0 (below wheel_speed_min)
   PerWheel<double> last_reading_{};  // each wheel's last reading the sensor checks let through, rad/s
   PerWheel<double> force_noise_scale_{1.0, 1.0, 1.0, 1.0};  // s_w of the adaptive force noise
+  // Speed bound of the adaptive force noise (EstimatorParams::force_noise_max_speed):
+  // v_max,w for the reading interval it was computed for.
+  PerWheel<double> force_noise_vmax_{0.0, 0.0, 0.0, 0.0};
+  double force_noise_vmax_interval_ = -1.0;
   double wheel_gate_ = 0.0;  // chi2(1, gate_probability): the gate of one wheel-speed channel
   PerWheel<double> wheel_flag_t_{-1e9, -1e9, -1e9, -1e9};  // last time each wheel's speed was over the gate  // since when each wheel has had no brake or drive torque  // shortest interval between readings seen, s
 };

@@ -9,6 +9,11 @@
 //   reading inside it, clamped to [1, force_noise_max_scale], unchanged while
 //   the sensor checks hold a fault of the wheel; it returns to exactly 1
 //   once the readings agree again;
+// - its speed bound (health9b): s_w <= max(1, (v_max,w / |vx|)^6) with
+//   v_max,w = 10 Fz_static,w R^2 / (Iw omega_f), omega_f = (q_dfx (R/Iw)^2 /
+//   (sigma_omega^2 T))^(1/6) from the estimator's own parameters; at 20 m/s,
+//   above the sedan's v_max, the same transient leaves the scale at exactly 1
+//   (bitwise the estimator without the rule);
 // - the keys and their bad values.
 #include <gtest/gtest.h>
 
@@ -19,6 +24,7 @@
 
 #include "common/error.hpp"
 #include "common/json_io.hpp"
+#include "common/units.hpp"
 #include "common/vehicle_params.hpp"
 #include "estimation/estimator_params.hpp"
 #include "estimation/tire_force_estimator.hpp"
@@ -59,6 +65,8 @@ TEST(AdaptiveForceNoise, ScaleIsOneWhileConsistentAndFollowsItsRuleWhenAWheelLea
   EstimatorParams p = nominal();
   EXPECT_FALSE(p.adaptive_force_noise);  // off by default (README: what it costs)
   p.adaptive_force_noise = true;
+  p.force_noise_speed_bound = true;
+  p.force_noise_max_speed = 1000.0;  // v_max far above 20 m/s: the bound is force_noise_max_scale
   EstimatorParams off = p;
   off.adaptive_force_noise = false;
   TireForceEstimator est(p), ref(off);
@@ -85,13 +93,16 @@ TEST(AdaptiveForceNoise, ScaleIsOneWhileConsistentAndFollowsItsRuleWhenAWheelLea
     est.update(coasting(p, k, &rng_a, 2.0 * std::max(0, 20 - std::abs(j - 20))));
     const auto& info = est.filter().last_update();
     const double t = 0.1 + k * kDt;
+    const double v = std::max(std::abs(est.filter().x()(EstimationModel::kVx)), 0.5);
     for (int w = 0; w < kNumWheels; ++w) {
       const int ch = kZOmegaFL + w;
-      double expect = others[w];
+      ASSERT_EQ(est.force_noise_max_speed()[w], 1000.0);
+      const double bound = std::clamp(std::pow(1000.0 / v, 6.0), 1.0, p.force_noise_max_scale);
+      double expect = std::min(others[w], bound);
       if ((info.used & (1u << ch)) && !est.sensor_health().wheel_fault(w, t)) {
         const double e = info.innovation(ch) * info.innovation(ch) / info.innovation_var(ch);
-        expect *= e > gate ? std::pow(std::min(e / gate, 10.0), g) : std::exp(-g);
-        expect = std::clamp(expect, 1.0, p.force_noise_max_scale);
+        expect = others[w] * (e > gate ? std::pow(std::min(e / gate, 10.0), g) : std::exp(-g));
+        expect = std::clamp(expect, 1.0, bound);
         if (w == kFL && e > gate) ++over;
       }
       ASSERT_NEAR(est.force_noise_scale()[w], expect, 1e-12 * expect) << "j " << j << " wheel " << w;
@@ -106,17 +117,54 @@ TEST(AdaptiveForceNoise, ScaleIsOneWhileConsistentAndFollowsItsRuleWhenAWheelLea
   EXPECT_TRUE(est.estimate().healthy);
 }
 
+TEST(AdaptiveForceNoise, SpeedBoundIsWhereTheWheelTireModeOutrunsTheFilterAndHoldsTheScaleAtOneAboveIt) {
+  EstimatorParams p = nominal();
+  EXPECT_FALSE(p.force_noise_speed_bound);  // off by default (README, health9b)
+  EXPECT_EQ(p.force_noise_max_speed, 0.0);  // computed from the estimator's parameters
+  p.adaptive_force_noise = true;
+  p.force_noise_speed_bound = true;
+  EstimatorParams off = p;
+  off.adaptive_force_noise = false;
+  TireForceEstimator est(p), ref(off);
+  std::mt19937 rng_a(5), rng_b(5);
+  // The closed form, with the reading interval of these frames.
+  const double gain = p.wheel_radius / p.wheel_inertia;
+  const double omega_f = std::pow(p.q_dfx * gain * gain / (p.sigma_omega * p.sigma_omega * kDt), 1.0 / 6.0);
+  const double L = p.a + p.b;
+  for (int k = 0; k < 600; ++k) {
+    const double bump = k < 200 ? 0.0 : 2.0 * std::max(0, 20 - std::abs(k - 220));  // the same fl transient
+    const TireForceEstimate& a = est.update(coasting(p, k, &rng_a, bump));
+    const TireForceEstimate& b = ref.update(coasting(off, k, &rng_b, bump));
+    for (int w = 0; w < kNumWheels; ++w) ASSERT_EQ(est.force_noise_scale()[w], 1.0) << "k " << k << " wheel " << w;
+    ASSERT_TRUE(same_estimate(a, b)) << k;
+  }
+  PerWheel<double> vmax;
+  for (int w = 0; w < kNumWheels; ++w) {
+    const double fz = 0.5 * p.mass * kGravity * (axle_of(w) == kFront ? p.b : p.a) / L;
+    vmax[w] = 10.0 * fz * p.wheel_radius * gain / omega_f;
+    EXPECT_NEAR(est.force_noise_max_speed()[w], vmax[w], 1e-6 * vmax[w]) << w;
+  }
+  std::printf("omega_f %.1f rad/s; v_max front %.2f m/s, rear %.2f m/s\n", omega_f, vmax[kFL], vmax[kRL]);
+  // Physical bounds for a car: the mode outruns the filter at walking speed
+  // and not at motorway speed; the rear (lighter) axle's speed is lower.
+  EXPECT_GT(vmax[kFL], 3.0);
+  EXPECT_LT(vmax[kFL], kSpeed);  // why nothing moved above
+  EXPECT_LT(vmax[kRL], vmax[kFL]);
+}
+
 TEST(AdaptiveForceNoise, KeysApplyAndBadValuesAreErrors) {
   EstimatorParams p = nominal();
   EXPECT_EQ(p.force_noise_gain, 0.5);
   EXPECT_EQ(p.force_noise_max_scale, 1000.0);
-  Json j = {{"adaptive_force_noise", true}, {"force_noise_gain", 0.25}, {"force_noise_max_scale", 50.0}};
+  Json j = {{"adaptive_force_noise", true}, {"force_noise_gain", 0.25}, {"force_noise_max_scale", 50.0}, {"force_noise_speed_bound", true}, {"force_noise_max_speed_mps", 8.0}};
   JsonObject o(j, "s.json", "estimator");
   parse_estimator_keys(o, &p);
   EXPECT_TRUE(p.adaptive_force_noise);
   EXPECT_EQ(p.force_noise_gain, 0.25);
   EXPECT_EQ(p.force_noise_max_scale, 50.0);
-  for (const Json& bad : {Json{{"force_noise_gain", 0.0}}, Json{{"force_noise_gain", 3.0}}, Json{{"force_noise_max_scale", 0.5}},
+  EXPECT_TRUE(p.force_noise_speed_bound);
+  EXPECT_EQ(p.force_noise_max_speed, 8.0);
+  for (const Json& bad : {Json{{"force_noise_gain", 0.0}}, Json{{"force_noise_gain", 3.0}}, Json{{"force_noise_max_scale", 0.5}}, Json{{"force_noise_max_speed_mps", -1.0}},
                           Json{{"adaptive_force_noise", 1.0}}, Json{{"adaptive_force_noises", true}}}) {
     EstimatorParams q = nominal();
     JsonObject ob(bad, "s.json", "estimator");

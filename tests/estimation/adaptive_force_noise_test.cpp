@@ -26,6 +26,7 @@
 #include "common/json_io.hpp"
 #include "common/units.hpp"
 #include "common/vehicle_params.hpp"
+#include "tests/estimation/estimator_key_errors.hpp"
 #include "estimation/estimator_params.hpp"
 #include "estimation/tire_force_estimator.hpp"
 
@@ -164,17 +165,8 @@ TEST(AdaptiveForceNoise, KeysApplyAndBadValuesAreErrors) {
   EXPECT_EQ(p.force_noise_max_scale, 50.0);
   EXPECT_TRUE(p.force_noise_speed_bound);
   EXPECT_EQ(p.force_noise_max_speed, 8.0);
-  for (const Json& bad : {Json{{"force_noise_gain", 0.0}}, Json{{"force_noise_gain", 3.0}}, Json{{"force_noise_max_scale", 0.5}}, Json{{"force_noise_max_speed_mps", -1.0}},
-                          Json{{"adaptive_force_noise", 1.0}}, Json{{"adaptive_force_noises", true}}}) {
-    EstimatorParams q = nominal();
-    JsonObject ob(bad, "s.json", "estimator");
-    try {
-      parse_estimator_keys(ob, &q);
-      ADD_FAILURE() << bad.dump();
-    } catch (const InputError& e) {
-      EXPECT_NE(std::string(e.what()).find("estimator."), std::string::npos) << e.what();
-    }
-  }
+  expect_estimator_key_errors(nominal(), {Json{{"force_noise_gain", 0.0}}, Json{{"force_noise_gain", 3.0}}, Json{{"force_noise_max_scale", 0.5}}, Json{{"force_noise_max_speed_mps", -1.0}},
+                          Json{{"adaptive_force_noise", 1.0}}, Json{{"adaptive_force_noises", true}}});
 }
 
 }  // namespace

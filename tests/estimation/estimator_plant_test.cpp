@@ -19,6 +19,7 @@
 
 #include "common/error.hpp"
 #include "common/units.hpp"
+#include "tests/estimation/estimator_key_errors.hpp"
 #include "estimation/estimator_params.hpp"
 #include "estimation/tire_force_estimator.hpp"
 #include "plant/sensor_faults.hpp"
@@ -680,18 +681,8 @@ TEST(EstimatorParams, ScenarioKeysApplyAndUnknownKeysAreErrors) {
     EXPECT_TRUE(q.fy_load_split);
     EXPECT_EQ(q.ax_model_error, 0.5);
   }
-  for (const Json& bad : {Json{{"bogus", 1}}, Json{{"form", "ekf"}}, Json{{"mass_scale", -1.0}}, Json{{"gate_probability", 1.5}},
-                          Json{{"rolling_resistance", 0.01}}, Json{{"ax_model_error_mps2", -0.1}}}) {
-    EstimatorParams q = base;
-    JsonObject ob(bad, "s.json", "estimator");
-    try {
-      parse_estimator_keys(ob, &q);
-      ADD_FAILURE() << bad.dump();
-    } catch (const InputError& e) {
-      EXPECT_NE(std::string(e.what()).find("s.json"), std::string::npos) << e.what();
-      EXPECT_NE(std::string(e.what()).find("estimator."), std::string::npos) << e.what();
-    }
-  }
+  expect_estimator_key_errors(base, {Json{{"bogus", 1}}, Json{{"form", "ekf"}}, Json{{"mass_scale", -1.0}}, Json{{"gate_probability", 1.5}},
+                          Json{{"rolling_resistance", 0.01}}, Json{{"ax_model_error_mps2", -0.1}}});
 }
 
 }  // namespace

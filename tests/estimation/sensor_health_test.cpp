@@ -12,6 +12,7 @@
 #include "common/error.hpp"
 #include "common/json_io.hpp"
 #include "common/vehicle_params.hpp"
+#include "tests/estimation/estimator_key_errors.hpp"
 #include "estimation/sensor_health.hpp"
 
 namespace griplab {
@@ -301,17 +302,8 @@ TEST(SensorHealth, ScenarioKeysApplyAndBadValuesAreErrors) {
   EXPECT_EQ(p.health_min_speed, 4.0);
   EXPECT_EQ(p.fault_hold, 0.1);
   EXPECT_EQ(p.intermittent_window, 0.2);
-  for (const Json& bad : {Json{{"repeat_false_alarm", 0.5}}, Json{{"gyro_range_radps", -1.0}}, Json{{"wheel_cusum_threshold", 0.0}},
-                          Json{{"fault_hold_s", -0.1}}, Json{{"sensor_check", true}}}) {
-    EstimatorParams q = nominal();
-    JsonObject ob(bad, "s.json", "estimator");
-    try {
-      parse_estimator_keys(ob, &q);
-      ADD_FAILURE() << bad.dump();
-    } catch (const InputError& e) {
-      EXPECT_NE(std::string(e.what()).find("estimator."), std::string::npos) << e.what();
-    }
-  }
+  expect_estimator_key_errors(nominal(), {Json{{"repeat_false_alarm", 0.5}}, Json{{"gyro_range_radps", -1.0}}, Json{{"wheel_cusum_threshold", 0.0}},
+                          Json{{"fault_hold_s", -0.1}}, Json{{"sensor_check", true}}});
 }
 
 }  // namespace

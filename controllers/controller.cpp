@@ -160,6 +160,7 @@ void parse_controller_keys(JsonObject& j, ControllerParams* p) {
   read(j, "abs_lower_bound_lateral_max", &p->abs_lower_bound_lateral_max, 1.0, R::kNonnegative);
   if (p->abs_lower_bound_lateral_max > 1.0) j.fail("abs_lower_bound_lateral_max", "expected a fraction in [0, 1]");
   p->abs_lower_bound_healthy_wheel = j.boolean_or("abs_lower_bound_healthy_wheel", p->abs_lower_bound_healthy_wheel);
+  read(j, "abs_rise_probe_sigma", &p->abs_rise_probe_sigma, 1.0, R::kNonnegative);
   if (p->abs_belief_upper_margin >= 1.0) j.fail("abs_belief_upper_margin", "expected a fraction in [0, 1) (0: off)");
   p->abs_per_wheel_fallback = j.boolean_or("abs_per_wheel_fallback", p->abs_per_wheel_fallback);
   read(j, "abs_fault_return_s", &p->abs_fault_return, 1.0, R::kNonnegative);
@@ -621,6 +622,18 @@ Actuation ControlStack::step(const ControlInputs& in) {
         status_.abs_peak_law[w] = true;
         status_.abs_lower_bound_law[w] = !confident;
       } else {
+        // Hand-back on a suspected rise (abs_rise_probe_sigma): the wheel
+        // delivers more than its believed peak, so the law's pressure is no
+        // lock level; the baseline re-builds fast until the wheel slips.
+        if (m.peak_used[w] && !oracle && p.abs_rise_probe_sigma > 0.0 && b != nullptr && estimate_finite(e) &&
+            braking) {
+          const double fx_peak = b->wheel[w].fx_peak;
+          const double sd = std::sqrt(std::max(e->fx_var[w], 0.0));
+          if (std::isfinite(fx_peak) && std::abs(e->fx[w]) - p.abs_rise_probe_sigma * sd > fx_peak) {
+            bws.lock_known = false;
+            status_.abs_rise_probe[w] = true;
+          }
+        }
         pressure[w] = BaselineAbs::output(bws, demand[w]);
         limited[w] = BaselineAbs::active(bws) && bws.p_cmd < demand[w];
         limit[w] = bws.p_cmd;

@@ -223,6 +223,18 @@ struct ControllerParams {
   // the wheel's speed consistent with the filter (wheel_consistent). true:
   // required; false: the checks of a confident belief only.
   bool abs_lower_bound_healthy_wheel = true;  // [abs_lower_bound_healthy_wheel]
+  // Probing after a suspected rise (peak-aware only). When the peak-aware
+  // law hands a wheel back to the baseline (its belief is no longer
+  // confident) while the wheel's estimated braking force exceeds the peak
+  // its belief promised, |Fx_w| - z sigma_Fx,w > fx_peak_w with z this key,
+  // the road has more friction than the belief held (a low-to-high jump
+  // the belief has not followed yet): the pressure the law applied is no
+  // lock level, so the baseline forgets it (lock_known = false) and
+  // re-builds at its fast rate until the wheel slips, instead of the slow
+  // build scaled by the old, low-friction level. The wheel then reaches the
+  // new peak's slip, where the hypotheses differ and the belief can follow.
+  // 0: off.
+  double abs_rise_probe_sigma = 2.0;  // [abs_rise_probe_sigma]
   // Per-wheel fallback under sensor faults (peak-aware and oracle ABS; issue
   // 9, item 5). A wheel whose speed the controller cannot trust (the
   // estimate's wheel_consistent[w] is false while the estimate is unhealthy,
@@ -320,6 +332,7 @@ struct ControlStatus {
   PerWheel<bool> abs_active{};      // ABS lowered the pressure of the wheel
   PerWheel<bool> abs_peak_law{};    // ... with the peak-aware law (false: baseline law)
   PerWheel<bool> abs_lower_bound_law{};  // ... the peak-aware law on mu_lo's peaks (an unconfident belief; abs_lower_bound_ratio)
+  PerWheel<bool> abs_rise_probe{};  // the peak-aware law handed the wheel back while it delivered more than its believed peak: the baseline re-builds fast (abs_rise_probe_sigma)
   PerWheel<bool> abs_wheel_faulty{};  // the wheel's speed is not trusted (abs_per_wheel_fallback)
   PerWheel<int> abs_follows{-1, -1, -1, -1};  // ... and it takes this wheel's ABS command (-1: its own law)
   bool abs_belief_contradicted = false;  // the belief's peaks do not explain the measured acceleration (too low or, under ABS, too high)

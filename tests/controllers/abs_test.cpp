@@ -849,6 +849,77 @@ TEST(PeakAwareAbs, TheTakeOverNeedsTheWheelsOwnChannelHealthy) {
   }
 }
 
+// Probing after a suspected rise (abs_rise_probe_sigma): the law regulates
+// on a confident belief, then the belief loses its confidence. When the
+// wheels then deliver more than the believed peak (|Fx| - z sigma > fx_peak)
+// the baseline re-builds from the law's pressure at its fast rate (the
+// law's level is no lock level); when they do not, or with the key off, at
+// the slow rate scaled by that level.
+TEST(PeakAwareAbs, AHandBackAboveTheBelievedPeakRebuildsAtTheFastRate) {
+  struct Out {
+    double rate = 0.0;    // mean pressure rate of the front-left wheel over the 10 steps after the hand-back, Pa/s
+    int probes = 0;       // steps with abs_rise_probe on any wheel
+  };
+  auto run = [](double fx_over_peak, double sigma) {
+    PeakCase c;
+    c.p.abs_rise_probe_sigma = sigma;
+    ControlStack stack(c.v, c.p, AbsMode::kPeakAware, TcsMode::kOff, EscMode::kOff);
+    FrictionBelief bel = c.bel;
+    TireForceEstimate est = c.est;
+    Out o;
+    double p_hand = NAN;
+    for (int k = 0; k < 320; ++k) {
+      const double t = 1e-3 * k;
+      const bool after = k >= 300;
+      for (int w = 0; w < kNumWheels; ++w) {
+        bel.wheel[w].confident = !after;
+        est.fx[w] = -(after ? fx_over_peak : 1.0) * bel.wheel[w].fx_peak;
+        est.fx_var[w] = 100.0 * 100.0;
+      }
+      SensorFrame s = frame(c.v, t, all(c.target_speed()), -3.0);
+      ControlInputs in = inputs(&s, t, 1e-3, bar_to_pa(180.0));
+      in.estimate = &est;
+      in.belief = &bel;
+      const Actuation a = stack.step(in);
+      for (int w = 0; w < kNumWheels; ++w) o.probes += stack.status().abs_rise_probe[w];
+      if (k == 299) {
+        EXPECT_TRUE(stack.status().abs_peak_law[kFL]);
+      }
+      // The hand-back step itself still builds at the rate the baseline
+      // chose before it (its step runs before the law's): from the next.
+      if (k == 300) p_hand = a.pressure_cmd[kFL];
+      if (k == 310) o.rate = (a.pressure_cmd[kFL] - p_hand) / 10e-3;
+    }
+    EXPECT_LT(p_hand, bar_to_pa(150.0));  // the law held the wheel below the demand (180 bar), with room for 10 ms at the fast rate
+    return o;
+  };
+  const ControllerParams d;
+  EXPECT_EQ(d.abs_rise_probe_sigma, 2.0);
+  // sigma = 100 N; fronts' peak 4200 N, rears' 2900 N.
+  const Out probe = run(1.5, 2.0), below = run(1.0, 2.0), off = run(1.5, 0.0);
+  const Out within = run(1.0 + 1.9 * 100.0 / 4200.0, 2.0), beyond = run(1.0 + 2.1 * 100.0 / 2900.0, 2.0);
+  EXPECT_EQ(probe.probes, 4);  // once per wheel, at the hand-back
+  EXPECT_EQ(below.probes, 0);
+  EXPECT_EQ(off.probes, 0);
+  EXPECT_EQ(within.probes, 0);  // 1.9 sigma (fronts) and 1.3 sigma (rears) above the peak
+  EXPECT_EQ(beyond.probes, 4);  // 2.1 sigma (rears) and 3.0 sigma (fronts) above
+  EXPECT_NEAR(probe.rate, d.abs_fast_build_rate, 1e-6 * d.abs_fast_build_rate);
+  EXPECT_LT(below.rate, 0.2 * d.abs_fast_build_rate);
+  EXPECT_EQ(off.rate, below.rate);
+  EXPECT_GT(below.rate, 0.0);
+}
+
+TEST(PeakAwareAbs, RiseProbeKeyParsesAndIsRejectedWhenNegative) {
+  const auto parse = test::parse_controller;
+  ControllerParams p;
+  EXPECT_EQ(parse(R"({"abs_rise_probe_sigma": 0})", &p), "");
+  EXPECT_EQ(p.abs_rise_probe_sigma, 0.0);
+  EXPECT_EQ(parse(R"({"abs_rise_probe_sigma": 3.5})", &p), "");
+  EXPECT_EQ(p.abs_rise_probe_sigma, 3.5);
+  ControllerParams q;
+  EXPECT_NE(parse(R"({"abs_rise_probe_sigma": -1})", &q).find("abs_rise_probe_sigma"), std::string::npos);
+}
+
 TEST(PeakAwareAbs, LowerBoundRatioKeyParsesAndIsRejectedOutsideZeroToOne) {
   const auto parse = test::parse_controller;
   ControllerParams p;

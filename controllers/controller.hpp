@@ -233,8 +233,14 @@ struct ControllerParams {
   // re-builds at its fast rate until the wheel slips, instead of the slow
   // build scaled by the old, low-friction level. The wheel then reaches the
   // new peak's slip, where the hypotheses differ and the belief can follow.
-  // 0: off.
-  double abs_rise_probe_sigma = 2.0;  // [abs_rise_probe_sigma]
+  // 0: off. Off by default (2.0 measured, README jump): the low-to-high
+  // jump stops 11 % shorter on the sedan (4 seeds, 62.4 -> 55.8 m) and on
+  // volvo_v40 (70.9 -> 64.4 m), and the sedan's belief follows the jump
+  // sooner; but on volvo_v40 the probe also runs on dry (its belief is
+  // low there, the EKBF's vx 0.6 m/s high) and the baseline's cycling that
+  // follows leaves the wheels without evidence (within 0.05: dry 70.9 ->
+  // 65.2 %, jump 67.8 -> 59.5 %, means of 4 seeds).
+  double abs_rise_probe_sigma = 0.0;  // [abs_rise_probe_sigma] (2.0 measured)
   // Per-wheel fallback under sensor faults (peak-aware and oracle ABS; issue
   // 9, item 5). A wheel whose speed the controller cannot trust (the
   // estimate's wheel_consistent[w] is false while the estimate is unhealthy,

@@ -894,7 +894,7 @@ TEST(PeakAwareAbs, AHandBackAboveTheBelievedPeakRebuildsAtTheFastRate) {
     return o;
   };
   const ControllerParams d;
-  EXPECT_EQ(d.abs_rise_probe_sigma, 2.0);
+  EXPECT_EQ(d.abs_rise_probe_sigma, 0.0);  // off by default
   // sigma = 100 N; fronts' peak 4200 N, rears' 2900 N.
   const Out probe = run(1.5, 2.0), below = run(1.0, 2.0), off = run(1.5, 0.0);
   const Out within = run(1.0 + 1.9 * 100.0 / 4200.0, 2.0), beyond = run(1.0 + 2.1 * 100.0 / 2900.0, 2.0);

@@ -181,7 +181,8 @@ TEST(FrictionClosedLoop, BeliefInAbsBrakingOfTheDefaultSuite) {
   GRIPLAB_TARGETS_DONE();
 }
 
-// The peak-aware ABS's probe after a suspected rise (abs_rise_probe_sigma):
+// The peak-aware ABS's probe after a suspected rise (abs_rise_probe_sigma,
+// off by default; 2 is the value measured):
 // on the low-to-high jump the wheels deliver more than the low belief's peak
 // when the law hands them back, so the baseline re-builds at its fast rate
 // instead of the slow build scaled by the low road's lock level. Asserted:

@@ -180,6 +180,7 @@ Maneuver parse_maneuver(JsonObject& m) {
       if (out.slip_to >= 1.0) m.fail("slip_to", "expected a slip below 1 (1 is a locked wheel)");
       if (out.slip_from >= out.slip_to) m.fail("slip_from", "expected a slip below slip_to");
       out.rate = m.positive_or("rate_per_s", 0.075);
+      out.sweep_back = m.boolean_or("sweep_back", false);
       out.release_speed = kph_to_mps(m.positive_or("release_speed_kph", 18.0));
       out.loop_bandwidth = m.positive_or("loop_bandwidth_radps", -1.0);
       out.hold_speed = hold_kph < 0 ? 0.0 : out.hold_speed;
@@ -303,6 +304,13 @@ double DriverModel::path_steer(const TruthFrame& tr) const {
 // slip, r sigma / v, is below 0.0075 (5 % of a 0.15 peak) for sigma <= 0.5 m
 // down to the release speed (5 m/s); and 0 -> 0.3 takes 4 s, what a stop
 // from 160 km/h lasts at 1 g (a road of less friction leaves more time).
+double sweep_reference_at(const Maneuver& m, double tb) {
+  const double up = m.slip_from + m.rate * tb;
+  if (up <= m.slip_to || !m.sweep_back) return std::min(m.slip_to, up);
+  // Back down at the same rate: symmetric about the apex at (slip_to - slip_from) / rate.
+  return std::max(m.slip_from, 2.0 * m.slip_to - up);
+}
+
 DriverCommand DriverModel::slip_sweep(double t, double dt, const SensorFrame* sen) {
   DriverCommand c;
   constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
@@ -327,7 +335,7 @@ DriverCommand DriverModel::slip_sweep(double t, double dt, const SensorFrame* se
     if (sw > s) s = sw, ws = w;
   }
   if (ws < 0) return c;  // no wheel speed of the swept wheels: no brake
-  const double ref = std::min(m_.slip_to, m_.slip_from + m_.rate * tb);
+  const double ref = sweep_reference_at(m_, tb);
   sweep_ref_ = ref;
   sweep_meas_ = s;
   const double wn = m_.loop_bandwidth > 0.0 ? m_.loop_bandwidth : 1.0 / (5.0 * std::max(v_->brake_lag, 1e-3));

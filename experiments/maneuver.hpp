@@ -78,14 +78,22 @@ struct Maneuver {
   // kSlipSweep: the slip magnitude |kappa| of the swept wheels (the larger of
   // the axle's two, or of all four) follows slip_from + rate (t - start) up to
   // slip_to, then holds it, until the measured speed falls below
-  // release_speed, where the pedal is released. rate here is 1/s.
+  // release_speed, where the pedal is released. rate here is 1/s. With
+  // sweep_back the reference, having reached slip_to, ramps back down at the
+  // same rate to slip_from and holds that (a triangle, symmetric in time
+  // about its apex: an error of the estimates that drifts linearly in time
+  // or speed, or lags the slip, has opposite effects on the two passes and
+  // cancels to first order in a fit of both).
   int sweep_axle = 0;             // 0 front, 1 rear, 2 all four wheels
   double slip_from = 0.0, slip_to = 0.3;
+  bool sweep_back = false;
   double release_speed = 5.0;     // m/s
   double loop_bandwidth = -1.0;   // rad/s, natural frequency of the slip loop (<0: 1 / (5 brake_lag))
 };
 
 Maneuver parse_maneuver(JsonObject& m);
+// The slip sweep's reference |kappa| at tb = t - start_s >= 0 (kSlipSweep keys).
+double sweep_reference_at(const Maneuver& m, double tb);
 const char* maneuver_type_names();  // for messages and --help
 
 // Reference lateral position of the ISO 3888-2 double lane change centre line at x (m),

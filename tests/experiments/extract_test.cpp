@@ -3,6 +3,7 @@
 // peak; a direction without excitation gives no fit.
 #include "experiments/extract.hpp"
 
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <random>
@@ -332,6 +333,70 @@ TEST(Extract, LateralProfileOnASlowRampIsTheTrueSlipAngleOfThePeak) {
   EXPECT_LE(e.slip_profile.lo, want + 1e-3 * want);
   EXPECT_GE(e.slip_profile.hi, want - 1e-3 * want);
   EXPECT_LT(e.slip_profile.hi - e.slip_profile.lo, 0.02 * want);
+}
+
+}  // namespace
+}  // namespace griplab
+
+namespace griplab {
+namespace {
+
+// A slip sweep of one wheel (fl, 4 kN) on a known tire at 100 Hz while the
+// car slows from 44 to 4 m/s over 4 s: |kappa| 0 -> 0.3 at 0.075 1/s (one
+// way, what characterise_slip_sweep does) or 0 -> 0.3 -> 0 at 0.15 1/s (the
+// triangle of sweep_back). The "estimated" Fx carries two errors of the kind
+// the EKBF's have on the sedan (issue 8): a factor that drifts with the speed,
+// 1 + drift (v - 24 m/s) (the pad friction the estimator does not model: its
+// fronts' Fx is +3 % at 37 m/s and -3.5 % at 12 m/s, drift 0.0026 per m/s),
+// and a time lag (the value at t - lag_s).
+ExtractSeries sweep_with_errors(const TirFile& tir, bool back, double drift_per_mps, double lag_s) {
+  ExtractSeries s = synthetic(tir, 4.0, [](double) { return 0.0; });
+  MagicFormula mf(tir);
+  auto slip = [back](double t) { return back ? (t <= 2.0 ? 0.15 * t : 0.6 - 0.15 * t) : 0.075 * t; };
+  auto& w = s.wheel[0];
+  for (std::size_t i = 0; i < s.t.size(); ++i) {
+    const double t = s.t[i], v = 44.0 - 10.0 * t;
+    s.vx[i] = v;
+    w.kappa[i] = -slip(t);
+    w.alpha[i] = 0.0;
+    w.fz[i] = 4000.0;
+    w.fx_true[i] = mf.eval_d(4000.0, -slip(t), 0.0, 0.0, v).fx;
+    const double tl = std::max(0.0, t - lag_s);
+    w.fx[i] = mf.eval_d(4000.0, -slip(tl), 0.0, 0.0, v).fx * (1.0 + drift_per_mps * (v - 24.0));
+  }
+  return s;
+}
+
+double sweep_slip_error_percent(const TirFile& tir, bool back, double drift, double lag) {
+  const ExtractResult r = run_extract(sweep_with_errors(tir, back, drift, lag), tir, ExtractOptions{});
+  const ExtractEntry& e = r.wheel[0];
+  EXPECT_TRUE(e.fitted) << e.why_not;
+  if (!e.fitted) return std::nan("");
+  const double want = mf_pure_peak(tir, MfDirection::longitudinal, e.fz_ref_N).slip;
+  return 100.0 * (e.peak.slip / want - 1.0);
+}
+
+// The mechanism of issue 8's -15..-19 % (sedan dry fronts) and its fix: on
+// a one-way sweep the slip rises while the speed falls, so an error that
+// drifts with speed (or lags) becomes an error that varies with the slip and
+// moves the fitted peak. On the triangle the same slip is crossed once each
+// way, at speeds and with lags whose effects are opposite: they cancel to
+// first order. Without errors both give the tire's slip of the peak.
+TEST(Extract, UpAndDownSweepCancelsAForceErrorThatDriftsWithSpeedOrLags) {
+  const TirFile tir = load_tir_file(kTire);
+  for (bool back : {false, true}) EXPECT_LT(std::abs(sweep_slip_error_percent(tir, back, 0.0, 0.0)), 0.5) << back;
+  const double one_drift = sweep_slip_error_percent(tir, false, 0.0026, 0.0);
+  const double tri_drift = sweep_slip_error_percent(tir, true, 0.0026, 0.0);
+  const double one_lag = sweep_slip_error_percent(tir, false, 0.0, 0.1);
+  const double tri_lag = sweep_slip_error_percent(tir, true, 0.0, 0.1);
+  std::printf("slip of the peak, one way / triangle: drift 0.0026 per m/s %+.2f / %+.2f %%, lag 0.1 s %+.2f / %+.2f %%\n",
+              one_drift, tri_drift, one_lag, tri_lag);
+  // The target is 10 %: the one-way sweep misses it under the sedan's drift, the triangle meets it with margin.
+  EXPECT_GT(std::abs(one_drift), 10.0);
+  EXPECT_LT(std::abs(tri_drift), 2.0);
+  // A lag of 0.1 s is r lag in slip per pass: 0.0075 on the one-way sweep, 0.015 (10 % of the peak's slip)
+  // on each leg of the triangle, which runs twice as fast; the two legs' shifts cancel to below the one-way's.
+  EXPECT_LT(std::abs(tri_lag), std::abs(one_lag));
 }
 
 }  // namespace

@@ -27,6 +27,7 @@ namespace {
 using test::kScenarios;
 
 const std::string kSweep = kScenarios + "characterise_slip_sweep.json";
+const std::string kUpDown = kScenarios + "characterise_slip_sweep_updown.json";
 
 std::string temp_dir(const std::string& tag) {
   const auto p = std::filesystem::temp_directory_path() / ("griplab_slip_sweep_" + tag + "_" + std::to_string(getpid()));
@@ -35,8 +36,8 @@ std::string temp_dir(const std::string& tag) {
 }
 
 // One run of the scenario written to a fresh directory; returns the directory.
-std::string run_to_dir(const std::string& tag, const std::vector<Override>& ov = {}) {
-  const Scenario s = load_scenario(kSweep, ov);
+std::string run_to_dir(const std::string& tag, const std::vector<Override>& ov = {}, const std::string& file = kSweep) {
+  const Scenario s = load_scenario(file, ov);
   const RunResult r = run_scenario(s);
   EXPECT_TRUE(r.finite);
   const std::string dir = temp_dir(tag);
@@ -166,6 +167,104 @@ TEST(SlipSweepManeuver, PressureLawIsThePlacedPiAndNeedsTheGroundSpeed) {
     EXPECT_EQ(d1.command(t, dt, tr, &front).brake_pressure, 0.0);
     EXPECT_EQ(d2.command(t, dt, tr, &rear).brake_pressure, p0);
   }
+}
+
+// sweep_back: the reference climbs to slip_to at rate_per_s and comes back
+// at the same rate, symmetric in time about the apex, then holds slip_from;
+// without it the reference holds slip_to. The driver follows the same law.
+TEST(SlipSweepManeuver, SweepBackIsATriangleSymmetricAboutItsApex) {
+  const Scenario s = load_scenario(kUpDown);
+  const Maneuver& m = s.maneuver;
+  ASSERT_EQ(m.type, ManeuverType::kSlipSweep);
+  ASSERT_TRUE(m.sweep_back);
+  const double T = (m.slip_to - m.slip_from) / m.rate;
+  EXPECT_NEAR(sweep_reference_at(m, 0.0), m.slip_from, 1e-12);
+  EXPECT_NEAR(sweep_reference_at(m, T), m.slip_to, 1e-12);
+  for (int k = 0; k <= 40; ++k) {
+    const double tau = T * k / 40.0;
+    EXPECT_NEAR(sweep_reference_at(m, T - tau), sweep_reference_at(m, T + tau), 1e-12) << tau;
+  }
+  EXPECT_NEAR((sweep_reference_at(m, T + 0.1) - sweep_reference_at(m, T + 0.3)) / 0.2, m.rate, 1e-9);
+  EXPECT_NEAR(sweep_reference_at(m, 2.0 * T + 1.0), m.slip_from, 1e-12);
+  // The one-way default holds slip_to past the apex.
+  const Scenario one = load_scenario(kSweep);
+  EXPECT_FALSE(one.maneuver.sweep_back);
+  const double T1 = (one.maneuver.slip_to - one.maneuver.slip_from) / one.maneuver.rate;
+  EXPECT_NEAR(sweep_reference_at(one.maneuver, T1 + 1.0), one.maneuver.slip_to, 1e-12);
+  // The driver's loop follows it on the way down.
+  const VehiclePlant plant(s.plant);
+  const VehicleParams& v = plant.vehicle();
+  const double vx = 30.0, dt = 1e-3;
+  SensorFrame f;
+  f.valid = kHasVx | kHasR;
+  f.vx = vx;
+  for (int w = 0; w < 4; ++w) {
+    f.omega[w] = vx / v.wheel_radius;
+    f.valid |= omega_bit(w);
+  }
+  DriverModel d(m, v, vx);
+  TruthFrame tr;
+  const DriverCommand c = d.command(m.start + 1.5 * T, dt, tr, &f);
+  EXPECT_NEAR(d.sweep_reference(), 0.5 * (m.slip_from + m.slip_to), 1e-12);
+  EXPECT_GT(c.brake_pressure, 0.0);  // the wheel rolls freely, below the reference: brake
+  // A bad value is named.
+  try {
+    load_scenario(kUpDown, {Override{"maneuver.sweep_back", "\"yes\""}});
+    ADD_FAILURE() << "sweep_back \"yes\" accepted";
+  } catch (const std::exception& e) {
+    EXPECT_NE(std::string(e.what()).find("sweep_back"), std::string::npos) << e.what();
+  }
+}
+
+// The up-and-down scenario on the sedan: the fronts' plant slip follows both
+// legs of the triangle, the down leg goes back through the peak before the
+// release speed, and the truth extraction reaches the fronts' peak on the
+// rig's slip of the peak.
+TEST(SlipSweepManeuver, UpDownPlantSlipFollowsBothPassesAndTruthReachesThePeak) {
+  const Scenario s = load_scenario(kUpDown);
+  const Maneuver& m = s.maneuver;
+  const double T = (m.slip_to - m.slip_from) / m.rate;
+  const std::string dir = run_to_dir("updown", {}, kUpDown);
+  const ExtractSeries d = read_extract_series(dir, true);
+  // Bounds (measured 2026-12-18: 0.039 / 0.055 over the whole legs, 0.017 on
+  // the down leg from 0.12 on): the PI loop's ramp lag r a / w_n^2 doubles
+  // with the rate (0.15 1/s against 0.075) where the tire is steep, and
+  // vanishes near the peak.
+  double worst_all = 0.0, worst_top_down = 0.0, top = 0.0;
+  int n_down_top = 0;
+  for (std::size_t i = 0; i < d.t.size(); ++i) {
+    const double tb = d.t[i] - m.start;
+    if (tb < 0.0) continue;
+    const double ref = sweep_reference_at(m, tb);
+    if (ref < 0.02 || d.vx[i] < m.release_speed + 0.5) continue;
+    for (int w = 0; w < 2; ++w) {
+      const double k = -d.wheel[w].kappa[i];
+      const double e = std::abs(k - ref);
+      top = std::max(top, k);
+      worst_all = std::max(worst_all, e);
+      if (tb > T && ref >= 0.12) {
+        worst_top_down = std::max(worst_top_down, e);
+        ++n_down_top;
+      }
+    }
+  }
+  EXPECT_LT(worst_all, 0.07);
+  EXPECT_LT(worst_top_down, 0.03);
+  EXPECT_GT(n_down_top, 200);  // the down leg from 0.3 to 0.12 (1.2 s) before the release speed
+  EXPECT_GT(top, 0.28);
+  const TirFile tire = load_tir_file(VehiclePlant(s.plant).vehicle().tire_file);
+  const ExtractResult r = run_extract(d, tire, tire, ExtractOptions{});
+  for (int w = 0; w < 2; ++w) {
+    const ExtractEntry& e = r.wheel[w];
+    ASSERT_TRUE(e.fitted) << e.name << ": " << e.why_not;
+    EXPECT_TRUE(e.peak_reached) << e.name;
+    ASSERT_FALSE(e.rig.empty());
+    const RigComparison& rig = e.rig.size() > 1 ? e.rig[1] : e.rig[0];
+    EXPECT_LT(std::abs(rig.slip_at_peak_error_percent), 1.0) << e.name;
+    EXPECT_LT(std::abs(rig.mu_peak_error_percent), 0.5) << e.name;
+    EXPECT_FALSE(e.slip_profile.lo_open || e.slip_profile.hi_open) << e.name;
+  }
+  std::filesystem::remove_all(dir);
 }
 
 TEST(SlipSweepManeuver, KeysAreValidatedByName) {

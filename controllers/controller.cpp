@@ -160,6 +160,7 @@ void parse_controller_keys(JsonObject& j, ControllerParams* p) {
   read(j, "abs_lower_bound_lateral_max", &p->abs_lower_bound_lateral_max, 1.0, R::kNonnegative);
   if (p->abs_lower_bound_lateral_max > 1.0) j.fail("abs_lower_bound_lateral_max", "expected a fraction in [0, 1]");
   p->abs_lower_bound_healthy_wheel = j.boolean_or("abs_lower_bound_healthy_wheel", p->abs_lower_bound_healthy_wheel);
+  p->abs_lower_bound_probe = j.boolean_or("abs_lower_bound_probe", p->abs_lower_bound_probe);
   if (p->abs_belief_upper_margin >= 1.0) j.fail("abs_belief_upper_margin", "expected a fraction in [0, 1) (0: off)");
   p->abs_per_wheel_fallback = j.boolean_or("abs_per_wheel_fallback", p->abs_per_wheel_fallback);
   read(j, "abs_fault_return_s", &p->abs_fault_return, 1.0, R::kNonnegative);
@@ -613,7 +614,17 @@ Actuation ControlStack::step(const ControlInputs& in) {
           pws = PeakAwareAbs::WheelState{};
           if (BaselineAbs::active(bws)) m.peak.align(w, pi, BaselineAbs::output(bws, demand[w]), &pws);
         }
-        const double law = m.peak.step(w, pi, &pws);
+        double law = m.peak.step(w, pi, &pws);
+        // The take-over under the baseline's re-build (abs_lower_bound_probe):
+        // never below the slow build, which keeps the wheel going to its peak
+        // (the evidence the belief needs to become confident).
+        if (!confident && p.abs_lower_bound_probe) {
+          const double rebuild = BaselineAbs::output(bws, demand[w]);
+          if (rebuild > law) {
+            law = rebuild;
+            m.peak.align(w, pi, rebuild, &pws);
+          }
+        }
         pressure[w] = std::min(demand[w], law);
         limited[w] = law < demand[w];
         limit[w] = law;

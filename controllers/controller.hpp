@@ -223,6 +223,25 @@ struct ControllerParams {
   // the wheel's speed consistent with the filter (wheel_consistent). true:
   // required; false: the checks of a confident belief only.
   bool abs_lower_bound_healthy_wheel = true;  // [abs_lower_bound_healthy_wheel]
+  // The baseline's re-build keeps probing under the take-over (the take-over
+  // only): the command is the larger of the law on mu_lo and the baseline's
+  // slow build (tracked from the applied pressure), and the law's integral
+  // is aligned to the applied pressure when the re-build is the larger. The
+  // law on mu_lo then lifts the re-build to the lower bound's level at once
+  // and never holds the wheel below where the baseline would have it; the
+  // wheel still goes on to its peak, where the baseline holds or dumps it
+  // (and the take-over ends: once per stop and wheel). Why: a wheel held at
+  // mu_lo's target slip, on the stable side of the peak, gives the belief
+  // no evidence of the peak, so it never becomes confident and its interval
+  // widens (volvo_v40 snow, seed 1: the fronts on the take-over from 0.8 to
+  // 6.5 s, never confident; mu_lo stays at 0.23 while mu_mean drifts 0.31 ->
+  // 0.40, so mu_lo / mu_mean and with it the target slip fall, 0.75 -> 0.5,
+  // and the fronts go from 20 to 9 bar while the baseline holds 20 bar;
+  // 147.4 m against 140.8 m with the take-over off, 137.1 m with the probe).
+  // Measured with the take-over on (README, dryon): volvo_v40 snow 148.6 ->
+  // 137.9 m (off 140.1, 4 seeds), sedan dry seed 1 35.81 -> 35.86 m.
+  // false: the law on mu_lo alone (the former take-over).
+  bool abs_lower_bound_probe = true;  // [abs_lower_bound_probe]
   // Per-wheel fallback under sensor faults (peak-aware and oracle ABS; issue
   // 9, item 5). A wheel whose speed the controller cannot trust (the
   // estimate's wheel_consistent[w] is false while the estimate is unhealthy,

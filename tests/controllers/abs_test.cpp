@@ -3,8 +3,11 @@
 // bound, the peak-aware feed-forward closed form and the fallback.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <random>
+#include <string>
+#include <vector>
 
 #include "common/error.hpp"
 #include "common/json_io.hpp"
@@ -602,6 +605,7 @@ TEST(PeakAwareAbs, BeliefUpperMarginKeyParsesAndIsRejectedOutsideZeroToOne) {
 TEST(PeakAwareAbs, AnUnconfidentBeliefWithAnEstablishedLowerBoundTakesOverTheRebuild) {
   PeakCase c;
   c.p.abs_lower_bound_ratio = 0.5;  // off by default
+  c.p.abs_lower_bound_probe = false;  // the law on mu_lo alone (with the probe: TheTakeOverLiftsTheRebuildAndKeepsItGoing)
   const double ratio = 0.7;
   for (int w = 0; w < kNumWheels; ++w) {
     c.bel.wheel[w].confident = false;
@@ -717,6 +721,7 @@ TEST(PeakAwareAbs, TheLawOnTheLowerBoundNeverCommandsMoreThanOnTheMean) {
 TEST(PeakAwareAbs, TheTakeOverRunsOnTheFrictionEllipseOfTheLowerBound) {
   PeakCase c;
   c.p.abs_lower_bound_ratio = 0.5;
+  c.p.abs_lower_bound_probe = false;  // the law on the ellipse alone (the probe would lift it: TheTakeOverLiftsTheRebuildAndKeepsItGoing)
   const double ratio = 0.8;
   const double fy_peak = 4500.0;          // the belief's lateral peak (of mu_mean), every wheel
   const double fy = 1800.0, sd = 300.0;   // the tire's lateral force and its standard deviation
@@ -798,6 +803,95 @@ TEST(PeakAwareAbs, TheTakeOverRunsOnTheFrictionEllipseOfTheLowerBound) {
   }
 }
 
+// The take-over under the baseline's re-build (abs_lower_bound_probe, on by
+// default): the command is the larger of the law on mu_lo and the
+// baseline's slow build, tracked from the applied pressure (a wheel held at
+// mu_lo's target slip gives the belief no evidence of its peak: it would
+// stay unconfident and its bound decay). Asserted: the stack is bitwise the
+// baseline's until the take-over starts, and in that step it commands at
+// least what the baseline does; while it runs the command never falls and
+// rises at least at the baseline's slow-build rate (2/s of the tracked
+// level, at least 20 bar/s) up to the demand, so the wheel goes on towards
+// its peak; it passes the bound of the law on mu_lo alone, which the same
+// run without the probe keeps (the test fails without the probe).
+TEST(PeakAwareAbs, TheTakeOverLiftsTheRebuildAndKeepsItGoing) {
+  PeakCase c;
+  c.p.abs_lower_bound_ratio = 0.5;
+  ASSERT_TRUE(c.p.abs_lower_bound_probe);  // the default
+  const double ratio = 0.7;
+  for (int w = 0; w < kNumWheels; ++w) {
+    c.bel.wheel[w].confident = false;
+    c.bel.wheel[w].mu_mean = 1.0;
+    c.bel.wheel[w].mu_lo = ratio;
+    c.bel.wheel[w].fy_peak = c.bel.wheel[w].fx_peak;
+  }
+  const double s_lo = c.p.abs_target_slip_fraction * ratio * 0.11;
+  const double demand = bar_to_pa(180.0), dt = 1e-3;
+  struct Trace {
+    std::vector<PerWheel<double>> cmd;
+    std::vector<PerWheel<bool>> lo;
+  };
+  auto run = [&](const ControllerParams& p) {
+    ControlStack stack(c.v, p, AbsMode::kPeakAware, TcsMode::kOff, EscMode::kOff);
+    Trace tr;
+    for (int k = 0; k < 900; ++k) {
+      const double t = dt * k;
+      const double slip = k >= 50 && k < 80 ? 0.4 : s_lo;  // a deep slip: the baseline dumps, then re-builds
+      SensorFrame s = frame(c.v, t, all(c.est.vx * (1.0 - slip)), -8.0);
+      ControlInputs in = inputs(&s, t, dt, demand);
+      in.estimate = &c.est;
+      in.belief = &c.bel;
+      tr.cmd.push_back(stack.step(in).pressure_cmd);
+      tr.lo.push_back(stack.status().abs_lower_bound_law);
+    }
+    return tr;
+  };
+  ControllerParams off = c.p, alone = c.p;
+  off.abs_lower_bound_ratio = 0.0;
+  alone.abs_lower_bound_probe = false;
+  const Trace probe = run(c.p), base = run(off), law = run(alone);
+  int first = -1;
+  for (std::size_t k = 0; k < probe.lo.size() && first < 0; ++k)
+    for (int w = 0; w < kNumWheels; ++w)
+      if (probe.lo[k][w]) first = static_cast<int>(k);
+  ASSERT_GE(first, 50) << "the take-over never ran, or ran at the onset";
+  for (int k = 0; k < first; ++k)
+    for (int w = 0; w < kNumWheels; ++w) ASSERT_EQ(probe.cmd[k][w], base.cmd[k][w]) << k << " " << w;
+  for (int w = 0; w < kNumWheels; ++w) {
+    if (probe.lo[first][w]) {
+      EXPECT_GE(probe.cmd[first][w], base.cmd[first][w]) << w;
+    }
+  }
+  int n_pairs = 0;
+  PerWheel<double> highest{};
+  for (std::size_t k = 1; k < probe.lo.size(); ++k) {
+    for (int w = 0; w < kNumWheels; ++w) {
+      if (!probe.lo[k][w]) continue;
+      highest[w] = std::max(highest[w], probe.cmd[k][w]);
+      if (!probe.lo[k - 1][w]) continue;
+      ++n_pairs;
+      const double prev = probe.cmd[k - 1][w];
+      const double rate = std::max(c.p.abs_slow_build_rate * prev, c.p.abs_slow_build_min_rate);
+      EXPECT_GE(probe.cmd[k][w], std::min(demand, prev + 0.999 * rate * dt)) << k << " " << w;
+    }
+  }
+  EXPECT_GT(n_pairs, 4 * 50);
+  // Above the law on mu_lo alone (feed-forward at mu_lo's target slip, the
+  // integral at its limit), which the run without the probe keeps.
+  for (int w = 0; w < kNumWheels; ++w) {
+    const double bound = (1.0 + c.p.abs_integral_limit) *
+                         (c.v.wheel_radius * ratio * c.bel.wheel[w].fx_peak +
+                          c.v.wheel_inertia * (1.0 - s_lo) * 8.0 / c.v.wheel_radius) /
+                         c.v.brake_gain[axle_of(w)];
+    EXPECT_GT(highest[w], bound) << w;
+    for (std::size_t k = 150; k < law.lo.size(); ++k) {
+      if (law.lo[k][w]) {
+        EXPECT_LE(law.cmd[k][w], bound + 1e-6) << k << " " << w;
+      }
+    }
+  }
+}
+
 // The take-over needs the wheel's own channel healthy
 // (abs_lower_bound_healthy_wheel): a wheel whose speed the estimator has
 // just rejected (wheel_consistent false, the estimate still healthy, so the
@@ -863,6 +957,14 @@ TEST(PeakAwareAbs, LowerBoundRatioKeyParsesAndIsRejectedOutsideZeroToOne) {
   }
   EXPECT_EQ(p.abs_lower_bound_lateral_max, 0.7);
   EXPECT_TRUE(p.abs_lower_bound_healthy_wheel);
+  EXPECT_TRUE(p.abs_lower_bound_probe);
+  {
+    ControllerParams q;
+    EXPECT_EQ(parse(R"({"abs_lower_bound_probe": false})", &q), "");
+    EXPECT_FALSE(q.abs_lower_bound_probe);
+    ControllerParams r;
+    EXPECT_NE(parse(R"({"abs_lower_bound_probe": 1})", &r).find("abs_lower_bound_probe"), std::string::npos);
+  }
   EXPECT_EQ(parse(R"({"abs_lower_bound_lateral_max": 1, "abs_lower_bound_healthy_wheel": false})", &p), "");
   EXPECT_EQ(p.abs_lower_bound_lateral_max, 1.0);
   EXPECT_FALSE(p.abs_lower_bound_healthy_wheel);

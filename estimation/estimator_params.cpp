@@ -126,6 +126,8 @@ void parse_estimator_keys(JsonObject& est, EstimatorParams* p) {
   p->sigma_r = est.positive_or("sigma_r_radps", p->sigma_r);
   p->sigma_p = est.positive_or("sigma_p_radps", p->sigma_p);
   p->sigma_omega = est.positive_or("sigma_omega_radps", p->sigma_omega);
+  p->sigma_omega_rel = est.nonnegative_or("sigma_omega_rel", p->sigma_omega_rel);
+  if (!(p->sigma_omega_rel < 0.1)) est.fail("sigma_omega_rel", "expected a relative noise from 0 to 0.1 (exclusive)");
   p->sigma_vx = est.positive_or("sigma_vx_mps", p->sigma_vx);
   p->sigma_vy = est.positive_or("sigma_vy_mps", p->sigma_vy);
   p->gss_x = est.number_or("gss_x_m", p->gss_x);

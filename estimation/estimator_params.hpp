@@ -147,6 +147,11 @@ struct EstimatorParams {
   double ax_model_error = 0.0;  // m/s^2 [0]
   double sigma_r = 0.002, sigma_p = 0.002;  // rad/s
   double sigma_omega = 0.1;                 // rad/s
+  // Relative noise of a tooth-wheel reading (the sensors' noise_rel: a
+  // period measurement's error scales with the speed), added in quadrature:
+  // variance sigma_omega^2 + (sigma_omega_rel omega_read)^2. 0 (default):
+  // the constant sigma_omega alone, as before.
+  double sigma_omega_rel = 0.0;             // [0]
   double sigma_vx = 0.05, sigma_vy = 0.05;  // m/s
   // Initial standard deviations.
   double p0_v = 0.5, p0_rate = 0.02, p0_phi = 0.01, p0_omega = 0.5, p0_force = 2000.0, p0_dforce = 2.0e4;

@@ -150,13 +150,15 @@ NoiseIdentResult identify_noise(const std::vector<SensorFrame>& frames, const Es
                           std::to_string(*field));
     }
   };
-  put("sigma_ax_mps2", res.sensor.sigma_ax, &p.sigma_ax);
-  put("sigma_ay_mps2", res.sensor.sigma_ay, &p.sigma_ay);
-  put("sigma_r_radps", res.sensor.sigma_r, &p.sigma_r);
-  put("sigma_p_radps", res.sensor.sigma_p, &p.sigma_p);
-  put("sigma_omega_radps", res.sensor.sigma_omega, &p.sigma_omega);
-  put("sigma_vx_mps", res.sensor.sigma_vx, &p.sigma_vx);
-  put("sigma_vy_mps", res.sensor.sigma_vy, &p.sigma_vy);
+  if (opt.sensor_noise) {
+    put("sigma_ax_mps2", res.sensor.sigma_ax, &p.sigma_ax);
+    put("sigma_ay_mps2", res.sensor.sigma_ay, &p.sigma_ay);
+    put("sigma_r_radps", res.sensor.sigma_r, &p.sigma_r);
+    put("sigma_p_radps", res.sensor.sigma_p, &p.sigma_p);
+    put("sigma_omega_radps", res.sensor.sigma_omega, &p.sigma_omega);
+    put("sigma_vx_mps", res.sensor.sigma_vx, &p.sigma_vx);
+    put("sigma_vy_mps", res.sensor.sigma_vy, &p.sigma_vy);
+  }
   if (!opt.process_noise) return res;
 
   // Coordinate search of the innovation likelihood over multipliers of the
@@ -168,6 +170,8 @@ NoiseIdentResult identify_noise(const std::vector<SensorFrame>& frames, const Es
   const Q qs[] = {{"q_dfx_N2_per_s3", &EstimatorParams::q_dfx},
                   {"q_dfy_N2_per_s3", &EstimatorParams::q_dfy},
                   {"q_v_m2_per_s3", &EstimatorParams::q_v},
+                  {"q_r_rad2_per_s3", &EstimatorParams::q_r},
+                  {"q_phi_rad2_per_s", &EstimatorParams::q_phi},
                   {"q_omega_rad2_per_s3", &EstimatorParams::q_omega}};
   double best = innovation_log_likelihood(frames, p);
   for (int sweep = 0; sweep < opt.sweeps; ++sweep) {

@@ -34,6 +34,9 @@ namespace griplab {
 struct NoiseIdentOptions {
   double window_s = 1.0;
   bool process_noise = true;
+  // false: keep base's measurement noise (the sensor specification the
+  // filter is given) and identify only the process noise against it.
+  bool sensor_noise = true;
   std::vector<double> grid = {0.01, 0.03, 0.1, 0.3, 1.0, 3.0, 10.0, 30.0, 100.0};
   int sweeps = 2;
 };

@@ -32,6 +32,7 @@ SensorHealth::SensorHealth(const EstimatorParams& p) {
   wheel_inertia_ = p.wheel_inertia > 0.0 ? p.wheel_inertia : 1.0;
   f_lim_ = kLimFriction * 0.5 * p.mass * kGravity;
   sigma_omega_ = p.sigma_omega;
+  sigma_omega_rel_ = p.sigma_omega_rel;
   t_zero_ = p.wheel_speed_min > 0.0 ? 2.0 * kPi / (p.wheel_teeth * p.wheel_speed_min) : 0.0;
 }
 
@@ -122,7 +123,9 @@ std::uint32_t SensorHealth::screen(const SensorFrame& s, const PerWheel<double>&
         const double td = std::abs(drive_torque[w]);
         const double up = (wheel_radius_ * f_lim_ + td) / wheel_inertia_;
         const double down = (kPadMargin * std::max(brake_torque[w], 0.0) + td + wheel_radius_ * f_lim_) / wheel_inertia_;
-        const double noise = kNoiseSigmas * std::sqrt(2.0) * sigma_omega_;
+        const double rel = sigma_omega_rel_ * std::max(om, last_accepted_[w]);
+        const double sd = rel > 0.0 ? std::sqrt(sigma_omega_ * sigma_omega_ + rel * rel) : sigma_omega_;
+        const double noise = kNoiseSigmas * std::sqrt(2.0) * sd;
         const double d = om - last_accepted_[w];
         bad = d > up * dt + noise || -d > down * dt + noise;
         if (bad) {

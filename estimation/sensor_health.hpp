@@ -127,6 +127,7 @@ class SensorHealth {
     double intermittent_window = 0.1;
   } params_;
   double wheel_radius_, wheel_inertia_, f_lim_, sigma_omega_, t_zero_;
+  double sigma_omega_rel_ = 0.0;  // EstimatorParams::sigma_omega_rel
 
   std::array<Repeat, kChannels> rep_{};
   PerWheel<double> last_accepted_{0.0, 0.0, 0.0, 0.0};

@@ -461,6 +461,7 @@ void TireForceEstimator::wheel_reading_model(const SensorFrame& s, Filter::MeasV
       (*r)(kZOmegaFL + w) += p.wheel_speed_min * p.wheel_speed_min / 3.0;
       continue;
     }
+    (*r)(kZOmegaFL + w) += p.sigma_omega_rel * p.sigma_omega_rel * s.omega[w] * s.omega[w];
     const double om = std::max({std::abs(filter_.x()(Model::kOmega + w)), p.wheel_speed_min, 0.1});
     const double A = std::min(pitch / om, wheel_interval_);
     u_.omega_lag[w] = 0.5 * since + 0.5 * A;

@@ -10,6 +10,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <cstdlib>
 #include <functional>
 #include <memory>
 #include <cstring>
@@ -21,6 +22,7 @@
 #include "common/units.hpp"
 #include "tests/estimation/estimator_key_errors.hpp"
 #include "estimation/estimator_params.hpp"
+#include "estimation/noise_identification.hpp"
 #include "estimation/tire_force_estimator.hpp"
 #include "plant/sensor_faults.hpp"
 #include "plant/sensors.hpp"
@@ -327,7 +329,19 @@ TEST(EstimatorOnPlant, SteadyCorneringRollAndNormalLoadsOnThreeVehicles) {
 // NEES over the 15 states with a truth (vx, vy, r, p, phi, omega x4, Fx x4,
 // Fy x2) and NIS, each averaged and compared with its two-sided 95 %
 // chi-square bounds.
-void consistency(const char* name, const std::vector<Sample>& run) {
+struct Consistency {
+  double nees = 0.0, nees_lo = 0.0, nees_hi = 0.0, nis = 0.0, nis_lo = 0.0, nis_hi = 0.0;
+};
+
+// Replays the run's sensor frames through an estimator with `p` (the same
+// update calls as online) and measures NEES and NIS.
+Consistency consistency(const char* name, const std::vector<Sample>& recorded, const EstimatorParams& p) {
+  TireForceEstimator est_filter(p);
+  std::vector<Sample> run = recorded;
+  for (Sample& s : run) {
+    s.est = {est_filter.update(s.sensors)};
+    s.nis_parts = est_filter.filter().last_update();
+  }
   using Model = EstimationModel;
   const int idx[15] = {Model::kVx, Model::kVy, Model::kR, Model::kP, Model::kPhi, Model::kOmega, Model::kOmega + 1,
                        Model::kOmega + 2, Model::kOmega + 3, Model::kFx, Model::kFx + 1, Model::kFx + 2, Model::kFx + 3,
@@ -370,15 +384,114 @@ void consistency(const char* name, const std::vector<Sample>& run) {
   std::printf("\n  per channel mean nu^2/S_ii (ax ay r p omega x4 vx vy):");
   for (int c = 0; c < kEstMeasurements; ++c) std::printf(" %.2f", chan_n[c] ? chan[c] / chan_n[c] : 0.0);
   std::printf("\n");
-  GRIPLAB_TARGET(nees / k >= nees_lo && nees / k <= nees_hi,
-                 name << ": NEES mean " << nees / k << " outside the 95 % bounds " << nees_lo << ".." << nees_hi);
-  GRIPLAB_TARGET(nis / k_nis >= nis_lo && nis / k_nis <= nis_hi,
-                 name << ": NIS mean " << nis / k_nis << " outside the 95 % bounds " << nis_lo << ".." << nis_hi);
+  return {nees / k, nees_lo, nees_hi, nis / k_nis, nis_lo, nis_hi};
+}
+
+void expect_consistent(const char* name, const std::vector<Sample>& run, const EstimatorParams& p) {
+  const Consistency c = consistency(name, run, p);
+  GRIPLAB_TARGET(c.nees >= c.nees_lo && c.nees <= c.nees_hi,
+                 name << ": NEES mean " << c.nees << " outside the 95 % bounds " << c.nees_lo << ".." << c.nees_hi);
+  GRIPLAB_TARGET(c.nis >= c.nis_lo && c.nis <= c.nis_hi,
+                 name << ": NIS mean " << c.nis << " outside the 95 % bounds " << c.nis_lo << ".." << c.nis_hi);
   GRIPLAB_TARGETS_DONE();
 }
 
-TEST(EstimatorOnPlant, ConsistencyNeesAndNisInsideChiSquareBoundsBraking) { consistency("dry ramp", dry_ramp()); }
-TEST(EstimatorOnPlant, ConsistencyNeesAndNisInsideChiSquareBoundsRampSteer) { consistency("ramp steer", steer_ramp()); }
+// The consistent configuration (data/estimator/consistent_noise.json): R from
+// the sensor specification the filter is given (the plant's SensorConfig
+// defaults: IMU white noise, the tooth wheels' relative noise), process noise
+// identified by innovation maximum likelihood (identify_noise with R fixed)
+// on seed 2 of the ramp steer, not on the runs tested here (seed 1).
+const std::string kConsistentNoise = std::string(GRIPLAB_SOURCE_DIR) + "/data/estimator/consistent_noise.json";
+
+EstimatorParams consistent_params() {
+  EstimatorParams p = nominal();
+  Json j = load_json_file(kConsistentNoise);
+  JsonObject o(j, kConsistentNoise, "estimator");
+  parse_estimator_keys(o, &p);
+  return p;
+}
+
+TEST(EstimatorOnPlant, ConsistencyNeesAndNisInsideChiSquareBoundsBraking) { expect_consistent("dry ramp", dry_ramp(), nominal()); }
+TEST(EstimatorOnPlant, ConsistencyNeesAndNisInsideChiSquareBoundsRampSteer) { expect_consistent("ramp steer", steer_ramp(), nominal()); }
+TEST(EstimatorOnPlant, ConsistencyWithTheIdentifiedNoiseFileBraking) { expect_consistent("dry ramp, noise file", dry_ramp(), consistent_params()); }
+TEST(EstimatorOnPlant, ConsistencyWithTheIdentifiedNoiseFileRampSteer) {
+  expect_consistent("ramp steer, noise file", steer_ramp(), consistent_params());
+}
+
+// The noise file's process noise is what the documented procedure gives:
+// identify_noise from the default intensities with the file's (specification)
+// R fixed, on seed 2 of the ramp steer, reproduces every q of the file within
+// a factor 1.5 (the search is deterministic; the factor allows for a changed
+// grid step), and on seed 2 of the braking ramp (a different manoeuvre) within
+// a factor 10 (the roll noise is weakly identified without roll excitation).
+TEST(EstimatorOnPlant, NoiseFileProcessNoiseIsTheInnovationMaximumLikelihoodOfAnotherSeed) {
+  const EstimatorParams file = consistent_params();
+  EstimatorParams start = nominal();  // default q, the file's R
+  start.sigma_ax = file.sigma_ax;
+  start.sigma_ay = file.sigma_ay;
+  start.sigma_r = file.sigma_r;
+  start.sigma_p = file.sigma_p;
+  start.sigma_omega = file.sigma_omega;
+  start.sigma_omega_rel = file.sigma_omega_rel;
+  for (int which = 0; which < 2; ++which) {
+    PlantRun r = which == 0 ? ramp_steer() : ramp_brake(1.0, 80.0);
+    r.seed = 2;
+    r.estimators.clear();
+    const auto run = simulate(r);
+    std::vector<SensorFrame> frames;
+    for (const Sample& s : run) frames.push_back(s.sensors);
+    NoiseIdentOptions opt;
+    opt.sensor_noise = false;
+    const NoiseIdentResult res = identify_noise(frames, start, opt);
+    std::printf("identified on %s seed 2 (R fixed):", which == 0 ? "ramp steer" : "dry ramp");
+    for (const auto& [k, v] : res.keys) std::printf(" %s %.17g", k.c_str(), v);
+    std::printf("\n");
+    EXPECT_EQ(res.keys.size(), 6u);  // only the process-noise keys: R was kept
+    EstimatorParams p = start;
+    Json j = res.noise_file();
+    JsonObject o(j, "identified", "estimator");
+    parse_estimator_keys(o, &p);
+    const double f = which == 0 ? 1.5 : 10.0;
+    for (auto [got, want] : {std::pair{p.q_dfx, file.q_dfx}, {p.q_dfy, file.q_dfy}, {p.q_v, file.q_v}, {p.q_r, file.q_r},
+                             {p.q_phi, file.q_phi}, {p.q_omega, file.q_omega}}) {
+      EXPECT_LE(got, f * want);
+      EXPECT_GE(got, want / f);
+    }
+  }
+}
+
+// Accuracy with the noise file (the cost of consistency), printed beside the
+// default's targets.
+TEST(EstimatorOnPlant, AccuracyWithTheIdentifiedNoiseFile) {
+  const EstimatorParams p = consistent_params();
+  for (int which = 0; which < 2; ++which) {
+    std::vector<Sample> run = which == 0 ? dry_ramp() : simulate(ramp_brake(0.3, 25.0));
+    const auto est = replay(run, p);
+    for (std::size_t i = 0; i < run.size(); ++i) run[i].est = {est[i]};
+    print_fx(which == 0 ? "dry ramp, noise file" : "snow ramp, noise file", fx_stats(run, 0), run);
+  }
+  std::vector<Sample> run = steer_ramp();
+  const auto est = replay(run, p);
+  PerAxle<std::vector<double>> ea;
+  PerWheel<std::vector<double>> ez;
+  double fy_axle_max = 0.0, fz_max = 0.0;
+  for (std::size_t i = 0; i < run.size(); ++i) {
+    if (!est[i].valid) continue;
+    const TruthFrame& t = run[i].truth;
+    for (int a = 0; a < kNumAxles; ++a) {
+      const double ft = t.fy[wheel_of(a, true)] + t.fy[wheel_of(a, false)];
+      ea[a].push_back(est[i].fy_axle[a] - ft);
+      fy_axle_max = std::max(fy_axle_max, std::abs(ft));
+    }
+    for (int w = 0; w < kNumWheels; ++w) {
+      ez[w].push_back(est[i].fz[w] - t.fz[w]);
+      fz_max = std::max(fz_max, t.fz[w]);
+    }
+  }
+  std::printf("ramp steer, noise file: axle Fy RMSE f %.0f r %.0f N of %.0f (%.2f / %.2f %%); Fz RMSE %.0f %.0f %.0f %.0f of %.0f N\n",
+              rms(ea[0]), rms(ea[1]), fy_axle_max, 100.0 * rms(ea[0]) / fy_axle_max, 100.0 * rms(ea[1]) / fy_axle_max, rms(ez[0]),
+              rms(ez[1]), rms(ez[2]), rms(ez[3]), fz_max);
+}
 
 TEST(EstimatorOnPlant, KalmanBucyAndContinuousDiscreteAgreeAt1kHz) {
   PlantRun r = ramp_brake(1.0, 80.0);

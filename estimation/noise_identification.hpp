@@ -10,9 +10,10 @@
 // Wheel speeds: noise proportional to speed in a tooth-wheel sensor, so the
 // value is for the segment's speed (documented in docs/estimate.md).
 //
-// Process noise: innovation-based maximum likelihood. With the identified R,
+// Process noise: innovation-based maximum likelihood. With the identified R
+// (or, with sensor_noise = false, the R of `base`: the sensor specification),
 // the estimator (TireForceEstimator) runs over the log for multipliers m_j of
-// the intensity groups (q_dfx, q_dfy, q_v, q_omega); the score is the
+// the intensity groups (q_dfx, q_dfy, q_v, q_r, q_phi, q_omega); the score is the
 // innovation log-likelihood
 //   L = -1/2 sum_k [ nu_k' S_k^-1 nu_k + sum_i ln S_k,ii ]
 // (ln det S_k replaced by the sum of the logs of its diagonal, which the

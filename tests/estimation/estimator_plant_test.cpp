@@ -460,15 +460,30 @@ TEST(EstimatorOnPlant, NoiseFileProcessNoiseIsTheInnovationMaximumLikelihoodOfAn
   }
 }
 
-// Accuracy with the noise file (the cost of consistency), printed beside the
-// default's targets.
+// Accuracy with the noise file against the default's targets (Fx RMSE 5 %
+// dry and snow, 10 % with the wrong model, axle Fy and Fz 5 % in the ramp
+// steer).
 TEST(EstimatorOnPlant, AccuracyWithTheIdentifiedNoiseFile) {
   const EstimatorParams p = consistent_params();
   for (int which = 0; which < 2; ++which) {
     std::vector<Sample> run = which == 0 ? dry_ramp() : simulate(ramp_brake(0.3, 25.0));
     const auto est = replay(run, p);
     for (std::size_t i = 0; i < run.size(); ++i) run[i].est = {est[i]};
-    print_fx(which == 0 ? "dry ramp, noise file" : "snow ramp, noise file", fx_stats(run, 0), run);
+    const FxStats st = fx_stats(run, 0);
+    print_fx(which == 0 ? "dry ramp, noise file" : "snow ramp, noise file", st, run);
+    EXPECT_LE(st.worst_ratio(), 0.05);  // the default's target
+  }
+  for (double pad : {1.2, 0.8}) {
+    EstimatorParams q = p;
+    Json j = {{"mass_scale", 1.1}, {"yaw_inertia_scale", 0.9}, {"pad_friction_scale", pad}};
+    JsonObject o(j, "test", "estimator");
+    parse_estimator_keys(o, &q);
+    std::vector<Sample> run = dry_ramp();
+    const auto est = replay(run, q);
+    for (std::size_t i = 0; i < run.size(); ++i) run[i].est = {est[i]};
+    const FxStats st = fx_stats(run, 0);
+    print_fx(pad > 1.0 ? "wrong model pad x1.2, noise file" : "wrong model pad x0.8, noise file", st, run);
+    EXPECT_LE(st.worst_ratio(), 0.10);
   }
   std::vector<Sample> run = steer_ramp();
   const auto est = replay(run, p);
@@ -491,6 +506,8 @@ TEST(EstimatorOnPlant, AccuracyWithTheIdentifiedNoiseFile) {
   std::printf("ramp steer, noise file: axle Fy RMSE f %.0f r %.0f N of %.0f (%.2f / %.2f %%); Fz RMSE %.0f %.0f %.0f %.0f of %.0f N\n",
               rms(ea[0]), rms(ea[1]), fy_axle_max, 100.0 * rms(ea[0]) / fy_axle_max, 100.0 * rms(ea[1]) / fy_axle_max, rms(ez[0]),
               rms(ez[1]), rms(ez[2]), rms(ez[3]), fz_max);
+  for (int a = 0; a < kNumAxles; ++a) EXPECT_LE(rms(ea[a]), 0.05 * fy_axle_max);
+  for (int w = 0; w < kNumWheels; ++w) EXPECT_LE(rms(ez[w]), 0.05 * fz_max);
 }
 
 TEST(EstimatorOnPlant, KalmanBucyAndContinuousDiscreteAgreeAt1kHz) {
@@ -795,7 +812,40 @@ TEST(EstimatorParams, ScenarioKeysApplyAndUnknownKeysAreErrors) {
     EXPECT_EQ(q.ax_model_error, 0.5);
   }
   expect_estimator_key_errors(base, {Json{{"bogus", 1}}, Json{{"form", "ekf"}}, Json{{"mass_scale", -1.0}}, Json{{"gate_probability", 1.5}},
-                          Json{{"rolling_resistance", 0.01}}, Json{{"ax_model_error_mps2", -0.1}}});
+                          Json{{"rolling_resistance", 0.01}}, Json{{"ax_model_error_mps2", -0.1}}, Json{{"sigma_omega_rel", -0.001}},
+                          Json{{"sigma_omega_rel", 0.2}}});
+}
+
+// sigma_omega_rel adds (sigma_omega_rel omega_read)^2 to a wheel reading's
+// variance and nothing else: on the first update (same P0, same state) the
+// innovation variances differ by exactly that on the wheel channels, 0 on
+// the others; and 0 is bitwise the estimator without the key.
+TEST(EstimatorParams, RelativeWheelSpeedNoiseAddsItsVarianceToTheReading) {
+  const auto& run = dry_ramp();
+  EstimatorParams rel = nominal();
+  rel.sigma_omega_rel = 0.001;
+  TireForceEstimator a(nominal()), b(rel);
+  std::size_t i = 0;
+  for (; i < run.size(); ++i) {
+    a.update(run[i].sensors);
+    b.update(run[i].sensors);
+    if (a.filter().last_update().dof > 0) break;
+  }
+  ASSERT_LT(i, run.size());
+  const auto& ia = a.filter().last_update();
+  const auto& ib = b.filter().last_update();
+  int wheels = 0;
+  for (int c = 0; c < kEstMeasurements; ++c) {
+    const bool wheel = c >= kZOmegaFL && c < kZOmegaFL + kNumWheels && (ia.used & (1u << c));
+    const double om = wheel ? run[i].sensors.omega[c - kZOmegaFL] : 0.0;
+    const double want = wheel ? 1e-6 * om * om : 0.0;
+    EXPECT_NEAR(ib.innovation_var(c) - ia.innovation_var(c), want, 1e-9 * (1.0 + ia.innovation_var(c))) << c;
+    wheels += wheel && om > 10.0;
+  }
+  EXPECT_EQ(wheels, 4);
+  rel.sigma_omega_rel = 0.0;
+  const auto x = replay(run, rel), y = replay(run, nominal());
+  for (std::size_t k = 0; k < run.size(); ++k) ASSERT_EQ(std::memcmp(&x[k].fx, &y[k].fx, sizeof x[k].fx), 0) << k;
 }
 
 }  // namespace

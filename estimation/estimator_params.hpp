@@ -216,9 +216,10 @@ struct EstimatorParams {
   // mode (sensor_health.hpp): a faulty reading must be flagged, not absorbed.
   // Off by default: it removes the fault-free false alarm with the baseline
   // ABS (unhealthy from 1.8 s, 4 seeds: 9.1 -> 2.4 %) but costs figures
-  // elsewhere (peak-aware worst-wheel Fx RMSE dry 13.2 -> 15.5 %, snow 42.5 ->
-  // 45.2 %; brake_jump_high_low peak-aware stop +1.2 %, its belief within
-  // 0.05 97.0 -> 95.0 %; brake_in_turn peak-aware seed 3 35.3 -> 44.1 m).
+  // elsewhere (brake_jump_high_low peak-aware stop +1.2 %, its belief within
+  // 0.05 97.0 -> 95.0 %; brake_in_turn peak-aware seed 3 35.3 -> 44.1 m),
+  // which the speed bound removes; with the bound and common_mode_excludes_ax
+  // every sensor-fault target is met, but see there (README, falarm).
   bool adaptive_force_noise = false;
   double force_noise_gain = 0.5;          // g, per fused reading
   double force_noise_max_scale = 1000.0;  // largest s_w
@@ -235,13 +236,26 @@ struct EstimatorParams {
   // max(1, (v_max,w / v)^6) (and force_noise_max_scale): 1 above v_max,w.
   // Sedan: v_max 14 m/s (front), 11 m/s (rear). force_noise_max_speed > 0
   // sets v_max for every wheel instead (m/s); 0: computed as above.
-  // Off by default (README, health9b): with it the default suite's stops and
-  // beliefs and brake_in_turn equal the filter without the rule, and the
-  // fault-free baseline false alarm is 2.7 %, but two sensor-fault targets
-  // that the unbounded rule holds are missed (imu_bias_step: baseline vx error
-  // after 1.16 m/s, limit 1.0; peak-aware stop +16.6 %, limit 15 %).
+  // Off by default (README, health9b, falarm): with it the default suite's
+  // stops and beliefs and brake_in_turn equal the filter without the rule,
+  // and the fault-free baseline false alarm is 2.7 %. Alone it misses two
+  // imu_bias_step targets (baseline vx error after 1.16 m/s, limit 1.0;
+  // peak-aware stop +16.6 %, limit 15 %): the bias leaves vx 0.8 m/s high,
+  // which common_mode_excludes_ax halves.
   bool force_noise_speed_bound = false;
   double force_noise_max_speed = 0.0;
+  // While the CUSUM on the wheels' common-mode innovation is in alarm
+  // (sensor_health.hpp: an ax bias or a wheel-speed delay), ax is left out of
+  // the update. Fused, an ax bias is taken up by the force states and, through
+  // them, integrated into vx, which the wheel speeds do not observe in
+  // braking (every slip is free): after +2 m/s^2 for 0.5 s vx stayed 0.8 m/s
+  // high for more than a second; left out, about half of that. The CUSUM
+  // never alarms in fault-free runs of the true model, so they are bitwise
+  // unchanged. Off by default: a wrong brake model (pad friction x0.8) also
+  // makes the CUSUM alarm, and leaving ax out then trusts the wrong brake
+  // torques (EstimatorOnPlant.WrongModelMassInertiaAndPadFriction worst Fx
+  // RMSE 7.2 -> 10.9 %, limit 10 %; README, falarm).
+  bool common_mode_excludes_ax = false;
   // Sensor-level fault checks (estimation/sensor_health.hpp): repeats
   // (stuck, clipped), the gyro range, the wheel-speed rate bound and zero
   // test, and a CUSUM on the wheel speeds' common-mode normalised innovation.
@@ -277,7 +291,8 @@ EstimatorParams estimator_params_from_vehicle(const VehicleParams& v);
 //   wheel_cusum_drift [2], wheel_cusum_threshold [10], health_min_speed_mps [5],
 //   fault_hold_s [0.05], intermittent_window_s [0.1]
 //   adaptive_force_noise (bool) [false], force_noise_gain [0.5], force_noise_max_scale [1000],
-//   force_noise_speed_bound (bool) [false], force_noise_max_speed_mps [0 = from the estimator's parameters]
+//   force_noise_speed_bound (bool) [false], force_noise_max_speed_mps [0 = from the estimator's parameters],
+//   common_mode_excludes_ax (bool) [false]
 // Unknown key -> InputError naming it. Calls est.finish().
 void parse_estimator_keys(JsonObject& est, EstimatorParams* p);
 

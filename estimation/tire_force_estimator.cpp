@@ -178,6 +178,13 @@ const TireForceEstimate& TireForceEstimator::update(const SensorFrame& s) {
     td[w] = std::max(std::abs(u_.drive_torque[w]), std::abs(u_new.drive_torque[w]));
   }
   std::uint32_t used_mask = mask & ~health_.screen(s, tb, td);
+  // A common-mode alarm (an ax bias or a wheel-speed delay) leaves ax out
+  // while it holds: fused, a biased ax is integrated into vx, which the wheel
+  // speeds do not observe in braking (the slips are free), and vx stays off
+  // by the bias times its duration long after the fault (README, falarm;
+  // off by default: EstimatorParams::common_mode_excludes_ax).
+  ax_excluded_ = params_.common_mode_excludes_ax && health_.cusum_alarm() && (used_mask & (1u << kZAx));
+  if (ax_excluded_) used_mask &= ~(1u << kZAx);
   u_ = u_new;
   pitch_to(s.t);
   Filter::MeasVec r = filter_.config().r;

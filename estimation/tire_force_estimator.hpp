@@ -61,6 +61,9 @@ class TireForceEstimator {
   // Per wheel, v_max,w of the scale's speed bound (EstimatorParams::force_noise_max_speed);
   // 0 until the reading interval is known.
   const PerWheel<double>& force_noise_max_speed() const { return force_noise_vmax_; }
+  // The accelerometer's ax was left out of the last update because the
+  // common-mode CUSUM was in alarm (EstimatorParams::common_mode_excludes_ax).
+  bool ax_excluded() const { return ax_excluded_; }
   // The pitch and heave model behind the normal loads' longitudinal transfer
   // (used when EstimatorParams::pitch_dynamics is set).
   const PitchModel& pitch_model() const { return pitch_; }
@@ -111,6 +114,7 @@ class TireForceEstimator {
   // v_max,w for the reading interval it was computed for.
   PerWheel<double> force_noise_vmax_{0.0, 0.0, 0.0, 0.0};
   double force_noise_vmax_interval_ = -1.0;
+  bool ax_excluded_ = false;
   double wheel_gate_ = 0.0;  // chi2(1, gate_probability): the gate of one wheel-speed channel
   PerWheel<double> wheel_flag_t_{-1e9, -1e9, -1e9, -1e9};  // last time each wheel's speed was over the gate  // since when each wheel has had no brake or drive torque  // shortest interval between readings seen, s
 };

@@ -120,7 +120,7 @@ TEST(AdaptiveForceNoise, ScaleIsOneWhileConsistentAndFollowsItsRuleWhenAWheelLea
 
 TEST(AdaptiveForceNoise, SpeedBoundIsWhereTheWheelTireModeOutrunsTheFilterAndHoldsTheScaleAtOneAboveIt) {
   EstimatorParams p = nominal();
-  EXPECT_FALSE(p.force_noise_speed_bound);  // off by default (README, health9b)
+  EXPECT_FALSE(p.force_noise_speed_bound);  // off by default (README, health9b, falarm)
   EXPECT_EQ(p.force_noise_max_speed, 0.0);  // computed from the estimator's parameters
   p.adaptive_force_noise = true;
   p.force_noise_speed_bound = true;
@@ -157,7 +157,9 @@ TEST(AdaptiveForceNoise, KeysApplyAndBadValuesAreErrors) {
   EstimatorParams p = nominal();
   EXPECT_EQ(p.force_noise_gain, 0.5);
   EXPECT_EQ(p.force_noise_max_scale, 1000.0);
-  Json j = {{"adaptive_force_noise", true}, {"force_noise_gain", 0.25}, {"force_noise_max_scale", 50.0}, {"force_noise_speed_bound", true}, {"force_noise_max_speed_mps", 8.0}};
+  EXPECT_FALSE(p.common_mode_excludes_ax);
+  Json j = {{"adaptive_force_noise", true}, {"force_noise_gain", 0.25}, {"force_noise_max_scale", 50.0}, {"force_noise_speed_bound", true},
+            {"force_noise_max_speed_mps", 8.0}, {"common_mode_excludes_ax", true}};
   JsonObject o(j, "s.json", "estimator");
   parse_estimator_keys(o, &p);
   EXPECT_TRUE(p.adaptive_force_noise);
@@ -165,8 +167,9 @@ TEST(AdaptiveForceNoise, KeysApplyAndBadValuesAreErrors) {
   EXPECT_EQ(p.force_noise_max_scale, 50.0);
   EXPECT_TRUE(p.force_noise_speed_bound);
   EXPECT_EQ(p.force_noise_max_speed, 8.0);
+  EXPECT_TRUE(p.common_mode_excludes_ax);
   expect_estimator_key_errors(nominal(), {Json{{"force_noise_gain", 0.0}}, Json{{"force_noise_gain", 3.0}}, Json{{"force_noise_max_scale", 0.5}}, Json{{"force_noise_max_speed_mps", -1.0}},
-                          Json{{"adaptive_force_noise", 1.0}}, Json{{"adaptive_force_noises", true}}});
+                          Json{{"adaptive_force_noise", 1.0}}, Json{{"adaptive_force_noises", true}}, Json{{"common_mode_excludes_ax", 1.0}}});
 }
 
 }  // namespace

@@ -307,14 +307,16 @@ TEST(SensorFaultClosedLoop, PeakAwareAbs) {
 // The fault-free false alarm of the baseline ABS (BaselineAbs above, with the
 // default estimator) is a real loss of track below about 6 m/s, in deep ABS
 // cycling: the tire forces move by kilonewtons in 20 ms, faster than the force
-// random walk allows. With the innovation-matched force noise
-// (estimator.adaptive_force_noise, off by default: README) the filter keeps
-// track: the same fault-free runs are unhealthy in at most 5 % of the samples
-// from 0.3 s after the window (mean over the seeds; 9.1 % without it), and the
-// speed estimate stays within 1 m/s of the truth from 0.5 s after it.
+// random walk allows. With the innovation-matched force noise and its speed
+// bound (estimator.adaptive_force_noise, force_noise_speed_bound: off by
+// default, README) the filter keeps track: the same
+// fault-free runs are unhealthy in at most 5 % of the samples from 0.3 s after
+// the window (mean over the seeds; 9.1 % without it), and the speed estimate
+// stays within 1 m/s of the truth from 0.5 s after it.
 TEST(SensorFaultClosedLoop, AdaptiveForceNoiseRemovesTheBaselineFalseAlarm) {
   std::vector<Override> ov = base_overrides("baseline");
   ov.push_back({"estimator.adaptive_force_noise", "true"});
+  ov.push_back({"estimator.force_noise_speed_bound", "true"});
   double sum_after = 0.0, worst_vx = 0.0;
   for (int seed = 1; seed <= kSeeds; ++seed) {
     std::vector<Override> o = ov;
@@ -331,6 +333,25 @@ TEST(SensorFaultClosedLoop, AdaptiveForceNoiseRemovesTheBaselineFalseAlarm) {
   }
   EXPECT_LE(sum_after / kSeeds, 0.05);
   EXPECT_LE(worst_vx, 1.0);
+}
+
+// The same keys with estimator.common_mode_excludes_ax (off by default:
+// README, falarm): ax is left out while the common-mode CUSUM is in alarm, so
+// an ax bias is not integrated into vx, and every target of BaselineAbs and
+// PeakAwareAbs is met (asserted, not a skipped target). Without the exclusion
+// the speed bound misses two imu_bias_step targets (baseline vx error after
+// 1.16 m/s, limit 1.0; peak-aware stop +16.6 %, limit 15 %).
+TEST(SensorFaultClosedLoop, AdaptiveForceNoiseWithAxExclusionMeetsEveryFaultTarget) {
+  for (const char* abs : {"baseline", "peak_aware"}) {
+    std::vector<Override> ov = base_overrides(abs);
+    ov.push_back({"estimator.adaptive_force_noise", "true"});
+    ov.push_back({"estimator.force_noise_speed_bound", "true"});
+    ov.push_back({"estimator.common_mode_excludes_ax", "true"});
+    print_header();
+    check_cases(kBrakeDry, ov, abs, cases(), kStart, kEnd);
+    EXPECT_EQ(test::unmet_targets(), "") << abs;
+    test::unmet_targets().clear();
+  }
 }
 
 // Gyro saturation shows only where the yaw rate exceeds the range (in

@@ -160,6 +160,8 @@ void parse_controller_keys(JsonObject& j, ControllerParams* p) {
   read(j, "abs_lower_bound_lateral_max", &p->abs_lower_bound_lateral_max, 1.0, R::kNonnegative);
   if (p->abs_lower_bound_lateral_max > 1.0) j.fail("abs_lower_bound_lateral_max", "expected a fraction in [0, 1]");
   p->abs_lower_bound_healthy_wheel = j.boolean_or("abs_lower_bound_healthy_wheel", p->abs_lower_bound_healthy_wheel);
+  read(j, "abs_rise_probe_sigma", &p->abs_rise_probe_sigma, 1.0, R::kNonnegative);
+  p->abs_lower_bound_probe = j.boolean_or("abs_lower_bound_probe", p->abs_lower_bound_probe);
   if (p->abs_belief_upper_margin >= 1.0) j.fail("abs_belief_upper_margin", "expected a fraction in [0, 1) (0: off)");
   p->abs_per_wheel_fallback = j.boolean_or("abs_per_wheel_fallback", p->abs_per_wheel_fallback);
   read(j, "abs_fault_return_s", &p->abs_fault_return, 1.0, R::kNonnegative);
@@ -613,7 +615,17 @@ Actuation ControlStack::step(const ControlInputs& in) {
           pws = PeakAwareAbs::WheelState{};
           if (BaselineAbs::active(bws)) m.peak.align(w, pi, BaselineAbs::output(bws, demand[w]), &pws);
         }
-        const double law = m.peak.step(w, pi, &pws);
+        double law = m.peak.step(w, pi, &pws);
+        // The take-over under the baseline's re-build (abs_lower_bound_probe):
+        // never below the slow build, which keeps the wheel going to its peak
+        // (the evidence the belief needs to become confident).
+        if (!confident && p.abs_lower_bound_probe) {
+          const double rebuild = BaselineAbs::output(bws, demand[w]);
+          if (rebuild > law) {
+            law = rebuild;
+            m.peak.align(w, pi, rebuild, &pws);
+          }
+        }
         pressure[w] = std::min(demand[w], law);
         limited[w] = law < demand[w];
         limit[w] = law;
@@ -621,6 +633,18 @@ Actuation ControlStack::step(const ControlInputs& in) {
         status_.abs_peak_law[w] = true;
         status_.abs_lower_bound_law[w] = !confident;
       } else {
+        // Hand-back on a suspected rise (abs_rise_probe_sigma): the wheel
+        // delivers more than its believed peak, so the law's pressure is no
+        // lock level; the baseline re-builds fast until the wheel slips.
+        if (m.peak_used[w] && !oracle && p.abs_rise_probe_sigma > 0.0 && b != nullptr && estimate_finite(e) &&
+            braking) {
+          const double fx_peak = b->wheel[w].fx_peak;
+          const double sd = std::sqrt(std::max(e->fx_var[w], 0.0));
+          if (std::isfinite(fx_peak) && std::abs(e->fx[w]) - p.abs_rise_probe_sigma * sd > fx_peak) {
+            bws.lock_known = false;
+            status_.abs_rise_probe[w] = true;
+          }
+        }
         pressure[w] = BaselineAbs::output(bws, demand[w]);
         limited[w] = BaselineAbs::active(bws) && bws.p_cmd < demand[w];
         limit[w] = bws.p_cmd;

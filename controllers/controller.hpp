@@ -223,6 +223,43 @@ struct ControllerParams {
   // the wheel's speed consistent with the filter (wheel_consistent). true:
   // required; false: the checks of a confident belief only.
   bool abs_lower_bound_healthy_wheel = true;  // [abs_lower_bound_healthy_wheel]
+  // Probing after a suspected rise (peak-aware only). When the peak-aware
+  // law hands a wheel back to the baseline (its belief is no longer
+  // confident) while the wheel's estimated braking force exceeds the peak
+  // its belief promised, |Fx_w| - z sigma_Fx,w > fx_peak_w with z this key,
+  // the road has more friction than the belief held (a low-to-high jump
+  // the belief has not followed yet): the pressure the law applied is no
+  // lock level, so the baseline forgets it (lock_known = false) and
+  // re-builds at its fast rate until the wheel slips, instead of the slow
+  // build scaled by the old, low-friction level. The wheel then reaches the
+  // new peak's slip, where the hypotheses differ and the belief can follow.
+  // 0: off. Off by default (2.0 measured, README jump): the low-to-high
+  // jump stops 11 % shorter on the sedan (4 seeds, 62.4 -> 55.8 m) and on
+  // volvo_v40 (70.9 -> 64.4 m), and the sedan's belief follows the jump
+  // sooner; but on volvo_v40 the probe also runs on dry (its belief is
+  // low there, the EKBF's vx 0.6 m/s high) and the baseline's cycling that
+  // follows leaves the wheels without evidence (within 0.05: dry 70.9 ->
+  // 65.2 %, jump 67.8 -> 59.5 %, means of 4 seeds).
+  double abs_rise_probe_sigma = 0.0;  // [abs_rise_probe_sigma] (2.0 measured)
+  // The baseline's re-build keeps probing under the take-over (the take-over
+  // only): the command is the larger of the law on mu_lo and the baseline's
+  // slow build (tracked from the applied pressure), and the law's integral
+  // is aligned to the applied pressure when the re-build is the larger. The
+  // law on mu_lo then lifts the re-build to the lower bound's level at once
+  // and never holds the wheel below where the baseline would have it; the
+  // wheel still goes on to its peak, where the baseline holds or dumps it
+  // (and the take-over ends: once per stop and wheel). Why: a wheel held at
+  // mu_lo's target slip, on the stable side of the peak, gives the belief
+  // no evidence of the peak, so it never becomes confident and its interval
+  // widens (volvo_v40 snow, seed 1: the fronts on the take-over from 0.8 to
+  // 6.5 s, never confident; mu_lo stays at 0.23 while mu_mean drifts 0.31 ->
+  // 0.40, so mu_lo / mu_mean and with it the target slip fall, 0.75 -> 0.5,
+  // and the fronts go from 20 to 9 bar while the baseline holds 20 bar;
+  // 147.4 m against 140.8 m with the take-over off, 137.1 m with the probe).
+  // Measured with the take-over on (README, dryon): volvo_v40 snow 148.6 ->
+  // 137.9 m (off 140.1, 4 seeds), sedan dry seed 1 35.81 -> 35.86 m.
+  // false: the law on mu_lo alone (the former take-over).
+  bool abs_lower_bound_probe = true;  // [abs_lower_bound_probe]
   // Per-wheel fallback under sensor faults (peak-aware and oracle ABS; issue
   // 9, item 5). A wheel whose speed the controller cannot trust (the
   // estimate's wheel_consistent[w] is false while the estimate is unhealthy,
@@ -320,6 +357,7 @@ struct ControlStatus {
   PerWheel<bool> abs_active{};      // ABS lowered the pressure of the wheel
   PerWheel<bool> abs_peak_law{};    // ... with the peak-aware law (false: baseline law)
   PerWheel<bool> abs_lower_bound_law{};  // ... the peak-aware law on mu_lo's peaks (an unconfident belief; abs_lower_bound_ratio)
+  PerWheel<bool> abs_rise_probe{};  // the peak-aware law handed the wheel back while it delivered more than its believed peak: the baseline re-builds fast (abs_rise_probe_sigma)
   PerWheel<bool> abs_wheel_faulty{};  // the wheel's speed is not trusted (abs_per_wheel_fallback)
   PerWheel<int> abs_follows{-1, -1, -1, -1};  // ... and it takes this wheel's ABS command (-1: its own law)
   bool abs_belief_contradicted = false;  // the belief's peaks do not explain the measured acceleration (too low or, under ABS, too high)

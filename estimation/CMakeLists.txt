@@ -1,1 +1,1 @@
-griplab_add_layer(griplab_estimation estimation PUBLIC griplab_common)
+griplab_add_layer(griplab_estimation estimation PUBLIC griplab_common griplab_tire)

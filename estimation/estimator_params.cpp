@@ -5,11 +5,31 @@
 
 #include "common/error.hpp"
 #include "common/units.hpp"
+#include "tire/magic_formula.hpp"
+#include "tire/tir_file.hpp"
 
 namespace griplab {
 
+double nominal_rolling_radius(const MagicFormula& tire, const VehicleParams& v) {
+  // Omega depends weakly on R_e: two passes, as the plant's initial state.
+  const double v_ref = tire.longvl() > 0.0 ? tire.longvl() : 16.7;
+  double sum = 0.0;
+  for (int a = 0; a < kNumAxles; ++a) {
+    const double fz = v.static_fz(a);
+    double re = tire.effective_rolling_radius(fz, v_ref / tire.unloaded_radius());
+    re = tire.effective_rolling_radius(fz, v_ref / re);
+    sum += re;
+  }
+  return sum / kNumAxles;
+}
+
 EstimatorParams estimator_params_from_vehicle(const VehicleParams& v) {
   EstimatorParams p;
+  // The plant rolls on the tire's effective rolling radius, not on the
+  // vehicle file's wheel_radius_m (volvo_v40: 0.312 against 0.305, a
+  // free-rolling slip offset of +0.02 in the estimate; uahl_vehicle: 0.320
+  // against 0.337, -0.05).
+  p.wheel_radius = v.tire_file.empty() ? v.wheel_radius : nominal_rolling_radius(MagicFormula(load_tir_file(v.tire_file)), v);
   p.mass = v.mass;
   p.sprung_mass = v.sprung_mass();
   p.yaw_inertia = v.yaw_inertia;
@@ -44,7 +64,7 @@ EstimatorParams estimator_params_from_vehicle(const VehicleParams& v) {
   // share taken at the tires rather than at the springs), and a roll angle 13 %
   // low at the limit.
   const double kt = v.tire_vertical_stiffness > 0.0 ? v.tire_vertical_stiffness : 200000.0;  // 0 in the file = the VehicleParams default
-  const double gyro = 4.0 * v.wheel_inertia / v.wheel_radius;  // kg m: sum(I_w) / R
+  const double gyro = 4.0 * v.wheel_inertia / p.wheel_radius;  // kg m: sum(I_w) / R
   double k_ser = 0.0, geometric = 0.0;
   for (int a = 0; a < kNumAxles; ++a) {
     const double t2 = v.track[a] * v.track[a];
@@ -59,7 +79,6 @@ EstimatorParams estimator_params_from_vehicle(const VehicleParams& v) {
   p.roll_arm = (v.mass * v.cg_height + gyro - geometric) / p.sprung_mass;
   p.roll_stiffness = k_ser + kGravity * gyro;
   p.roll_damping = p.suspension_roll_damping[kFront] + p.suspension_roll_damping[kRear];
-  p.wheel_radius = v.wheel_radius;
   p.wheel_inertia = v.wheel_inertia;
   p.brake_gain = v.brake_gain;
   p.steering_ratio = v.steering_ratio;

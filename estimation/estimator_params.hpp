@@ -15,6 +15,8 @@
 
 namespace griplab {
 
+class MagicFormula;
+
 enum class FilterForm {
   kKalmanBucy,          // continuous-time EKBF: x and Riccati ODE integrated (RK4) between samples (the seed's form)
   kContinuousDiscrete,  // continuous-discrete EKF: x integrated, P through Phi = exp(F dt) (2nd-order) and Q_d (Van Loan, 2nd-order)
@@ -63,7 +65,7 @@ struct EstimatorParams {
   PerAxle<double> suspension_roll_stiffness{};  // N m/rad
   PerAxle<double> tire_roll_stiffness{};        // N m/rad
   PerAxle<double> suspension_roll_damping{};    // N m s/rad
-  double wheel_radius = 0.0;   // R, m
+  double wheel_radius = 0.0;   // R, m: kinematic rolling radius v / omega (see estimator_params_from_vehicle)
   double wheel_inertia = 0.0;  // Iw, kg m^2
   PerAxle<double> brake_gain{};  // brake torque per wheel pressure at a CONSTANT pad friction, N m/Pa
   double steering_ratio = 16.0;  // steering-wheel angle / road-wheel angle
@@ -256,7 +258,19 @@ struct EstimatorParams {
 };
 
 // Estimator parameters of a vehicle, at its nominal values (no errors).
+// The wheel radius R (omega R is the wheel's rolling speed in the model) is
+// the nominal tire's effective rolling radius when the vehicle names a .tir
+// (v.tire_file, read here once): nominal_rolling_radius below. Without a tire
+// file it is the vehicle file's wheel_radius_m.
 EstimatorParams estimator_params_from_vehicle(const VehicleParams& v);
+
+// Effective rolling radius (free-rolling v / omega) of the tire at the
+// vehicle's static wheel loads and the tire's reference speed LONGVL: the mean
+// of the two axles' MagicFormula::effective_rolling_radius, what the plant
+// rolls on. One radius for the four wheels: the axles' loads differ, which
+// leaves each axle a free-rolling slip of about +-(R_f - R_r) / (2 R) (sedan
+// 5e-4, volvo_v40 1.1e-3), and the radius grows with speed (Q_V1).
+double nominal_rolling_radius(const MagicFormula& tire, const VehicleParams& v);
 
 // Applies the scenario's "estimator" object to *p. Keys (all optional):
 //   form: "kalman_bucy" | "continuous_discrete"            ["kalman_bucy"]

@@ -25,6 +25,7 @@
 #include "plant/sensor_faults.hpp"
 #include "plant/sensors.hpp"
 #include "plant/vehicle_plant.hpp"
+#include "tire/magic_formula.hpp"
 #include "tire/tir_file.hpp"
 
 namespace griplab {
@@ -739,6 +740,90 @@ TEST(EstimatorOnPlant, LockedWheelsAreMarkedAndTheirForceSumFollowsTheTruth) {
   EXPECT_EQ(wrong_mark, 0);
   EXPECT_GE(all_marked, 0.95 * all_rest);
   EXPECT_LE(worst_sum, 1.0);
+}
+
+}  // namespace
+}  // namespace griplab
+
+namespace griplab {
+namespace {
+
+// The estimator's wheel radius (issues 5, 8): the nominal tire's effective
+// rolling radius at the static loads and LONGVL (estimator_params.cpp), what
+// the plant rolls on, not the vehicle file's wheel_radius_m; the file radius
+// without a tire file.
+TEST(EstimatorParams, WheelRadiusIsTheTiresEffectiveRollingRadius) {
+  const std::string dir = std::string(GRIPLAB_SOURCE_DIR) + "/data/vehicles/";
+  for (const char* name : {"sedan.json", "volvo_v40.json", "uahl_vehicle.json"}) {
+    const VehicleParams veh = vehicle_with_tire(dir + name);
+    const MagicFormula mf(load_tir_file(veh.tire_file));
+    double sum = 0.0;
+    for (int a = 0; a < kNumAxles; ++a) {
+      double re = mf.effective_rolling_radius(veh.static_fz(a), mf.longvl() / mf.unloaded_radius());
+      sum += mf.effective_rolling_radius(veh.static_fz(a), mf.longvl() / re);
+    }
+    const EstimatorParams p = estimator_params_from_vehicle(veh);
+    EXPECT_NEAR(p.wheel_radius, 0.5 * sum, 1e-12) << name;
+    EXPECT_NEAR(p.wheel_radius, mf.unloaded_radius(), 0.05 * mf.unloaded_radius()) << name;  // a loaded tire
+    EXPECT_LT(p.wheel_radius, mf.unloaded_radius()) << name;
+    VehicleParams no_tire = veh;
+    no_tire.tire_file.clear();
+    EXPECT_EQ(estimator_params_from_vehicle(no_tire).wheel_radius, veh.wheel_radius) << name;
+  }
+}
+
+// Coasting straight (no torque, no brake) on the three vehicles, two of whose
+// files give a wheel_radius_m 2 % (volvo_v40) and 5 % (uahl_vehicle) off the
+// tire's effective rolling radius (after the first 1.5 s; the mean over the
+// rest of 4 s):
+// - the estimated speed, which rolling wheels tie to omega R, is within 0.2 %
+//   of the truth (main: +2 % and -5 %);
+// - the free-rolling slip the estimator's radius implies on each wheel,
+//   omega R / v_x - 1 against the plant's, is the closed form of one radius
+//   for four wheels, R / R_e(static load of the axle, omega) - 1, to 5e-4.
+//   That is within 0.002 on the sedan and uahl_vehicle at 15 and 30 m/s and
+//   on volvo_v40 at 15 m/s, but NOT on volvo_v40's rear wheels at 30 m/s
+//   (-0.0028: its axle loads differ by 1200 N and its tire grows with speed,
+//   Q_V1), which only a radius per axle and speed would remove.
+TEST(EstimatorOnPlant, FreeRollingSlipAndSpeedUnbiasedOnThreeVehicles) {
+  const std::string dir = std::string(GRIPLAB_SOURCE_DIR) + "/data/vehicles/";
+  for (const char* name : {"sedan.json", "volvo_v40.json", "uahl_vehicle.json"}) {
+    const VehicleParams veh = vehicle_with_tire(dir + name);
+    const EstimatorParams p = estimator_params_from_vehicle(veh);
+    const MagicFormula mf(load_tir_file(veh.tire_file));
+    for (double v0 : {15.0, 30.0}) {
+      PlantConfig pc;
+      pc.vehicle = veh;
+      pc.initial_speed = v0;
+      VehiclePlant plant(pc);
+      SensorSuite sensors(SensorConfig{}, plant.vehicle(), 5);
+      TireForceEstimator est(p);
+      SensorFrame frame;
+      double dv = 0.0;
+      PerWheel<double> dk{}, closed{};
+      int n = 0;
+      const int steps = static_cast<int>(std::lround(4.0 / plant.dt()));
+      for (int i = 0; i < steps; ++i) {
+        plant.step(Actuation{});
+        const TruthFrame& t = plant.truth();
+        if (!sensors.sample(t, &frame)) continue;
+        const TireForceEstimate& e = est.update(frame);
+        frame.valid = 0;
+        if (t.t < 1.5 || !e.valid) continue;
+        dv += (e.vx - t.vx) / t.vx;
+        for (int w = 0; w < kNumWheels; ++w) {
+          dk[w] += t.omega[w] * p.wheel_radius / t.vx - 1.0 - t.kappa[w];
+          closed[w] += p.wheel_radius / mf.effective_rolling_radius(veh.static_fz(axle_of(w)), t.omega[w]) - 1.0;
+        }
+        ++n;
+      }
+      ASSERT_GT(n, 100) << name;
+      std::printf("%s, coasting from %.0f m/s: speed bias %+.5f, free-rolling slip offset fl %+.5f fr %+.5f rl %+.5f rr %+.5f\n", name, v0,
+                  dv / n, dk[kFL] / n, dk[kFR] / n, dk[kRL] / n, dk[kRR] / n);
+      EXPECT_LT(std::abs(dv / n), 0.002) << name << " " << v0;
+      for (int w = 0; w < kNumWheels; ++w) EXPECT_NEAR(dk[w] / n, closed[w] / n, 5e-4) << name << " " << v0 << " " << kWheelNames[w];
+    }
+  }
 }
 
 }  // namespace

@@ -3,8 +3,11 @@
 // bound, the peak-aware feed-forward closed form and the fallback.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <random>
+#include <string>
+#include <vector>
 
 #include "common/error.hpp"
 #include "common/json_io.hpp"
@@ -602,6 +605,7 @@ TEST(PeakAwareAbs, BeliefUpperMarginKeyParsesAndIsRejectedOutsideZeroToOne) {
 TEST(PeakAwareAbs, AnUnconfidentBeliefWithAnEstablishedLowerBoundTakesOverTheRebuild) {
   PeakCase c;
   c.p.abs_lower_bound_ratio = 0.5;  // off by default
+  c.p.abs_lower_bound_probe = false;  // the law on mu_lo alone (with the probe: TheTakeOverLiftsTheRebuildAndKeepsItGoing)
   const double ratio = 0.7;
   for (int w = 0; w < kNumWheels; ++w) {
     c.bel.wheel[w].confident = false;
@@ -717,6 +721,7 @@ TEST(PeakAwareAbs, TheLawOnTheLowerBoundNeverCommandsMoreThanOnTheMean) {
 TEST(PeakAwareAbs, TheTakeOverRunsOnTheFrictionEllipseOfTheLowerBound) {
   PeakCase c;
   c.p.abs_lower_bound_ratio = 0.5;
+  c.p.abs_lower_bound_probe = false;  // the law on the ellipse alone (the probe would lift it: TheTakeOverLiftsTheRebuildAndKeepsItGoing)
   const double ratio = 0.8;
   const double fy_peak = 4500.0;          // the belief's lateral peak (of mu_mean), every wheel
   const double fy = 1800.0, sd = 300.0;   // the tire's lateral force and its standard deviation
@@ -798,6 +803,95 @@ TEST(PeakAwareAbs, TheTakeOverRunsOnTheFrictionEllipseOfTheLowerBound) {
   }
 }
 
+// The take-over under the baseline's re-build (abs_lower_bound_probe, on by
+// default): the command is the larger of the law on mu_lo and the
+// baseline's slow build, tracked from the applied pressure (a wheel held at
+// mu_lo's target slip gives the belief no evidence of its peak: it would
+// stay unconfident and its bound decay). Asserted: the stack is bitwise the
+// baseline's until the take-over starts, and in that step it commands at
+// least what the baseline does; while it runs the command never falls and
+// rises at least at the baseline's slow-build rate (2/s of the tracked
+// level, at least 20 bar/s) up to the demand, so the wheel goes on towards
+// its peak; it passes the bound of the law on mu_lo alone, which the same
+// run without the probe keeps (the test fails without the probe).
+TEST(PeakAwareAbs, TheTakeOverLiftsTheRebuildAndKeepsItGoing) {
+  PeakCase c;
+  c.p.abs_lower_bound_ratio = 0.5;
+  ASSERT_TRUE(c.p.abs_lower_bound_probe);  // the default
+  const double ratio = 0.7;
+  for (int w = 0; w < kNumWheels; ++w) {
+    c.bel.wheel[w].confident = false;
+    c.bel.wheel[w].mu_mean = 1.0;
+    c.bel.wheel[w].mu_lo = ratio;
+    c.bel.wheel[w].fy_peak = c.bel.wheel[w].fx_peak;
+  }
+  const double s_lo = c.p.abs_target_slip_fraction * ratio * 0.11;
+  const double demand = bar_to_pa(180.0), dt = 1e-3;
+  struct Trace {
+    std::vector<PerWheel<double>> cmd;
+    std::vector<PerWheel<bool>> lo;
+  };
+  auto run = [&](const ControllerParams& p) {
+    ControlStack stack(c.v, p, AbsMode::kPeakAware, TcsMode::kOff, EscMode::kOff);
+    Trace tr;
+    for (int k = 0; k < 900; ++k) {
+      const double t = dt * k;
+      const double slip = k >= 50 && k < 80 ? 0.4 : s_lo;  // a deep slip: the baseline dumps, then re-builds
+      SensorFrame s = frame(c.v, t, all(c.est.vx * (1.0 - slip)), -8.0);
+      ControlInputs in = inputs(&s, t, dt, demand);
+      in.estimate = &c.est;
+      in.belief = &c.bel;
+      tr.cmd.push_back(stack.step(in).pressure_cmd);
+      tr.lo.push_back(stack.status().abs_lower_bound_law);
+    }
+    return tr;
+  };
+  ControllerParams off = c.p, alone = c.p;
+  off.abs_lower_bound_ratio = 0.0;
+  alone.abs_lower_bound_probe = false;
+  const Trace probe = run(c.p), base = run(off), law = run(alone);
+  int first = -1;
+  for (std::size_t k = 0; k < probe.lo.size() && first < 0; ++k)
+    for (int w = 0; w < kNumWheels; ++w)
+      if (probe.lo[k][w]) first = static_cast<int>(k);
+  ASSERT_GE(first, 50) << "the take-over never ran, or ran at the onset";
+  for (int k = 0; k < first; ++k)
+    for (int w = 0; w < kNumWheels; ++w) ASSERT_EQ(probe.cmd[k][w], base.cmd[k][w]) << k << " " << w;
+  for (int w = 0; w < kNumWheels; ++w) {
+    if (probe.lo[first][w]) {
+      EXPECT_GE(probe.cmd[first][w], base.cmd[first][w]) << w;
+    }
+  }
+  int n_pairs = 0;
+  PerWheel<double> highest{};
+  for (std::size_t k = 1; k < probe.lo.size(); ++k) {
+    for (int w = 0; w < kNumWheels; ++w) {
+      if (!probe.lo[k][w]) continue;
+      highest[w] = std::max(highest[w], probe.cmd[k][w]);
+      if (!probe.lo[k - 1][w]) continue;
+      ++n_pairs;
+      const double prev = probe.cmd[k - 1][w];
+      const double rate = std::max(c.p.abs_slow_build_rate * prev, c.p.abs_slow_build_min_rate);
+      EXPECT_GE(probe.cmd[k][w], std::min(demand, prev + 0.999 * rate * dt)) << k << " " << w;
+    }
+  }
+  EXPECT_GT(n_pairs, 4 * 50);
+  // Above the law on mu_lo alone (feed-forward at mu_lo's target slip, the
+  // integral at its limit), which the run without the probe keeps.
+  for (int w = 0; w < kNumWheels; ++w) {
+    const double bound = (1.0 + c.p.abs_integral_limit) *
+                         (c.v.wheel_radius * ratio * c.bel.wheel[w].fx_peak +
+                          c.v.wheel_inertia * (1.0 - s_lo) * 8.0 / c.v.wheel_radius) /
+                         c.v.brake_gain[axle_of(w)];
+    EXPECT_GT(highest[w], bound) << w;
+    for (std::size_t k = 150; k < law.lo.size(); ++k) {
+      if (law.lo[k][w]) {
+        EXPECT_LE(law.cmd[k][w], bound + 1e-6) << k << " " << w;
+      }
+    }
+  }
+}
+
 // The take-over needs the wheel's own channel healthy
 // (abs_lower_bound_healthy_wheel): a wheel whose speed the estimator has
 // just rejected (wheel_consistent false, the estimate still healthy, so the
@@ -849,6 +943,77 @@ TEST(PeakAwareAbs, TheTakeOverNeedsTheWheelsOwnChannelHealthy) {
   }
 }
 
+// Probing after a suspected rise (abs_rise_probe_sigma): the law regulates
+// on a confident belief, then the belief loses its confidence. When the
+// wheels then deliver more than the believed peak (|Fx| - z sigma > fx_peak)
+// the baseline re-builds from the law's pressure at its fast rate (the
+// law's level is no lock level); when they do not, or with the key off, at
+// the slow rate scaled by that level.
+TEST(PeakAwareAbs, AHandBackAboveTheBelievedPeakRebuildsAtTheFastRate) {
+  struct Out {
+    double rate = 0.0;    // mean pressure rate of the front-left wheel over the 10 steps after the hand-back, Pa/s
+    int probes = 0;       // steps with abs_rise_probe on any wheel
+  };
+  auto run = [](double fx_over_peak, double sigma) {
+    PeakCase c;
+    c.p.abs_rise_probe_sigma = sigma;
+    ControlStack stack(c.v, c.p, AbsMode::kPeakAware, TcsMode::kOff, EscMode::kOff);
+    FrictionBelief bel = c.bel;
+    TireForceEstimate est = c.est;
+    Out o;
+    double p_hand = NAN;
+    for (int k = 0; k < 320; ++k) {
+      const double t = 1e-3 * k;
+      const bool after = k >= 300;
+      for (int w = 0; w < kNumWheels; ++w) {
+        bel.wheel[w].confident = !after;
+        est.fx[w] = -(after ? fx_over_peak : 1.0) * bel.wheel[w].fx_peak;
+        est.fx_var[w] = 100.0 * 100.0;
+      }
+      SensorFrame s = frame(c.v, t, all(c.target_speed()), -3.0);
+      ControlInputs in = inputs(&s, t, 1e-3, bar_to_pa(180.0));
+      in.estimate = &est;
+      in.belief = &bel;
+      const Actuation a = stack.step(in);
+      for (int w = 0; w < kNumWheels; ++w) o.probes += stack.status().abs_rise_probe[w];
+      if (k == 299) {
+        EXPECT_TRUE(stack.status().abs_peak_law[kFL]);
+      }
+      // The hand-back step itself still builds at the rate the baseline
+      // chose before it (its step runs before the law's): from the next.
+      if (k == 300) p_hand = a.pressure_cmd[kFL];
+      if (k == 310) o.rate = (a.pressure_cmd[kFL] - p_hand) / 10e-3;
+    }
+    EXPECT_LT(p_hand, bar_to_pa(150.0));  // the law held the wheel below the demand (180 bar), with room for 10 ms at the fast rate
+    return o;
+  };
+  const ControllerParams d;
+  EXPECT_EQ(d.abs_rise_probe_sigma, 0.0);  // off by default
+  // sigma = 100 N; fronts' peak 4200 N, rears' 2900 N.
+  const Out probe = run(1.5, 2.0), below = run(1.0, 2.0), off = run(1.5, 0.0);
+  const Out within = run(1.0 + 1.9 * 100.0 / 4200.0, 2.0), beyond = run(1.0 + 2.1 * 100.0 / 2900.0, 2.0);
+  EXPECT_EQ(probe.probes, 4);  // once per wheel, at the hand-back
+  EXPECT_EQ(below.probes, 0);
+  EXPECT_EQ(off.probes, 0);
+  EXPECT_EQ(within.probes, 0);  // 1.9 sigma (fronts) and 1.3 sigma (rears) above the peak
+  EXPECT_EQ(beyond.probes, 4);  // 2.1 sigma (rears) and 3.0 sigma (fronts) above
+  EXPECT_NEAR(probe.rate, d.abs_fast_build_rate, 1e-6 * d.abs_fast_build_rate);
+  EXPECT_LT(below.rate, 0.2 * d.abs_fast_build_rate);
+  EXPECT_EQ(off.rate, below.rate);
+  EXPECT_GT(below.rate, 0.0);
+}
+
+TEST(PeakAwareAbs, RiseProbeKeyParsesAndIsRejectedWhenNegative) {
+  const auto parse = test::parse_controller;
+  ControllerParams p;
+  EXPECT_EQ(parse(R"({"abs_rise_probe_sigma": 0})", &p), "");
+  EXPECT_EQ(p.abs_rise_probe_sigma, 0.0);
+  EXPECT_EQ(parse(R"({"abs_rise_probe_sigma": 3.5})", &p), "");
+  EXPECT_EQ(p.abs_rise_probe_sigma, 3.5);
+  ControllerParams q;
+  EXPECT_NE(parse(R"({"abs_rise_probe_sigma": -1})", &q).find("abs_rise_probe_sigma"), std::string::npos);
+}
+
 TEST(PeakAwareAbs, LowerBoundRatioKeyParsesAndIsRejectedOutsideZeroToOne) {
   const auto parse = test::parse_controller;
   ControllerParams p;
@@ -863,6 +1028,14 @@ TEST(PeakAwareAbs, LowerBoundRatioKeyParsesAndIsRejectedOutsideZeroToOne) {
   }
   EXPECT_EQ(p.abs_lower_bound_lateral_max, 0.7);
   EXPECT_TRUE(p.abs_lower_bound_healthy_wheel);
+  EXPECT_TRUE(p.abs_lower_bound_probe);
+  {
+    ControllerParams q;
+    EXPECT_EQ(parse(R"({"abs_lower_bound_probe": false})", &q), "");
+    EXPECT_FALSE(q.abs_lower_bound_probe);
+    ControllerParams r;
+    EXPECT_NE(parse(R"({"abs_lower_bound_probe": 1})", &r).find("abs_lower_bound_probe"), std::string::npos);
+  }
   EXPECT_EQ(parse(R"({"abs_lower_bound_lateral_max": 1, "abs_lower_bound_healthy_wheel": false})", &p), "");
   EXPECT_EQ(p.abs_lower_bound_lateral_max, 1.0);
   EXPECT_FALSE(p.abs_lower_bound_healthy_wheel);

@@ -464,6 +464,21 @@ TEST(EstimatorOnPlant, NoiseFileProcessNoiseIsTheInnovationMaximumLikelihoodOfAn
 // Accuracy with the noise file against the default's targets (Fx RMSE 5 %
 // dry and snow, 10 % with the wrong model, axle Fy and Fz 5 % in the ramp
 // steer).
+// The dry ramp replayed with a wrong model: the estimator's mass +10 %, yaw
+// inertia -10 % and pad friction x pad; prints and returns the Fx figures.
+FxStats wrong_model_fx(const EstimatorParams& base, double pad, const char* name) {
+  EstimatorParams p = base;
+  Json j = {{"mass_scale", 1.1}, {"yaw_inertia_scale", 0.9}, {"pad_friction_scale", pad}};
+  JsonObject o(j, "test", "estimator");
+  parse_estimator_keys(o, &p);
+  std::vector<Sample> run = dry_ramp();
+  const auto est = replay(run, p);
+  for (std::size_t i = 0; i < run.size(); ++i) run[i].est = {est[i]};
+  const FxStats st = fx_stats(run, 0);
+  print_fx(name, st, run);
+  return st;
+}
+
 TEST(EstimatorOnPlant, AccuracyWithTheIdentifiedNoiseFile) {
   const EstimatorParams p = consistent_params();
   for (int which = 0; which < 2; ++which) {
@@ -474,18 +489,9 @@ TEST(EstimatorOnPlant, AccuracyWithTheIdentifiedNoiseFile) {
     print_fx(which == 0 ? "dry ramp, noise file" : "snow ramp, noise file", st, run);
     EXPECT_LE(st.worst_ratio(), 0.05);  // the default's target
   }
-  for (double pad : {1.2, 0.8}) {
-    EstimatorParams q = p;
-    Json j = {{"mass_scale", 1.1}, {"yaw_inertia_scale", 0.9}, {"pad_friction_scale", pad}};
-    JsonObject o(j, "test", "estimator");
-    parse_estimator_keys(o, &q);
-    std::vector<Sample> run = dry_ramp();
-    const auto est = replay(run, q);
-    for (std::size_t i = 0; i < run.size(); ++i) run[i].est = {est[i]};
-    const FxStats st = fx_stats(run, 0);
-    print_fx(pad > 1.0 ? "wrong model pad x1.2, noise file" : "wrong model pad x0.8, noise file", st, run);
-    EXPECT_LE(st.worst_ratio(), 0.10);
-  }
+  for (double pad : {1.2, 0.8})
+    EXPECT_LE(wrong_model_fx(p, pad, pad > 1.0 ? "wrong model pad x1.2, noise file" : "wrong model pad x0.8, noise file").worst_ratio(),
+              0.10);
   std::vector<Sample> run = steer_ramp();
   const auto est = replay(run, p);
   PerAxle<std::vector<double>> ea;
@@ -536,18 +542,9 @@ TEST(EstimatorOnPlant, KalmanBucyAndContinuousDiscreteAgreeAt1kHz) {
 
 TEST(EstimatorOnPlant, WrongModelMassInertiaAndPadFriction) {
   for (double pad : {1.2, 0.8}) {
-    EstimatorParams p = nominal();
-    Json j = {{"mass_scale", 1.1}, {"yaw_inertia_scale", 0.9}, {"pad_friction_scale", pad}};
-    JsonObject o(j, "test", "estimator");
-    parse_estimator_keys(o, &p);
-    std::vector<Sample> run = dry_ramp();
-    const auto est = replay(run, p);
-    for (std::size_t i = 0; i < run.size(); ++i) run[i].est = {est[i]};
-    const FxStats st = fx_stats(run, 0);
     char name[64];
     std::snprintf(name, sizeof name, "wrong model (m +10 %%, Iz -10 %%, pad x%.1f)", pad);
-    print_fx(name, st, run);
-    EXPECT_LE(st.worst_ratio(), 0.10) << "pad " << pad;
+    EXPECT_LE(wrong_model_fx(nominal(), pad, name).worst_ratio(), 0.10) << "pad " << pad;
   }
 }
 

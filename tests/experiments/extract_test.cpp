@@ -180,42 +180,30 @@ TEST(Extract, DropsSamplesNearWheelLock) {
 // the pure-slip curve (MagicFormula::peak_fx / peak_fy's search) at the
 // requested slip, for tires of several MF versions, loads and slips.
 TEST(Extract, PeakSlipClosedFormPutsThePeakThere) {
-  int checked = 0;
-  for (const char* f : {"Chrono_Sedan_Pac02Tire.tir", "PacejkaBook_Defaults.tir", "reference_tire_tvd3.tir",
-                        "TNO_car205_60R15.tir", "MFevaljl_MagicFormula52_Parameters.tir"}) {
-    const TirFile base = load_tir_file(std::string(GRIPLAB_SOURCE_DIR) + "/data/tires/" + f);
-    for (double fz : {1500.0, 3000.0, 4500.0, 6500.0})
-      for (double slip : {0.06, 0.1, 0.15, 0.2, 0.3}) {
-        const double pe1 = pex1_for_braking_peak(base, fz, slip);
-        if (!std::isfinite(pe1)) continue;
-        TirFile t = base;
-        t.set("PEX1", pe1);
-        // E at this load must be below 1 for a peak (4.E14's clip); skip the curves that have none.
-        const MfPeak pk = mf_pure_peak(t, MfDirection::longitudinal, fz);
-        if (pk.slip >= 0.999) continue;
-        EXPECT_NEAR(pk.slip, slip, 1e-5) << f << " fz " << fz;
-        ++checked;
-      }
-  }
-  EXPECT_GE(checked, 60);
-  // Lateral: PEY1 from pey1_for_lateral_peak, the peak of -Fy at alpha > 0.
-  int checked_lat = 0;
-  for (const char* f : {"Chrono_Sedan_Pac02Tire.tir", "PacejkaBook_Defaults.tir", "reference_tire_tvd3.tir",
-                        "TNO_car205_60R15.tir", "MFevaljl_MagicFormula52_Parameters.tir"}) {
-    const TirFile base = load_tir_file(std::string(GRIPLAB_SOURCE_DIR) + "/data/tires/" + f);
-    for (double fz : {1500.0, 3000.0, 4500.0, 6500.0})
-      for (double slip : {0.06, 0.1, 0.15, 0.2, 0.3}) {
-        const double pe1 = pey1_for_lateral_peak(base, fz, slip);
-        if (!std::isfinite(pe1)) continue;
-        TirFile t = base;
-        t.set("PEY1", pe1);
-        const MfPeak pk = mf_pure_peak(t, MfDirection::lateral, fz);
-        if (pk.slip >= 0.999) continue;
-        EXPECT_NEAR(pk.slip, slip, 1e-5) << f << " fz " << fz;
-        ++checked_lat;
-      }
-  }
-  EXPECT_GE(checked_lat, 60);
+  // Longitudinal: PEX1 from pex1_for_braking_peak; lateral: PEY1 from
+  // pey1_for_lateral_peak, the peak of -Fy at alpha > 0.
+  const auto checked = [](MfDirection dir, const char* key, double (*shape_e)(const TirFile&, double, double)) {
+    int n = 0;
+    for (const char* f : {"Chrono_Sedan_Pac02Tire.tir", "PacejkaBook_Defaults.tir", "reference_tire_tvd3.tir",
+                          "TNO_car205_60R15.tir", "MFevaljl_MagicFormula52_Parameters.tir"}) {
+      const TirFile base = load_tir_file(std::string(GRIPLAB_SOURCE_DIR) + "/data/tires/" + f);
+      for (double fz : {1500.0, 3000.0, 4500.0, 6500.0})
+        for (double slip : {0.06, 0.1, 0.15, 0.2, 0.3}) {
+          const double e1 = shape_e(base, fz, slip);
+          if (!std::isfinite(e1)) continue;
+          TirFile t = base;
+          t.set(key, e1);
+          // E at this load must be below 1 for a peak (4.E14's clip); skip the curves that have none.
+          const MfPeak pk = mf_pure_peak(t, dir, fz);
+          if (pk.slip >= 0.999) continue;
+          EXPECT_NEAR(pk.slip, slip, 1e-5) << key << " " << f << " fz " << fz;
+          ++n;
+        }
+    }
+    return n;
+  };
+  EXPECT_GE(checked(MfDirection::longitudinal, "PEX1", pex1_for_braking_peak), 60);
+  EXPECT_GE(checked(MfDirection::lateral, "PEY1", pey1_for_lateral_peak), 60);
 }
 
 // A braking ramp of one wheel (fl) on a known tire: kappa from 0 to

@@ -56,6 +56,18 @@ struct ChainModel {
   }
 };
 
+// A random start: P0 = A A' + I (symmetric positive definite) and x0, both
+// from uniform draws in [-1, 1] (A's entries first, then x0's).
+template <int N>
+void random_start(std::mt19937& rng, Eigen::Matrix<double, N, N>* P0, Eigen::Matrix<double, N, 1>* x0) {
+  std::uniform_real_distribution<double> u(-1.0, 1.0);
+  Eigen::Matrix<double, N, N> A;
+  for (int i = 0; i < N; ++i)
+    for (int j = 0; j < N; ++j) A(i, j) = u(rng);
+  *P0 = A * A.transpose() + Eigen::Matrix<double, N, N>::Identity();
+  for (int i = 0; i < N; ++i) (*x0)(i) = u(rng);
+}
+
 template <class Model>
 void check_against_reference(FilterForm form) {
   using Filter = Ekbf<Model>;
@@ -75,12 +87,9 @@ void check_against_reference(FilterForm form) {
   fc.r = rc.r = Eigen::Vector3d(0.01, 0.02, 0.05);
   Filter f(m, fc);
   Reference ref(m, rc);
-  Eigen::Matrix<double, N, N> A;
-  for (int i = 0; i < N; ++i)
-    for (int j = 0; j < N; ++j) A(i, j) = u(rng);
-  const Eigen::Matrix<double, N, N> P0 = A * A.transpose() + Eigen::Matrix<double, N, N>::Identity();
+  Eigen::Matrix<double, N, N> P0;
   Eigen::Matrix<double, N, 1> x0;
-  for (int i = 0; i < N; ++i) x0(i) = u(rng);
+  random_start(rng, &P0, &x0);
   f.reset(0.0, x0, P0);
   ref.reset(0.0, x0, P0);
   double worst_x = 0.0, worst_P = 0.0;
@@ -156,12 +165,9 @@ void check_avx2_bits(FilterForm form) {
   Filter a(m, fc), b(m, fs);
   ASSERT_TRUE(a.uses_avx2());
   ASSERT_FALSE(b.uses_avx2());
-  Eigen::Matrix<double, N, N> A;
-  for (int i = 0; i < N; ++i)
-    for (int j = 0; j < N; ++j) A(i, j) = u(rng);
-  const Eigen::Matrix<double, N, N> P0 = A * A.transpose() + Eigen::Matrix<double, N, N>::Identity();
+  Eigen::Matrix<double, N, N> P0;
   Eigen::Matrix<double, N, 1> x0;
-  for (int i = 0; i < N; ++i) x0(i) = u(rng);
+  random_start(rng, &P0, &x0);
   a.reset(0.0, x0, P0);
   b.reset(0.0, x0, P0);
   int differing = 0;

@@ -80,12 +80,17 @@ TEST(SlipSweepManeuver, PlantSlipFollowsTheRampOnTheSweptAxle) {
   std::filesystem::remove_all(dir);
 }
 
+// griplab extract on the series with the plant's own tire as nominal and rig.
+ExtractResult extract_with_the_plant_tire(const Scenario& s, const ExtractSeries& d) {
+  const TirFile tire = load_tir_file(VehiclePlant(s.plant).vehicle().tire_file);
+  return run_extract(d, tire, tire, ExtractOptions{});
+}
+
 TEST(SlipSweepManeuver, ExtractionOnTruthReachesTheFrontPeak) {
   const Scenario s = load_scenario(kSweep);
   const std::string dir = run_to_dir("truth");
   const ExtractSeries d = read_extract_series(dir, true);
-  const TirFile tire = load_tir_file(VehiclePlant(s.plant).vehicle().tire_file);
-  const ExtractResult r = run_extract(d, tire, tire, ExtractOptions{});
+  const ExtractResult r = extract_with_the_plant_tire(s, d);
   for (int w = 0; w < 2; ++w) {
     const ExtractEntry& e = r.wheel[w];
     ASSERT_TRUE(e.fitted) << e.name << ": " << e.why_not;
@@ -252,8 +257,7 @@ TEST(SlipSweepManeuver, UpDownPlantSlipFollowsBothPassesAndTruthReachesThePeak) 
   EXPECT_LT(worst_top_down, 0.03);
   EXPECT_GT(n_down_top, 200);  // the down leg from 0.3 to 0.12 (1.2 s) before the release speed
   EXPECT_GT(top, 0.28);
-  const TirFile tire = load_tir_file(VehiclePlant(s.plant).vehicle().tire_file);
-  const ExtractResult r = run_extract(d, tire, tire, ExtractOptions{});
+  const ExtractResult r = extract_with_the_plant_tire(s, d);
   for (int w = 0; w < 2; ++w) {
     const ExtractEntry& e = r.wheel[w];
     ASSERT_TRUE(e.fitted) << e.name << ": " << e.why_not;

@@ -12,7 +12,7 @@ namespace griplab {
 
 double nominal_rolling_radius(const MagicFormula& tire, const VehicleParams& v) {
   // Omega depends weakly on R_e: two passes, as the plant's initial state.
-  const double v_ref = tire.longvl() > 0.0 ? tire.longvl() : 16.7;
+  const double v_ref = tire.longvl() > 0.0 ? tire.longvl() : 16.7;  // LONGVL, the .tir default 16.7 m/s when absent
   double sum = 0.0;
   for (int a = 0; a < kNumAxles; ++a) {
     const double fz = v.static_fz(a);

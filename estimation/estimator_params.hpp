@@ -226,7 +226,9 @@ struct EstimatorParams {
   // elsewhere (brake_jump_high_low peak-aware stop +1.2 %, its belief within
   // 0.05 97.0 -> 95.0 %; brake_in_turn peak-aware seed 3 35.3 -> 44.1 m),
   // which the speed bound removes; with the bound and common_mode_excludes_ax
-  // every sensor-fault target is met, but see there (README, falarm).
+  // every sensor-fault target was met on the branch, but only within seed
+  // noise (on main one dropout_zero seed stops in 38.4 m, +16.6 %), and see
+  // there (README, falarm).
   bool adaptive_force_noise = false;
   double force_noise_gain = 0.5;          // g, per fused reading
   double force_noise_max_scale = 1000.0;  // largest s_w

@@ -282,6 +282,15 @@ double DriverModel::path_steer(const TruthFrame& tr) const {
   return std::clamp(v_->steering_ratio * delta, -deg_to_rad(540.0), deg_to_rad(540.0));
 }
 
+// The slip_sweep reference tb after start_s: a ramp from slip_from to slip_to
+// held there, or with sweep_back a triangle back down to slip_from.
+double sweep_reference_at(const Maneuver& m, double tb) {
+  const double up = m.slip_from + m.rate * tb;
+  if (up <= m.slip_to || !m.sweep_back) return std::min(m.slip_to, up);
+  // Back down at the same rate: symmetric about the apex at (slip_to - slip_from) / rate.
+  return std::max(m.slip_from, 2.0 * m.slip_to - up);
+}
+
 // Slip sweep. The swept wheel's spin, linearised about the operating point
 // (s = |kappa| = 1 - omega R / v, braking):
 //   ds/dt = b p - a (s - s0) + ...,  b = R k_b / (v I_w),  a = R^2 C_s / (v I_w),
@@ -304,13 +313,6 @@ double DriverModel::path_steer(const TruthFrame& tr) const {
 // slip, r sigma / v, is below 0.0075 (5 % of a 0.15 peak) for sigma <= 0.5 m
 // down to the release speed (5 m/s); and 0 -> 0.3 takes 4 s, what a stop
 // from 160 km/h lasts at 1 g (a road of less friction leaves more time).
-double sweep_reference_at(const Maneuver& m, double tb) {
-  const double up = m.slip_from + m.rate * tb;
-  if (up <= m.slip_to || !m.sweep_back) return std::min(m.slip_to, up);
-  // Back down at the same rate: symmetric about the apex at (slip_to - slip_from) / rate.
-  return std::max(m.slip_from, 2.0 * m.slip_to - up);
-}
-
 DriverCommand DriverModel::slip_sweep(double t, double dt, const SensorFrame* sen) {
   DriverCommand c;
   constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();

@@ -369,8 +369,29 @@ void BaselineAbs::step_wheel(const Input& in, int w, WheelState* ws) const {
   ws->p_cmd = std::clamp(ws->p_cmd, 0.0, demand);
 }
 
+double front_yaw_moment_per_pa(const VehicleParams& v) {
+  const double k = v.brake_gain[kFront], R = v.wheel_radius, t = v.track[kFront];
+  if (!(k > 0.0) || !(R > 0.0) || !(t > 0.0)) return 0.0;
+  return k / R * 0.5 * t;
+}
+
+AxleLogic::AxleLogic(const ControllerParams& p, double moment_per_pa)
+    : p_(p), rate_(p.yaw_moment_delay_rate), initial_(p.yaw_moment_delay_initial) {
+  if (moment_per_pa > 0.0 && std::isfinite(moment_per_pa) && p.yaw_moment_delay_moment_rate > 0.0) {
+    rate_ = p.yaw_moment_delay_moment_rate / moment_per_pa;
+    initial_ = p.yaw_moment_delay_moment_initial / moment_per_pa;
+  }
+}
+
+double AxleLogic::build_up_rate(double speed) const {
+  const double v0 = p_.yaw_moment_delay_reference_speed;
+  if (!std::isfinite(speed) || !(v0 > 0.0)) return rate_;
+  const double q = v0 / std::max(speed, 1.0);
+  return rate_ * q * q;
+}
+
 void AxleLogic::apply(const PerWheel<bool>& limited, const PerWheel<double>& limit, double dt,
-                      PerWheel<double>* pressure, State* st, double yaw_rate) const {
+                      PerWheel<double>* pressure, State* st, double yaw_rate, double speed) const {
   PerWheel<double>& p = *pressure;
   // Front: yaw-moment build-up delay. Split friction shows as one front
   // wheel held by ABS far below the other's pressure (its limit below
@@ -387,13 +408,14 @@ void AxleLogic::apply(const PerWheel<bool>& limited, const PerWheel<double>& lim
     high = p[hi];
     split = low < p_.yaw_moment_split_ratio * high;
   }
-  if (!split || p_.yaw_moment_delay_rate <= 0.0) {
+  const double rate = build_up_rate(speed);
+  if (!split || rate <= 0.0) {
     st->front_split = false;
-    st->allowance = p_.yaw_moment_delay_initial;
+    st->allowance = initial_;
   } else {
     if (!st->front_split) {
       st->front_split = true;
-      st->allowance = p_.yaw_moment_delay_initial;
+      st->allowance = initial_;
     } else {
       // Yaw-rate gate: while the car yaws towards the high-friction side
       // faster than the gate (the driver's counter-steer is not holding it),
@@ -403,9 +425,9 @@ void AxleLogic::apply(const PerWheel<bool>& limited, const PerWheel<double>& lim
       const bool yawing = p_.yaw_moment_yaw_rate_gate > 0.0 && std::isfinite(yaw_rate) &&
                           towards_high > p_.yaw_moment_yaw_rate_gate;
       if (yawing)
-        st->allowance = std::max(p_.yaw_moment_delay_initial, st->allowance - p_.yaw_moment_delay_rate * dt);
+        st->allowance = std::max(initial_, st->allowance - rate * dt);
       else
-        st->allowance += p_.yaw_moment_delay_rate * dt;
+        st->allowance += rate * dt;
     }
     const double cap = low + st->allowance;
     p[kFL] = std::min(p[kFL], cap);

@@ -246,14 +246,32 @@ class AxleLogic {
     bool front_split = false;
     double allowance = 0.0;  // Pa
   };
-  explicit AxleLogic(const ControllerParams& p) : p_(p) {}
+  // `moment_per_pa`: the yaw moment of a unit front left-right pressure
+  // difference, N m/Pa (front_yaw_moment_per_pa). When it and
+  // yaw_moment_delay_moment_rate are positive, the build-up delay is the yaw
+  // moment's (yaw_moment_delay_moment_rate / _initial over moment_per_pa);
+  // otherwise the pressure keys are used as they are.
+  explicit AxleLogic(const ControllerParams& p, double moment_per_pa = 0.0);
   // `yaw_rate`: the measured yaw rate, rad/s (NaN: unknown, the yaw-rate
-  // gate of the build-up delay does not act).
+  // gate of the build-up delay does not act). `speed`: the reference speed,
+  // m/s (NaN: the build-up rate is not scaled with speed).
   void apply(const PerWheel<bool>& limited, const PerWheel<double>& limit, double dt, PerWheel<double>* pressure,
-             State* st, double yaw_rate = std::numeric_limits<double>::quiet_NaN()) const;
+             State* st, double yaw_rate = std::numeric_limits<double>::quiet_NaN(),
+             double speed = std::numeric_limits<double>::quiet_NaN()) const;
+  // The build-up rate at `speed`, Pa/s (the reference rate times
+  // (v_0 / max(speed, 1 m/s))^2; unscaled when speed is NaN or v_0 is 0).
+  double build_up_rate(double speed) const;
+  double initial_allowance() const { return initial_; }
 
  private:
   ControllerParams p_;
+  double rate_;     // Pa/s at the reference speed
+  double initial_;  // Pa
 };
+
+// The yaw moment of a unit front left-right brake-pressure difference:
+// brake_gain[front] / wheel_radius * track[front] / 2, N m/Pa (0 if any is
+// not positive).
+double front_yaw_moment_per_pa(const VehicleParams& v);
 
 }  // namespace griplab

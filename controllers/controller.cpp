@@ -137,9 +137,17 @@ void parse_controller_keys(JsonObject& j, ControllerParams* p) {
   read(j, "ref_peak_interval_s", &p->ref_peak_interval, 1.0, R::kNonnegative);
   read(j, "ref_peak_slip", &p->ref_peak_slip, 1.0, R::kNonnegative);
   p->rear_select_low = j.boolean_or("rear_select_low", p->rear_select_low);
+  // A build-up delay given in pressure (either pressure key, and neither
+  // moment key) is used as given: the moment form is turned off.
+  if ((j.has("yaw_moment_delay_rate_bar_per_s") || j.has("yaw_moment_delay_initial_bar")) &&
+      !j.has("yaw_moment_delay_moment_rate_Nm_per_s") && !j.has("yaw_moment_delay_moment_initial_Nm"))
+    p->yaw_moment_delay_moment_rate = 0.0;
   read(j, "yaw_moment_delay_rate_bar_per_s", &p->yaw_moment_delay_rate, bar, R::kNonnegative);
   read(j, "yaw_moment_delay_initial_bar", &p->yaw_moment_delay_initial, bar, R::kNonnegative);
   read(j, "yaw_moment_split_ratio", &p->yaw_moment_split_ratio, 1.0, R::kFraction);
+  read(j, "yaw_moment_delay_moment_rate_Nm_per_s", &p->yaw_moment_delay_moment_rate, 1.0, R::kNonnegative);
+  read(j, "yaw_moment_delay_moment_initial_Nm", &p->yaw_moment_delay_moment_initial, 1.0, R::kNonnegative);
+  read(j, "yaw_moment_delay_reference_speed_kph", &p->yaw_moment_delay_reference_speed, 1.0 / 3.6, R::kNonnegative);
   read(j, "yaw_moment_yaw_rate_gate_radps", &p->yaw_moment_yaw_rate_gate, 1.0, R::kNonnegative);
   // Peak-aware ABS.
   read(j, "abs_target_slip_fraction", &p->abs_target_slip_fraction, 1.0, R::kPositive);
@@ -209,7 +217,7 @@ void parse_controller_keys(JsonObject& j, ControllerParams* p) {
 
 struct ControlStack::Impl {
   Impl(const VehicleParams& v, const ControllerParams& p)
-      : kin(v.wheel_radius, p), ref(p), base(p), peak(v, p), axle(p), tcs(v, p), esc(v, p) {}
+      : kin(v.wheel_radius, p), ref(p), base(p), peak(v, p), axle(p, front_yaw_moment_per_pa(v)), tcs(v, p), esc(v, p) {}
   WheelKinematics kin;
   ReferenceSpeed ref;
   BaselineAbs base;
@@ -670,7 +678,7 @@ Actuation ControlStack::step(const ControlInputs& in) {
     const double yaw_rate = in.sensors != nullptr && in.sensors->has(kHasR) && std::isfinite(in.sensors->r)
                                 ? in.sensors->r
                                 : std::numeric_limits<double>::quiet_NaN();
-    m.axle.apply(limited, limit, dt, &pressure, &m.axle_st, yaw_rate);
+    m.axle.apply(limited, limit, dt, &pressure, &m.axle_st, yaw_rate, v_ref);
     if (hand_back) pressure = demand;
     for (int w = 0; w < kNumWheels; ++w) status_.abs_active[w] = pressure[w] < demand[w];
   }

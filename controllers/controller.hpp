@@ -106,6 +106,22 @@ struct ControllerParams {
   double yaw_moment_delay_rate = 40e5;    // front left-right pressure difference may grow at most this fast on split friction, Pa/s [yaw_moment_delay_rate_bar_per_s]
   double yaw_moment_delay_initial = 10e5; // difference allowed at once, Pa [yaw_moment_delay_initial_bar]
   double yaw_moment_split_ratio = 0.5;    // split friction: one front's ABS limit below this fraction of the other's pressure [yaw_moment_split_ratio]
+  // The build-up delay as a yaw moment (used by the ControlStack, which knows
+  // the vehicle; 0: the two pressure keys above are used as they are). The
+  // driver has to counter the brake-force yaw moment dM = dp k_b,f / R t_f / 2
+  // (k_b,f the front brake gain, t_f the front track), not a pressure: the
+  // same pressure difference gives 34.4 N m/bar on the default sedan and
+  // 49.5 N m/bar on volvo_v40. The defaults are the former pressure defaults
+  // (40 bar/s, 10 bar) on the default sedan: 1374 N m/s and 344 N m.
+  double yaw_moment_delay_moment_rate = 1374.0;  // N m/s at the reference speed [yaw_moment_delay_moment_rate_Nm_per_s]
+  double yaw_moment_delay_moment_initial = 344.0; // N m [yaw_moment_delay_moment_initial_Nm]
+  // Speed scaling of the build-up rate: rate * (v_0 / v)^2, v the ABS
+  // reference speed (at least 1 m/s), v_0 this. The driver's yaw-rate loop
+  // steers (L / v) per unit yaw-rate error and the lateral drift is the
+  // integral of v psi, so the lateral excursion a given moment ramp causes
+  // grows as v^2; the build-up rate that keeps it the same falls as 1 / v^2.
+  // 0: no speed scaling. m/s [yaw_moment_delay_reference_speed_kph]
+  double yaw_moment_delay_reference_speed = 100.0 / 3.6;
   // Yaw-rate gate of the build-up delay (all ABS modes; the gyro's yaw rate):
   // while the car yaws towards the high-friction front's side faster than
   // this, the allowed difference shrinks at yaw_moment_delay_rate instead of

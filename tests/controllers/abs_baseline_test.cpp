@@ -144,6 +144,82 @@ TEST(AxleLogic, YawRateGateKeyParsesAndRejectsNegative) {
   EXPECT_THROW(parse_controller_keys(bad, &p), InputError);
 }
 
+// The build-up delay as a yaw moment: with the vehicle's yaw moment per Pa
+// the allowance starts at moment_initial / (N m/Pa) and grows at
+// moment_rate / (N m/Pa) * (v_0 / v)^2 (v at least 1 m/s; NaN: unscaled).
+TEST(AxleLogic, TheMomentFormScalesTheBuildUpWithTheVehicleAndTheSpeed) {
+  const VehicleParams v = test::sedan();
+  const double mpp = front_yaw_moment_per_pa(v);
+  // Closed form: brake gain over radius times half the front track.
+  EXPECT_DOUBLE_EQ(mpp, v.brake_gain[kFront] / v.wheel_radius * 0.5 * v.track[kFront]);
+  VehicleParams bad = v;
+  bad.wheel_radius = 0.0;
+  EXPECT_EQ(front_yaw_moment_per_pa(bad), 0.0);
+  ControllerParams p;
+  const AxleLogic axle(p, mpp);
+  EXPECT_DOUBLE_EQ(axle.initial_allowance(), p.yaw_moment_delay_moment_initial / mpp);
+  const double v0 = p.yaw_moment_delay_reference_speed;
+  const double r0 = p.yaw_moment_delay_moment_rate / mpp;
+  EXPECT_DOUBLE_EQ(axle.build_up_rate(v0), r0);
+  EXPECT_NEAR(axle.build_up_rate(0.5 * v0), 4.0 * r0, 1e-9 * r0);
+  EXPECT_NEAR(axle.build_up_rate(1.2 * v0), r0 / 1.44, 1e-9 * r0);
+  EXPECT_DOUBLE_EQ(axle.build_up_rate(std::nan("")), r0);
+  EXPECT_DOUBLE_EQ(axle.build_up_rate(0.2), axle.build_up_rate(1.0));  // floored at 1 m/s
+  // On the default sedan the defaults are the former 40 bar/s and 10 bar (within 0.2 %).
+  EXPECT_NEAR(r0, bar_to_pa(40.0), bar_to_pa(0.08));
+  EXPECT_NEAR(axle.initial_allowance(), bar_to_pa(10.0), bar_to_pa(0.02));
+  // A car with twice the yaw moment per bar gets half the pressure rate.
+  const AxleLogic twice(p, 2.0 * mpp);
+  EXPECT_NEAR(twice.build_up_rate(v0), 0.5 * r0, 1e-9 * r0);
+  // In apply: the allowance after n steps at speed v.
+  const double dt = 0.005, speed = 20.0;
+  const PerWheel<bool> limited{false, true, false, false};
+  const PerWheel<double> limit{0.0, bar_to_pa(10.0), 0.0, 0.0};
+  AxleLogic::State st;
+  PerWheel<double> pressure{};
+  for (int k = 0; k <= 50; ++k) {
+    pressure = {bar_to_pa(150.0), bar_to_pa(10.0), 0.0, 0.0};
+    axle.apply(limited, limit, dt, &pressure, &st, std::nan(""), speed);
+  }
+  const double expect = axle.initial_allowance() + 50 * dt * r0 * (v0 / speed) * (v0 / speed);
+  EXPECT_NEAR(pressure[kFL] - limit[kFR], expect, 1e-6 * expect);
+  // Without a vehicle (or with the moment rate 0) the pressure keys are used.
+  const AxleLogic plain(p);
+  EXPECT_DOUBLE_EQ(plain.initial_allowance(), p.yaw_moment_delay_initial);
+  ControllerParams q = p;
+  q.yaw_moment_delay_moment_rate = 0.0;
+  q.yaw_moment_delay_reference_speed = 0.0;
+  const AxleLogic off(q, mpp);
+  EXPECT_DOUBLE_EQ(off.build_up_rate(5.0), q.yaw_moment_delay_rate);
+}
+
+TEST(AxleLogic, PressureKeysTurnTheMomentFormOffAndMomentKeysParse) {
+  {
+    ControllerParams p;
+    const Json j = parse_json_text(R"({"yaw_moment_delay_rate_bar_per_s": 20})", "s.json");
+    JsonObject o(j, "s.json", "controller");
+    parse_controller_keys(o, &p);
+    EXPECT_EQ(p.yaw_moment_delay_moment_rate, 0.0);
+    EXPECT_DOUBLE_EQ(p.yaw_moment_delay_rate, bar_to_pa(20.0));
+  }
+  {
+    ControllerParams p;
+    const Json j = parse_json_text(
+        R"({"yaw_moment_delay_moment_rate_Nm_per_s": 1000, "yaw_moment_delay_moment_initial_Nm": 200,
+            "yaw_moment_delay_reference_speed_kph": 72})",
+        "s.json");
+    JsonObject o(j, "s.json", "controller");
+    parse_controller_keys(o, &p);
+    EXPECT_DOUBLE_EQ(p.yaw_moment_delay_moment_rate, 1000.0);
+    EXPECT_DOUBLE_EQ(p.yaw_moment_delay_moment_initial, 200.0);
+    EXPECT_DOUBLE_EQ(p.yaw_moment_delay_reference_speed, 20.0);
+  }
+  ControllerParams p;
+  const Json j_bad = parse_json_text(R"({"yaw_moment_delay_moment_rate_Nm_per_s": -1})", "s.json");
+  JsonObject bad(j_bad, "s.json", "controller");
+  EXPECT_THROW(parse_controller_keys(bad, &p), InputError);
+}
+
 // ---------------------------------------------------------------- signal loss
 
 // Straight braking at 8 m/s^2 from 18.3 m/s, wheel samples at 200 Hz, control

@@ -166,7 +166,12 @@ TEST(BaselineAbs, YawMomentBuildUpDelayLimitsTheHighFrontWheel) {
     if (k_split < 0) {
       EXPECT_EQ(a.pressure_cmd[kFR], run.demand) << k;  // not a split yet: each wheel its own law
     } else {
-      const double allowed = run.p.yaw_moment_delay_initial + (k - k_split) * run.p.yaw_moment_delay_rate * run.dt;
+      // The stack's build-up delay is the yaw moment's, scaled with the
+      // reference speed (no faster than the rate at the car's speed, which
+      // only falls, plus 1 %: v_ref lags it by a few steps).
+      const AxleLogic axle(run.p, front_yaw_moment_per_pa(run.v));
+      const double allowed =
+          axle.initial_allowance() + (k - k_split) * 1.01 * axle.build_up_rate(run.speed) * run.dt;
       EXPECT_LE(a.pressure_cmd[kFR], a.pressure_cmd[kFL] + allowed + 1e-6) << k;
     }
   }
@@ -175,7 +180,7 @@ TEST(BaselineAbs, YawMomentBuildUpDelayLimitsTheHighFrontWheel) {
   // to the allowance and then grows with it.
   EXPECT_EQ(run.last.pressure_cmd[kFL], 0.0);
   EXPECT_LT(run.last.pressure_cmd[kFR], run.demand);
-  EXPECT_GT(run.last.pressure_cmd[kFR], run.p.yaw_moment_delay_initial);
+  EXPECT_GT(run.last.pressure_cmd[kFR], AxleLogic(run.p, front_yaw_moment_per_pa(run.v)).initial_allowance());
 }
 
 TEST(Abs, NeverAboveTheDriversDemandAndAlwaysFinite) {

@@ -8,6 +8,7 @@
 // steering-wheel degrees, pressures bar, speeds km/h; inside SI.
 #pragma once
 
+#include <cmath>
 #include <string>
 #include <utility>
 #include <vector>
@@ -63,8 +64,10 @@ struct Maneuver {
   bool follow_lane = false;       // path follower holds y = 0 (split-friction braking)
   double lane_offset = 3.5;       // m: double lane change lateral offset (gate B centre)
   // Path follower's yaw-rate loop (see DriverModel::path_steer): the road-wheel
-  // angle adds g * (L / v) * (v kappa_aim - r), kappa_aim the pure-pursuit arc's
-  // curvature, r the yaw rate the driver feels. 0: pure pursuit alone.
+  // angle adds g * ((L + K_us v^2) / v) * (v kappa_aim - r), kappa_aim the
+  // pure-pursuit arc's curvature, r the yaw rate the driver feels, K_us the
+  // car's understeer gradient (DriverModel::set_understeer_gradient; 0: the
+  // kinematic L / v). 0: pure pursuit alone.
   double driver_yaw_gain = 0.0;   // g, dimensionless [driver_yaw_gain]
   double driver_delay = 0.0;      // s: the command the driver applies is this old [driver_delay_s]
   double driver_lag = 0.0;        // s: first-order (neuromuscular) lag after the delay [driver_lag_s]
@@ -119,6 +122,10 @@ class DriverModel {
   // For sine with dwell: the end of the steering input (completion of steer), s (NaN otherwise).
   double steer_end() const;
   double steer_begin() const;
+  // The car's understeer gradient K_us, rad s^2/m (steady-state road-wheel
+  // steer = (L + K_us v^2) r / v), which the driver's yaw-rate loop uses as
+  // his internal model of the car (0, the default: the kinematic L / v).
+  void set_understeer_gradient(double k_us) { k_us_ = std::isfinite(k_us) ? k_us : 0.0; }
 
  private:
   double sine_with_dwell(double t) const;
@@ -132,6 +139,7 @@ class DriverModel {
   double steer_applied_ = 0.0;
   bool steer_started_ = false;
   const VehicleParams* v_;
+  double k_us_ = 0.0;
   double target_speed_ = 0.0;
   double speed_integral_ = 0.0;
   DriverCommand slip_sweep(double t, double dt, const SensorFrame* sensors);

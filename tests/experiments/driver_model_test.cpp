@@ -8,6 +8,7 @@
 // - bad keys are one-line errors naming the key.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <string>
 
@@ -72,6 +73,40 @@ TEST(DriverModel, TheYawRateLoopAddsTheKinematicSteerOfTheYawRateError) {
       EXPECT_LT(i * expect, pp);
     }
   }
+}
+
+// With the car's understeer gradient K_us set, the driver with the yaw-rate
+// loop steers the arc and the yaw-rate error with L_eff = L + K_us v^2 (v held
+// at 10 m/s or more) in place of L; pure pursuit alone (no yaw gain) ignores it;
+// an oversteering car's L_eff is held at L / 4.
+TEST(DriverModel, TheDriverWithTheYawLoopUsesTheCarsSteadyStateSteer) {
+  const VehicleParams v = load_vehicle_file(kSedan);
+  const double L = v.wheelbase(), i = v.steering_ratio;
+  const double y = 0.3, r = 0.05;
+  for (const double k_us : {0.001, -0.01}) {
+    for (const double vx : {25.0, 5.0}) {
+      DriverModel d(maneuver(", \"driver_yaw_gain\": 1"), v, vx);
+      d.set_understeer_gradient(k_us);
+      const double ld = std::max(6.0, 0.6 * vx);
+      const double kappa = 2.0 * std::sin(std::atan2(-y, ld)) / ld;
+      const double v_gain = std::max(vx, 10.0);
+      const double L_eff = std::max(0.25 * L, L + k_us * v_gain * v_gain);
+      const double expect = std::atan(L_eff * kappa) + (L_eff / v_gain) * (vx * kappa - r);
+      EXPECT_NEAR(d.command(1.0, 0.001, at(y, 0.0, vx, r)).steer_sw, i * expect, 1e-12) << k_us << " " << vx;
+    }
+  }
+  // -0.01 at 25 m/s: L + K_us v^2 < 0, held at L / 4.
+  EXPECT_LT(L - 0.01 * 625.0, 0.25 * L);
+  // An understeering car (K_us > 0) gets more counter-steer than the kinematic driver.
+  DriverModel kin(maneuver(", \"driver_yaw_gain\": 1"), v, 25.0);
+  DriverModel us(maneuver(", \"driver_yaw_gain\": 1"), v, 25.0);
+  us.set_understeer_gradient(0.001);
+  EXPECT_LT(us.command(1.0, 0.001, at(y, 0.0, 25.0, r)).steer_sw, kin.command(1.0, 0.001, at(y, 0.0, 25.0, r)).steer_sw);
+  // Pure pursuit alone does not use it.
+  DriverModel pp(maneuver(""), v, 25.0);
+  pp.set_understeer_gradient(0.001);
+  double k = 0.0;
+  EXPECT_NEAR(pp.command(1.0, 0.001, at(0.5, 0.0, 25.0, 0.2)).steer_sw, pure_pursuit_sw(v, 0.5, 25.0, &k), 1e-12);
 }
 
 TEST(DriverModel, ReactionDelayLagAndSteeringRateShapeTheAppliedSteer) {

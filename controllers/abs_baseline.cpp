@@ -386,7 +386,7 @@ AxleLogic::AxleLogic(const ControllerParams& p, double moment_per_pa)
 double AxleLogic::build_up_rate(double speed) const {
   const double v0 = p_.yaw_moment_delay_reference_speed;
   if (!std::isfinite(speed) || !(v0 > 0.0)) return rate_;
-  const double q = v0 / std::max(speed, 1.0);
+  const double q = std::min(1.0, v0 / std::max(speed, 1.0));
   return rate_ * q * q;
 }
 

@@ -258,8 +258,8 @@ class AxleLogic {
   void apply(const PerWheel<bool>& limited, const PerWheel<double>& limit, double dt, PerWheel<double>* pressure,
              State* st, double yaw_rate = std::numeric_limits<double>::quiet_NaN(),
              double speed = std::numeric_limits<double>::quiet_NaN()) const;
-  // The build-up rate at `speed`, Pa/s (the reference rate times
-  // (v_0 / max(speed, 1 m/s))^2; unscaled when speed is NaN or v_0 is 0).
+  // The build-up rate at `speed`, Pa/s: the reference rate times
+  // min(1, v_0 / speed)^2 (unscaled when speed is NaN or v_0 is 0).
   double build_up_rate(double speed) const;
   double initial_allowance() const { return initial_; }
 

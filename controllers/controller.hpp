@@ -112,15 +112,23 @@ struct ControllerParams {
   // (k_b,f the front brake gain, t_f the front track), not a pressure: the
   // same pressure difference gives 34.4 N m/bar on the default sedan and
   // 49.5 N m/bar on volvo_v40. The defaults are the former pressure defaults
-  // (40 bar/s, 10 bar) on the default sedan: 1374 N m/s and 344 N m.
-  double yaw_moment_delay_moment_rate = 1374.0;  // N m/s at the reference speed [yaw_moment_delay_moment_rate_Nm_per_s]
-  double yaw_moment_delay_moment_initial = 344.0; // N m [yaw_moment_delay_moment_initial_Nm]
-  // Speed scaling of the build-up rate: rate * (v_0 / v)^2, v the ABS
-  // reference speed (at least 1 m/s), v_0 this. The driver's yaw-rate loop
-  // steers (L / v) per unit yaw-rate error and the lateral drift is the
-  // integral of v psi, so the lateral excursion a given moment ramp causes
-  // grows as v^2; the build-up rate that keeps it the same falls as 1 / v^2.
-  // 0: no speed scaling. m/s [yaw_moment_delay_reference_speed_kph]
+  // (40 bar/s, 10 bar) times the default sedan's 3.43594888729092e-4 N m/Pa,
+  // to the last digit: the sedan gets exactly 40 bar/s and 10 bar (a 0.03 %
+  // change of the rate moved the uniform roads' baseline stops by up to 6 %,
+  // brake_ice 341 -> 363 m, through the transient split detection while the
+  // fronts cycle: chaotic, README).
+  double yaw_moment_delay_moment_rate = 1374.379554916368;  // N m/s at the reference speed [yaw_moment_delay_moment_rate_Nm_per_s]
+  double yaw_moment_delay_moment_initial = 343.594888729092; // N m [yaw_moment_delay_moment_initial_Nm]
+  // Speed scaling of the build-up rate: rate * min(1, v_0 / v)^2, v the ABS
+  // reference speed, v_0 this. Above v_0: the driver's yaw-rate loop steers
+  // (L / v) per unit yaw-rate error, his preview grows with v and the
+  // lateral drift is the integral of v psi, so the lateral excursion a given
+  // moment ramp causes grows as v^2; the build-up rate that keeps it the
+  // same falls as 1 / v^2. Below v_0 it is not raised: the yaw rate a moment
+  // ramp causes before the driver reacts, dM/dt t^2 / (2 Iz), does not
+  // depend on the speed (and a faster ramp at low speed moved the uniform
+  // roads' baseline stops, brake_wet +14 %, through the transient split
+  // detection). 0: no speed scaling. m/s [yaw_moment_delay_reference_speed_kph]
   double yaw_moment_delay_reference_speed = 100.0 / 3.6;
   // Yaw-rate gate of the build-up delay (all ABS modes; the gyro's yaw rate):
   // while the car yaws towards the high-friction front's side faster than

@@ -146,7 +146,7 @@ TEST(AxleLogic, YawRateGateKeyParsesAndRejectsNegative) {
 
 // The build-up delay as a yaw moment: with the vehicle's yaw moment per Pa
 // the allowance starts at moment_initial / (N m/Pa) and grows at
-// moment_rate / (N m/Pa) * (v_0 / v)^2 (v at least 1 m/s; NaN: unscaled).
+// moment_rate / (N m/Pa) * min(1, v_0 / v)^2 (NaN: unscaled).
 TEST(AxleLogic, TheMomentFormScalesTheBuildUpWithTheVehicleAndTheSpeed) {
   const VehicleParams v = test::sedan();
   const double mpp = front_yaw_moment_per_pa(v);
@@ -161,18 +161,19 @@ TEST(AxleLogic, TheMomentFormScalesTheBuildUpWithTheVehicleAndTheSpeed) {
   const double v0 = p.yaw_moment_delay_reference_speed;
   const double r0 = p.yaw_moment_delay_moment_rate / mpp;
   EXPECT_DOUBLE_EQ(axle.build_up_rate(v0), r0);
-  EXPECT_NEAR(axle.build_up_rate(0.5 * v0), 4.0 * r0, 1e-9 * r0);
+  EXPECT_DOUBLE_EQ(axle.build_up_rate(0.5 * v0), r0);  // not raised below v_0
+  EXPECT_DOUBLE_EQ(axle.build_up_rate(0.2), r0);
   EXPECT_NEAR(axle.build_up_rate(1.2 * v0), r0 / 1.44, 1e-9 * r0);
+  EXPECT_NEAR(axle.build_up_rate(2.0 * v0), r0 / 4.0, 1e-9 * r0);
   EXPECT_DOUBLE_EQ(axle.build_up_rate(std::nan("")), r0);
-  EXPECT_DOUBLE_EQ(axle.build_up_rate(0.2), axle.build_up_rate(1.0));  // floored at 1 m/s
-  // On the default sedan the defaults are the former 40 bar/s and 10 bar (within 0.2 %).
-  EXPECT_NEAR(r0, bar_to_pa(40.0), bar_to_pa(0.08));
-  EXPECT_NEAR(axle.initial_allowance(), bar_to_pa(10.0), bar_to_pa(0.02));
+  // On the default sedan the defaults are the former 40 bar/s and 10 bar, exactly.
+  EXPECT_EQ(r0, bar_to_pa(40.0));
+  EXPECT_EQ(axle.initial_allowance(), bar_to_pa(10.0));
   // A car with twice the yaw moment per bar gets half the pressure rate.
   const AxleLogic twice(p, 2.0 * mpp);
   EXPECT_NEAR(twice.build_up_rate(v0), 0.5 * r0, 1e-9 * r0);
   // In apply: the allowance after n steps at speed v.
-  const double dt = 0.005, speed = 20.0;
+  const double dt = 0.005, speed = 40.0;
   const PerWheel<bool> limited{false, true, false, false};
   const PerWheel<double> limit{0.0, bar_to_pa(10.0), 0.0, 0.0};
   AxleLogic::State st;

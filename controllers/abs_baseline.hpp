@@ -43,7 +43,9 @@
 // detected as one front's ABS limit below yaw_moment_split_ratio times the
 // other front's pressure, the high-friction front wheel's pressure may exceed
 // the low wheel's by an allowance that grows at a limited rate, so the driver
-// can counter-steer).
+// can counter-steer). In the ControlStack the allowance and its rate are a
+// yaw moment over the vehicle's N m/Pa (front_yaw_moment_per_pa), the rate
+// falling as (v0 / v)^2 above yaw_moment_delay_reference_speed.
 #pragma once
 
 #include <limits>

@@ -103,6 +103,8 @@ struct ControllerParams {
   double ref_peak_slip = 0.03;            // slip a recovered wheel keeps at its peak [ref_peak_slip]
   // Axle logic (all ABS modes).
   bool rear_select_low = true;            // rear axle gets the lower of its two pressures [rear_select_low]
+  // The two pressure keys are used as given only without the moment form
+  // below (AxleLogic without a vehicle, or either key given without a moment key).
   double yaw_moment_delay_rate = 40e5;    // front left-right pressure difference may grow at most this fast on split friction, Pa/s [yaw_moment_delay_rate_bar_per_s]
   double yaw_moment_delay_initial = 10e5; // difference allowed at once, Pa [yaw_moment_delay_initial_bar]
   double yaw_moment_split_ratio = 0.5;    // split friction: one front's ABS limit below this fraction of the other's pressure [yaw_moment_split_ratio]

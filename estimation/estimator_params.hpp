@@ -184,6 +184,13 @@ struct EstimatorParams {
   bool free_rolling = true;
   double free_rolling_torque = 20.0;  // N m: brake capacity and |drive torque| below this count as free
   double free_slip = 0.005;           // slip of a free-rolling wheel (rolling resistance, noise)
+  // A free wheel is also required to be settled: the road's torque on it,
+  // R |Fx_w| of the estimate, below free_rolling_torque too (each sample).
+  // Without it a wheel released from deep slip on ice, still spinning up
+  // under its small tire force 0.2 s after the release (slip -0.074), was
+  // fused as free rolling and pulled vx 0.53 m/s low in two samples, with a
+  // reported sd of 0.13 m/s (README, icevx).
+  bool free_rolling_settled = false;  // [free_rolling_settled]
   // Locked-wheel hold: a wheel whose last speed reading was 0 (below
   // wheel_speed_min) while its brake capacity exceeds the tire's torque R |Fx_w|
   // is held by the brake; its wheel equation then says nothing about Fx_w
@@ -308,6 +315,7 @@ double nominal_rolling_radius(const MagicFormula& tire, const VehicleParams& v);
 //   gating (bool) [true], gate_probability [0.9999], max_reject_time_s [0.05],
 //   reject_inflation [1], downweight_outliers (bool) [false],
 //   free_rolling (bool) [true], free_rolling_torque_Nm [20], free_slip [0.005]
+//   free_rolling_settled (bool) [false]
 //   sensor_checks (bool) [true], repeat_false_alarm [1e-6], gyro_range_radps [0 = unknown],
 //   wheel_cusum_drift [2], wheel_cusum_threshold [10], health_min_speed_mps [5],
 //   fault_hold_s [0.05], intermittent_window_s [0.1]

@@ -407,6 +407,14 @@ std::uint32_t TireForceEstimator::free_rolling(const SensorFrame& s, std::uint32
     if (free_since_[w] < 0.0) free_since_[w] = s.t;
     if (s.t - free_since_[w] < kFreeSettle) continue;
     if (!(wheels & (1u << (kZOmegaFL + w))) || !(s.omega[w] > p.wheel_speed_min)) continue;
+    // Settled (EstimatorParams::free_rolling_settled): the road no longer
+    // spins the wheel up (or down). After a dump from deep slip the wheel
+    // recovers under its tire's force alone, R Fx_w = -Iw domega/dt, and on
+    // a low-friction road that force is small, so the recovery outlasts
+    // kFreeSettle (sedan, ice: still at slip -0.074 0.2 s after the release,
+    // R Fx = 85 N m); the pseudo-measurement's slip bound |Fx| / (10 Fz) holds
+    // only in the linear part of the curve, and that wheel is past the peak.
+    if (p.free_rolling_settled && p.wheel_radius * std::abs(x(Model::kFx + w)) >= p.free_rolling_torque) continue;
     const double fz_static = 0.5 * p.mass * kGravity * (axle_of(w) == kFront ? p.b : p.a) / L;
     const double slip = p.free_slip + std::abs(x(Model::kFx + w)) / (kMinSlipStiffness * fz_static);
     const double sd = slip * std::max(std::abs(x(Model::kVx)), 1.0) + kFreeSpeedFloor;

@@ -988,3 +988,66 @@ TEST(EstimatorOnPlant, FreeRollingSlipAndSpeedUnbiasedOnThreeVehicles) {
 
 }  // namespace
 }  // namespace griplab
+
+namespace griplab {
+namespace {
+
+// Released wheels on ice (icevx): a wheel dumped from deep slip recovers
+// under its tire's force alone, which on mu 0.1 is a few hundred newtons, so
+// 0.2 s after its release (kFreeSettle) it can still be far from free
+// rolling (closed loop, brake_ice seed 1: slip -0.074, R Fx = 85 N m). Fused
+// then as free rolling, it pulls vx low by about its slip velocity. Sedan on
+// mu 0.1 from 27 m/s, all four wheels pulsed (45 bar for 0.15 s, then 0.25 s
+// released: kFreeSettle passes while the wheels still spin up). Asserted with
+// free_rolling_settled: vx within 3 of its own sd at every sample and within
+// 0.15 m/s, and still within 0.1 m/s while coasting (the settled wheels are
+// still fused). Without the key the figures are printed.
+TEST(EstimatorOnPlant, ReleasedWheelOnIceIsNotTakenAsFreeRolling) {
+  PlantRun run;
+  run.mu = 0.1;
+  run.v0 = 27.0;
+  run.duration = 5.0;
+  run.driver = [](const TruthFrame& t) {
+    Actuation a;
+    const double c = std::fmod(t.t - 1.0, 0.4);
+    a.pressure_cmd.fill(t.t >= 1.0 && t.t < 4.6 && c < 0.15 ? bar_to_pa(45.0) : 0.0);
+    return a;
+  };
+  EstimatorParams settled = nominal();
+  settled.free_rolling_settled = true;
+  run.estimators = {nominal(), settled};
+  const std::vector<Sample> out = simulate(run);
+  double worst[2] = {0.0, 0.0}, worst_z[2] = {0.0, 0.0}, coast[2] = {0.0, 0.0}, deepest = 0.0;
+  for (const Sample& s : out) {
+    for (int w = 0; w < kNumWheels; ++w) deepest = std::min(deepest, s.truth.kappa[w]);
+    for (int k = 0; k < 2; ++k) {
+      const TireForceEstimate& e = s.est[k];
+      if (!e.valid) continue;
+      const double err = std::abs(e.vx - s.truth.vx);
+      if (s.truth.t < 0.8) coast[k] = std::max(coast[k], err);
+      if (s.truth.t < 1.0) continue;
+      worst[k] = std::max(worst[k], err);
+      worst_z[k] = std::max(worst_z[k], err / std::sqrt(e.vx_var));
+    }
+  }
+  std::printf("released wheels on ice (deepest slip %.3f): max |vx error| %.3f m/s (%.1f sd) without, %.3f m/s (%.1f sd) with "
+              "free_rolling_settled; coasting %.3f / %.3f m/s\n",
+              deepest, worst[0], worst_z[0], worst[1], worst_z[1], coast[0], coast[1]);
+  ASSERT_LT(deepest, -0.1);  // the pulses take the wheels past the peak
+  EXPECT_LT(worst[1], 0.15);
+  EXPECT_LT(worst_z[1], 3.0);
+  EXPECT_LT(coast[1], 0.1);
+}
+
+TEST(EstimatorParams, FreeRollingSettledKeyParses) {
+  EXPECT_FALSE(EstimatorParams{}.free_rolling_settled);
+  Json j = {{"free_rolling_settled", true}};
+  JsonObject on(j, "s.json", "estimator");
+  EstimatorParams p = nominal();
+  parse_estimator_keys(on, &p);
+  EXPECT_TRUE(p.free_rolling_settled);
+  expect_estimator_key_errors(nominal(), {Json{{"free_rolling_settled", 1.0}}});
+}
+
+}  // namespace
+}  // namespace griplab

@@ -997,7 +997,7 @@ namespace {
 // 0.2 s after its release (kFreeSettle) it can still be far from free
 // rolling (closed loop, brake_ice seed 1: slip -0.074, R Fx = 85 N m). Fused
 // then as free rolling, it pulls vx low by about its slip velocity. Sedan on
-// mu 0.1 from 27 m/s, all four wheels pulsed (45 bar for 0.15 s, then 0.25 s
+// mu 0.1 from 27 m/s, all four wheels pulsed (35 bar for 0.1 s, then 0.5 s
 // released: kFreeSettle passes while the wheels still spin up). Asserted with
 // free_rolling_settled: vx within 3 of its own sd at every sample and within
 // 0.15 m/s, and still within 0.1 m/s while coasting (the settled wheels are
@@ -1009,8 +1009,8 @@ TEST(EstimatorOnPlant, ReleasedWheelOnIceIsNotTakenAsFreeRolling) {
   run.duration = 5.0;
   run.driver = [](const TruthFrame& t) {
     Actuation a;
-    const double c = std::fmod(t.t - 1.0, 0.4);
-    a.pressure_cmd.fill(t.t >= 1.0 && t.t < 4.6 && c < 0.15 ? bar_to_pa(45.0) : 0.0);
+    const double c = std::fmod(t.t - 1.0, 0.6);
+    a.pressure_cmd.fill(t.t >= 1.0 && t.t < 4.6 && c < 0.1 ? bar_to_pa(35.0) : 0.0);
     return a;
   };
   EstimatorParams settled = nominal();

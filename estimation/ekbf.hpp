@@ -311,6 +311,20 @@ class Ekbf {
     return P_;
   }
   const UpdateInfo& last_update() const { return info_; }
+  // Takes another filter's time, covariance and gating history, and its state
+  // shifted by dx (the model and configuration stay this filter's): a shadow
+  // filter that differentiates one step of `o` by a finite difference starts
+  // from it, so that the two differ only by dx and their inputs (same P, so
+  // the same gains to first order, and the same gating clocks).
+  void sync_from(const Ekbf& o, const StateVec& dx) {
+    t_ = o.t_;
+    x_ = o.x_ + dx;
+    P_ = o.P_;
+    p_symmetric_ = o.p_symmetric_;
+    reject_since_ = o.reject_since_;
+    reject_last_ = o.reject_last_;
+    inflate_since_ = o.inflate_since_;
+  }
   const Config& config() const { return c_; }
   // The AVX2 kernels are in use (Config::avx2 and the processor has AVX2).
   bool uses_avx2() const { return avx2_; }

@@ -75,6 +75,12 @@ struct EstInput {
   // frame): the axle Fy's split between its wheels and the rolling
   // resistance. 0 on both wheels of an axle: equal split, no rolling resistance.
   PerWheel<double> fz{};
+  // Longitudinal force bias, N, at the CG in the body x direction: the slowly
+  // varying part of the X balance the model lacks (rolling resistance, drag
+  // and grade errors, the accelerometer's bias), in m dvx/dt and so in the
+  // ax measurement. A known input (TireForceEstimator's two-stage bias
+  // filter, EstimatorParams::x_bias_time), so no state and no Jacobian column.
+  double x_bias = 0.0;
 };
 
 class EstimationModel {
@@ -276,7 +282,7 @@ class EstimationModel {
     // otherwise "observe" vx, and any ax bias (sensor bias, pitch, rolling
     // resistance) would push vx by tens of m/s.
     const double vx0 = value_of(x(kVx));
-    S X = S(-p_.drag * vx0 * std::abs(vx0));
+    S X = S(-p_.drag * vx0 * std::abs(vx0) + u.x_bias);
     S Y(0.0), N(0.0);
     for (int w = 0; w < kNumWheels; ++w) {
       const int a = axle_of(w);
@@ -361,7 +367,7 @@ class EstimationModel {
     PerWheel<double> delta;
     steer(x, u, &delta);
     const double vx0 = x(kVx);
-    double X = -p_.drag * vx0 * std::abs(vx0);
+    double X = -p_.drag * vx0 * std::abs(vx0) + u.x_bias;
     double Y = 0.0, N = 0.0;
     std::array<double, kG> Xg{}, Yg{}, Ng{};
     for (int w = 0; w < kNumWheels; ++w) {

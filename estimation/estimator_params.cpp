@@ -142,6 +142,11 @@ void parse_estimator_keys(JsonObject& est, EstimatorParams* p) {
   p->sigma_ax = est.positive_or("sigma_ax_mps2", p->sigma_ax);
   p->sigma_ay = est.positive_or("sigma_ay_mps2", p->sigma_ay);
   p->ax_model_error = est.nonnegative_or("ax_model_error_mps2", p->ax_model_error);
+  p->x_bias_time = est.nonnegative_or("x_bias_time_constant_s", p->x_bias_time);
+  p->x_bias_sd = est.positive_or("x_bias_sd_mps2", p->x_bias_sd);
+  p->x_bias_drift = est.nonnegative_or("x_bias_drift_mps2", p->x_bias_drift);
+  p->x_bias_max = est.nonnegative_or("x_bias_max_mps2", p->x_bias_max);
+  if (!(p->x_bias_max <= 5.0)) est.fail("x_bias_max_mps2", "expected an acceleration from 0 to 5 m/s^2");
   p->sigma_r = est.positive_or("sigma_r_radps", p->sigma_r);
   p->sigma_p = est.positive_or("sigma_p_radps", p->sigma_p);
   p->sigma_omega = est.positive_or("sigma_omega_radps", p->sigma_omega);

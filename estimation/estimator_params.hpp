@@ -147,6 +147,21 @@ struct EstimatorParams {
   // (README, EKBF front-axle Fy bias). 0.5 with the two model terms above
   // removes the bias on the sedan and the volvo_v40.
   double ax_model_error = 0.0;  // m/s^2 [0]
+  // Two-stage (Friedland) X-force bias, EstInput::x_bias (README, "two-stage
+  // X-force bias"): a scalar random walk b, N, estimated outside the 21-state
+  // filter from every fused channel through the sensitivity V = dx/db of the
+  // bias-free filter (a shadow filter started each step from the filter at
+  // x + delta V, run with b + delta). A constant X-balance residual then ends
+  // in b, not in -Fy_f sin(delta) or the wheel forces, while ax keeps its
+  // sensor weight. b is held in braking (a wheel's brake capacity at
+  // free_rolling_torque or more: the pad friction's error is what ax must
+  // correct there), below health_min_speed and while ax is not fused.
+  // x_bias_time = 0: off (b = 0, no shadow filter, the estimator is bitwise
+  // the one without it). Costs one more EKBF step per frame when on.
+  double x_bias_time = 0.0;    // tau, s: b's drift is x_bias_drift per tau [0 = off]
+  double x_bias_sd = 0.1;      // m/s^2: b's prior sd, over the mass [0.1]
+  double x_bias_drift = 0.05;  // m/s^2: b's random-walk sd over tau, over the mass [0.05]
+  double x_bias_max = 0.5;     // m/s^2: |b| <= x_bias_max mass [0.5]
   double sigma_r = 0.002, sigma_p = 0.002;  // rad/s
   double sigma_omega = 0.1;                 // rad/s
   // Relative noise of a tooth-wheel reading (the sensors' noise_rel: a
@@ -303,6 +318,8 @@ double nominal_rolling_radius(const MagicFormula& tire, const VehicleParams& v);
 //   sigma_ax_mps2, sigma_ay_mps2, sigma_r_radps, sigma_p_radps,
 //   sigma_omega_radps, sigma_vx_mps, sigma_vy_mps          (defaults above)
 //   ax_model_error_mps2 [0]
+//   x_bias_time_constant_s [0 = off], x_bias_sd_mps2 [0.1], x_bias_drift_mps2 [0.05],
+//   x_bias_max_mps2 [0.5]
 //   gss_x_m, gss_y_m                                       [0, 0]
 //   wheel_teeth [48], wheel_speed_min_radps [2]
 //   gating (bool) [true], gate_probability [0.9999], max_reject_time_s [0.05],

@@ -83,6 +83,7 @@ TireForceEstimator::TireForceEstimator(const EstimatorParams& params)
       filter_(EstimationModel(params), filter_config(params)),
       health_(params),
       pitch_(params),
+      shadow_(EstimationModel(params), filter_config(params)),
       wheel_gate_(chi_square_quantile(1, params.gate_probability)) {
   est_.mz_front = {std::numeric_limits<double>::quiet_NaN(), std::numeric_limits<double>::quiet_NaN()};
 }
@@ -126,7 +127,8 @@ const TireForceEstimate& TireForceEstimator::update(const SensorFrame& s) {
   }
   Filter::MeasVec z;
   const std::uint32_t mask = measurement(s, &z);
-  const EstInput u_new = input_from(s);
+  EstInput u_new = input_from(s);
+  u_new.x_bias = x_bias_;
   if (!started_) {
     // A tooth-wheel sensor reads 0 until its first edges: wait for a moving
     // wheel or a ground speed, or kStartWait s of zeros (a car at rest).
@@ -165,9 +167,23 @@ const TireForceEstimate& TireForceEstimator::update(const SensorFrame& s) {
         p.p0_force, p.p0_force, p.p0_force, p.p0_dforce, p.p0_dforce, p.p0_dforce, p.p0_dforce, p.p0_force, p.p0_force,
         p.p0_dforce, p.p0_dforce;
     filter_.reset(s.t, x0, sd.cwiseProduct(sd).asDiagonal());
+    if (bias_on()) {
+      // x0 does not depend on b: V = 0, b at its prior.
+      x_bias_ = u_new.x_bias = 0.0;
+      x_bias_var_ = std::pow(p.x_bias_sd * p.mass, 2);
+      x_bias_t_ = -1.0;
+      x_bias_V_.setZero();
+      shadow_.sync_from(filter_, x_bias_V_);
+    }
     started_ = true;
   } else {
     inflate_force_noise(s.t - filter_.time());
+    if (bias_on()) {
+      shadow_.sync_from(filter_, bias_delta() * x_bias_V_);
+      EstInput us = u_;
+      us.x_bias += bias_delta();
+      shadow_.predict(s.t, us);
+    }
     filter_.predict(s.t, u_);
   }
   // Sensor-level checks (sensor_health.hpp): the torques over the interval
@@ -192,7 +208,13 @@ const TireForceEstimate& TireForceEstimator::update(const SensorFrame& s) {
   if (used_mask) {
     wheel_reading_model(s, &r);
     const std::uint32_t all = used_mask | free_rolling(s, used_mask, &r);
+    if (bias_on()) {
+      EstInput us = u_;
+      us.x_bias += bias_delta();
+      shadow_.update(z, all, us, r);
+    }
     const auto& info = filter_.update(z, all, u_, r);
+    if (bias_on()) bias_sensitivity(&info);
     constrain_forces();
     hold_locked_forces(s, used_mask);
     double nu[kEstMeasurements];
@@ -200,9 +222,75 @@ const TireForceEstimate& TireForceEstimator::update(const SensorFrame& s) {
       nu[c] = info.innovation_var(c) > 0.0 ? info.innovation(c) / std::sqrt(info.innovation_var(c)) : 0.0;
     health_.after_update(info.used, nu, s.omega, filter_.x()(Model::kVx));
     adapt_force_noise(s.t, info.used, nu);
+    adapt_x_bias(s.t, info, tb);
+  } else if (bias_on()) {
+    bias_sensitivity(nullptr);
   }
   fill_estimate(s);
   return est_;
+}
+
+// Two-stage X-force bias (EstimatorParams::x_bias_time; Friedland 1969).
+// The shadow filter started this step from the filter at x + delta V and run
+// with b + delta (same P, gating clocks, frames, masks and variances) gives
+// by finite difference the bias-free filter's sensitivity recursion
+// V <- (I - K H)(Phi V + G) and, per channel, S_c = d h_c(x^-) / d b =
+// (nu_c - nu_shadow,c) / delta: how much of b the measurement still sees
+// after the filter's own states took their share. Taken only when the two
+// filters fused and gated the same channels (else V is kept: a channel gated
+// in one and not the other makes the difference a gain change, not a
+// derivative). `info`: this step's update, or null after a predict alone.
+void TireForceEstimator::bias_sensitivity(const Filter::UpdateInfo* info) {
+  x_bias_ok_ = false;
+  if (info) {
+    const Filter::UpdateInfo& i1 = shadow_.last_update();
+    if (i1.used != info->used || i1.rejected != info->rejected) return;
+  }
+  const Filter::StateVec V = (shadow_.x() - filter_.x()) / bias_delta();
+  if (!V.allFinite()) return;
+  x_bias_V_ = V;
+  if (!info) return;
+  const Filter::UpdateInfo& i1 = shadow_.last_update();
+  for (int c = 0; c < kEstMeasurements; ++c) x_bias_S_[c] = (info->innovation(c) - i1.innovation(c)) / bias_delta();
+  x_bias_ok_ = true;
+}
+
+// The scalar Kalman update of b from every sensor channel fused and not
+// gated: P_b^-1 += sum S_c^2 / C_c, db = P_b sum S_c nu_c / C_c (C_c the
+// filter's innovation variance, the channels' correlations ignored; nu_c
+// clipped to 3 sqrt(C_c), so that one outlier moves b by a bounded step),
+// then x += V db (the bias-free filter's state re-referred to the new b).
+// b is a random walk (x_bias_drift per x_bias_time, its variance capped at
+// the prior's), held (its variance still growing) in braking, below
+// health_min_speed and while ax is not fused.
+void TireForceEstimator::adapt_x_bias(double t, const Filter::UpdateInfo& info, const PerWheel<double>& tb) {
+  const EstimatorParams& p = params_;
+  if (!bias_on()) return;
+  const double dt = x_bias_t_ < 0.0 ? 0.0 : t - x_bias_t_;
+  x_bias_t_ = t;
+  const double var0 = std::pow(p.x_bias_sd * p.mass, 2);
+  if (dt > 0.0) x_bias_var_ = std::min(var0, x_bias_var_ + std::pow(p.x_bias_drift * p.mass, 2) * dt / p.x_bias_time);
+  if (!x_bias_ok_ || !(info.used & (1u << kZAx))) return;
+  if (!(std::abs(filter_.x()(Model::kVx)) > p.health_min_speed)) return;
+  for (int w = 0; w < kNumWheels; ++w)
+    if (tb[w] >= p.free_rolling_torque) return;
+  const std::uint32_t fused = info.used & ~info.rejected;
+  double info_b = 1.0 / x_bias_var_, num = 0.0;
+  for (int c = 0; c < kEstMeasurements; ++c) {
+    const double C = info.innovation_var(c);
+    if (!(fused & (1u << c)) || !(C > 0.0)) continue;
+    const double S = x_bias_S_[c], lim = 3.0 * std::sqrt(C);
+    info_b += S * S / C;
+    num += S * std::clamp(info.innovation(c), -lim, lim) / C;
+  }
+  const double var = 1.0 / info_b;
+  const double bmax = p.x_bias_max * p.mass;
+  const double db = std::clamp(x_bias_ + var * num, -bmax, bmax) - x_bias_;
+  if (!std::isfinite(db)) return;
+  x_bias_var_ = var;
+  x_bias_ += db;
+  u_.x_bias = x_bias_;
+  filter_.mutable_x() += x_bias_V_ * db;
 }
 
 // Innovation-matched force process noise (EstimatorParams::adaptive_force_noise).

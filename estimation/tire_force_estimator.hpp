@@ -67,6 +67,9 @@ class TireForceEstimator {
   // The pitch and heave model behind the normal loads' longitudinal transfer
   // (used when EstimatorParams::pitch_dynamics is set).
   const PitchModel& pitch_model() const { return pitch_; }
+  // The model's longitudinal force bias EstInput::x_bias, N
+  // (EstimatorParams::x_bias_time; 0 while off).
+  double x_bias() const { return x_bias_; }
 
  private:
   EstInput input_from(const SensorFrame& s) const;
@@ -80,6 +83,13 @@ class TireForceEstimator {
   // per-wheel scale's update from the wheels' normalised innovations.
   void inflate_force_noise(double dt);
   void adapt_force_noise(double t, std::uint32_t used, const double* normalised_innovation);
+  // The two-stage X-force bias (EstimatorParams::x_bias_time): the
+  // sensitivity from the shadow filter, then b's scalar update; `tb`: each
+  // wheel's brake capacity over the interval.
+  bool bias_on() const { return params_.x_bias_time > 0.0; }
+  double bias_delta() const { return kBiasDelta * params_.mass; }
+  void bias_sensitivity(const Ekbf<EstimationModel>::UpdateInfo* info);
+  void adapt_x_bias(double t, const Ekbf<EstimationModel>::UpdateInfo& info, const PerWheel<double>& tb);
   void pitch_to(double t);
   void set_pitch_input(double ax, double vx);
   // `wheels`: the measurement mask (a wheel excluded by the sensor checks gets none).
@@ -115,6 +125,15 @@ class TireForceEstimator {
   PerWheel<double> force_noise_vmax_{0.0, 0.0, 0.0, 0.0};
   double force_noise_vmax_interval_ = -1.0;
   bool ax_excluded_ = false;
+  // Two-stage X-force bias (EstimatorParams::x_bias_time).
+  static constexpr double kBiasDelta = 0.01;  // m/s^2: the shadow filter's step in b, over the mass
+  Ekbf<EstimationModel> shadow_;  // the filter, started each step at x + delta V, with b + delta
+  double x_bias_ = 0.0;      // b = EstInput::x_bias, N
+  double x_bias_var_ = 0.0;  // its variance, N^2
+  double x_bias_t_ = -1.0;   // time of its last update (< 0: none)
+  bool x_bias_ok_ = false;   // this step's S and V are derivatives (the two filters gated alike)
+  Ekbf<EstimationModel>::StateVec x_bias_V_ = Ekbf<EstimationModel>::StateVec::Zero();  // V = dx/db, 1/N in x's units
+  std::array<double, kEstMeasurements> x_bias_S_{};  // S_c = d h_c(x^-) / d b
   double wheel_gate_ = 0.0;  // chi2(1, gate_probability): the gate of one wheel-speed channel
   PerWheel<double> wheel_flag_t_{-1e9, -1e9, -1e9, -1e9};  // last time each wheel's speed was over the gate  // since when each wheel has had no brake or drive torque  // shortest interval between readings seen, s
 };

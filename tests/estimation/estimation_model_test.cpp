@@ -228,5 +228,135 @@ TEST(EstimationModel, AxleLateralForceSplitByTheNormalLoads) {
   EXPECT_NEAR(N, N_equal, 1e-9 * std::abs(N_equal));
 }
 
+// The longitudinal force bias input (EstInput::x_bias) is a force at the CG
+// along body x: dvx/dt and the ax measurement move by exactly b / m (a
+// centred IMU, no pitch), nothing else in f or h moves, and the Jacobians
+// F, H (hand-written and AutoDiff) do not depend on it.
+TEST(EstimationModel, LongitudinalForceBiasInputMovesOnlyTheXBalance) {
+  EstimatorParams p = sedan_params();
+  p.pitch_gain = 0.0;
+  p.imu_x = p.imu_y = p.imu_z = 0.0;
+  const Model model(p);
+  Filter::Config cfg;
+  const Filter filter(model, cfg);
+  const double b = -180.0;  // N
+  for (const OperatingPoint& op : operating_points()) {
+    EstInput ub = op.u;
+    ub.x_bias = b;
+    Filter::StateVec f0, f1;
+    Filter::MeasVec z0, z1;
+    model.evaluate(op.x, op.u, &f0, &z0);
+    model.evaluate(op.x, ub, &f1, &z1);
+    const double scale = std::max(1.0, std::abs(f0(Model::kVx)));
+    EXPECT_NEAR(f1(Model::kVx) - f0(Model::kVx), b / p.mass, 1e-12 * scale) << op.name;
+    EXPECT_NEAR(z1(kZAx) - z0(kZAx), b / p.mass, 1e-12 * std::max(1.0, std::abs(z0(kZAx)))) << op.name;
+    for (int i = 0; i < Model::kN; ++i) {
+      if (i != Model::kVx) {
+        EXPECT_EQ(f1(i), f0(i)) << op.name << " f(" << i << ")";
+      }
+    }
+    for (int i = 0; i < Model::kM; ++i) {
+      if (i != kZAx) {
+        EXPECT_EQ(z1(i), z0(i)) << op.name << " h(" << i << ")";
+      }
+    }
+    Filter::StateMat F0, F1, Fa;
+    Filter::MeasJac H0, H1, Ha;
+    filter.jacobians(op.x, op.u, &F0, &H0, nullptr, nullptr);
+    filter.jacobians(op.x, ub, &F1, &H1, nullptr, nullptr);
+    EXPECT_EQ((F1 - F0).cwiseAbs().maxCoeff(), 0.0) << op.name;
+    EXPECT_EQ((H1 - H0).cwiseAbs().maxCoeff(), 0.0) << op.name;
+    filter.jacobians_autodiff(op.x, ub, &Fa, &Ha, nullptr, nullptr);
+    EXPECT_LE((Fa - F1).cwiseAbs().maxCoeff(), 1e-9 * std::max(1.0, F1.cwiseAbs().maxCoeff())) << op.name;
+    EXPECT_LE((Ha - H1).cwiseAbs().maxCoeff(), 1e-9 * std::max(1.0, H1.cwiseAbs().maxCoeff())) << op.name;
+  }
+}
+
+// The two-stage bias filter's sensitivity (TireForceEstimator, EstimatorParams::
+// x_bias_time): a shadow filter started each step from the filter at
+// x + delta V (Ekbf::sync_from: same P and gating clocks) and run with
+// b + delta gives V = dx/db one step at a time, Friedland's recursion
+// V <- (I - K H)(Phi V + G). Over 300 steps of 1 ms from each operating point
+// (noise-free measurements of the model's own trajectory from the point,
+// the filter started on it, so that the innovations stay small) V must
+// match the finite difference of two filters run independently through the
+// whole sequence with b and b + delta, within 2 % of V's largest entry, and
+// so must the channels' S_c = d h_c(x^-)/db (within 2 % of ax's direct
+// 1 / m); V is not zero (b moves vx and the forces) and not the open-loop
+// G t alone. (The reference also carries the EKF's dK/db nu, which
+// Friedland's recursion leaves out: with the filter started 0.3 m/s and
+// 200 N of front Fy off the point and constant measurements, the two differ
+// by up to 7 % of V on the braking-and-cornering point; with small
+// innovations, as here, it is second order.)
+TEST(EstimationModel, TwoStageBiasSensitivityMatchesTwoFiltersAtBAndBPlusDelta) {
+  const EstimatorParams p = sedan_params();
+  const Model model(p);
+  Filter::Config cfg;
+  cfg.q.setZero();
+  cfg.q(Model::kVx) = cfg.q(Model::kVy) = p.q_v;
+  cfg.q(Model::kR) = cfg.q(Model::kP) = p.q_r;
+  cfg.q(Model::kPhi) = p.q_phi;
+  for (int w = 0; w < kNumWheels; ++w) {
+    cfg.q(Model::kOmega + w) = p.q_omega;
+    cfg.q(Model::kFx + w) = p.q_f;
+    cfg.q(Model::kDFx + w) = p.q_dfx;
+  }
+  for (int a = 0; a < kNumAxles; ++a) {
+    cfg.q(Model::kFy + a) = p.q_f;
+    cfg.q(Model::kDFy + a) = p.q_dfy;
+  }
+  cfg.r(kZAx) = p.sigma_ax * p.sigma_ax;
+  cfg.r(kZAy) = p.sigma_ay * p.sigma_ay;
+  cfg.r(kZR) = p.sigma_r * p.sigma_r;
+  cfg.r(kZP) = p.sigma_p * p.sigma_p;
+  for (int w = 0; w < kNumWheels; ++w) cfg.r(kZOmegaFL + w) = p.sigma_omega * p.sigma_omega;
+  cfg.r(kZVx) = p.sigma_vx * p.sigma_vx;
+  cfg.r(kZVy) = p.sigma_vy * p.sigma_vy;
+  cfg.gating = false;  // the reference's two filters must fuse alike
+  const double delta = 0.01 * p.mass;  // N, the estimator's step
+  std::uint32_t valid = 0;
+  for (int c = 0; c < kEstMeasurements; ++c) valid |= 1u << c;
+  for (const OperatingPoint& op : operating_points()) {
+    Filter::StateVec fz;
+    Filter::MeasVec z;
+    const Filter::StateVec x0 = op.x;
+    Filter::StateVec sd = Filter::StateVec::Constant(100.0);
+    sd.head<Model::kOmega>().setConstant(0.5);
+    sd.segment<kNumWheels>(Model::kOmega).setConstant(1.0);
+    const Filter::StateMat P0 = sd.cwiseProduct(sd).asDiagonal();
+    Filter a(model, cfg), b(model, cfg), shadow(model, cfg), truth(model, cfg);
+    truth.reset(0.0, x0, P0);
+    a.reset(0.0, x0, P0);
+    b.reset(0.0, x0, P0);
+    EstInput ub = op.u;
+    ub.x_bias += delta;
+    Filter::StateVec V = Filter::StateVec::Zero();
+    Filter::MeasVec S = Filter::MeasVec::Zero(), S_ref = Filter::MeasVec::Zero();
+    for (int k = 1; k <= 300; ++k) {
+      const double t = 0.001 * k;
+      truth.predict(t, op.u);  // the model's own trajectory (RK4, as the filters)
+      model.evaluate(truth.x(), op.u, &fz, &z);
+      shadow.sync_from(a, delta * V);
+      shadow.predict(t, ub);
+      a.predict(t, op.u);
+      b.predict(t, ub);
+      shadow.update(z, valid, ub);
+      const auto& ia = a.update(z, valid, op.u);
+      const auto& ib = b.update(z, valid, ub);
+      S = (ia.innovation - shadow.last_update().innovation) / delta;
+      S_ref = (ia.innovation - ib.innovation) / delta;
+      V = (shadow.x() - a.x()) / delta;
+    }
+    const Filter::StateVec V_ref = (b.x() - a.x()) / delta;
+    const double vmax = V_ref.cwiseAbs().maxCoeff();
+    EXPECT_GT(vmax, 1e-3) << op.name;
+    EXPECT_LE((V - V_ref).cwiseAbs().maxCoeff(), 0.02 * vmax) << op.name << "\nV  " << V.transpose() << "\nref " << V_ref.transpose();
+    EXPECT_LE((S - S_ref).cwiseAbs().maxCoeff(), 0.02 / p.mass) << op.name << "\nS  " << S.transpose() << "\nref " << S_ref.transpose();
+    // Not the open-loop response alone: the filter's states took part of b
+    // (dvx/db after 0.3 s open loop would be 0.3 / m).
+    EXPECT_LT(std::abs(V(Model::kVx)), 0.5 * 0.3 / p.mass) << op.name;
+  }
+}
+
 }  // namespace
 }  // namespace griplab

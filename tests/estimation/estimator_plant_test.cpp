@@ -785,6 +785,77 @@ TEST(EstimatorOnPlant, ObservabilityNoteNamesTheMissingChannels) {
   EXPECT_NE(b.find("no ax"), std::string::npos);
 }
 
+// A constant X-force residual injected into the plant: its rolling
+// resistance coefficient raised by 0.01 (the estimator, rolling_resistance
+// off, models none of it; its wheel equation then puts c_rr Fz r_l / R into
+// each Fx, so the X balance is off by about 0.01 m g at the CG), sedan in a
+// steady turn at a_y about 4 m/s^2. With the two-stage X-force bias
+// (EstimatorParams::x_bias_time) the residual ends in b (its change within
+// 20 % of -0.01 m g) and each axle's mean Fy over the last 2 s of 12 s moves
+// by less than 1 % of the front axle's; without the bias the same residual
+// moves the front axle's error by more than twice that, through
+// -Fy_f sin(delta) (the test's premise; measured 2026-12-18: 19 N with the
+// bias, 149 N = 3.6 % without).
+struct XResidualRun {
+  PerAxle<double> fy{};  // mean estimated axle Fy over the last 2 s, N
+  PerAxle<double> fy_true{};
+  double x_bias = 0.0;  // the estimator's bias at the end, N
+};
+
+XResidualRun steady_turn_with_rolling_resistance(const EstimatorParams& p, double extra_c_rr) {
+  PlantConfig pc;
+  pc.vehicle = load_vehicle_file(kSedan);
+  pc.vehicle.rolling_resistance += extra_c_rr;
+  pc.initial_speed = 22.0;
+  VehiclePlant plant(pc);
+  SensorSuite sensors(SensorConfig{}, plant.vehicle(), 2);
+  TireForceEstimator est(p);
+  SensorFrame frame;
+  XResidualRun out;
+  int n = 0;
+  for (int i = 0; i < 12000; ++i) {
+    Actuation a;
+    a.steer_sw = deg_to_rad(60.0) * std::min(1.0, plant.truth().t / 3.0);
+    a.drive_torque_cmd = std::max(0.0, 300.0 + 3000.0 * (22.0 - plant.truth().vx));
+    plant.step(a);
+    const TruthFrame& t = plant.truth();
+    if (!sensors.sample(t, &frame)) continue;
+    const TireForceEstimate& e = est.update(frame);
+    frame.valid = 0;
+    if (t.t < 10.0) continue;
+    for (int ax = 0; ax < kNumAxles; ++ax) {
+      out.fy[ax] += e.fy_axle[ax];
+      out.fy_true[ax] += t.fy[wheel_of(ax, true)] + t.fy[wheel_of(ax, false)];
+    }
+    ++n;
+  }
+  for (int ax = 0; ax < kNumAxles; ++ax) out.fy[ax] /= n, out.fy_true[ax] /= n;
+  out.x_bias = est.x_bias();
+  return out;
+}
+
+TEST(EstimatorOnPlant, AnUnmodelledXForceEndsInTheXForceBiasNotInTheAxleForces) {
+  constexpr double kExtra = 0.01;  // rolling resistance coefficient added in the plant
+  EstimatorParams on = nominal();
+  on.x_bias_time = 10.0;
+  EstimatorParams off = on;
+  off.x_bias_time = 0.0;
+  const XResidualRun on0 = steady_turn_with_rolling_resistance(on, 0.0), on1 = steady_turn_with_rolling_resistance(on, kExtra);
+  const XResidualRun off0 = steady_turn_with_rolling_resistance(off, 0.0), off1 = steady_turn_with_rolling_resistance(off, kExtra);
+  const double want = -kExtra * on.mass * kGravity;
+  std::printf("plant c_rr +%.3f, steady turn: bias %.1f -> %.1f N (want a change of %.1f); front Fy %.0f -> %.0f N with the bias "
+              "(true %.0f -> %.0f), %.0f -> %.0f N without; rear %.0f -> %.0f / %.0f -> %.0f N (true %.0f)\n",
+              kExtra, on0.x_bias, on1.x_bias, want, on0.fy[kFront], on1.fy[kFront], on0.fy_true[kFront], on1.fy_true[kFront],
+              off0.fy[kFront], off1.fy[kFront], on0.fy[kRear], on1.fy[kRear], off0.fy[kRear], off1.fy[kRear], on0.fy_true[kRear]);
+  EXPECT_GT(on0.fy_true[kFront], 3000.0);  // a real turn
+  EXPECT_EQ(off0.x_bias, 0.0);
+  EXPECT_NEAR(on1.x_bias - on0.x_bias, want, 0.2 * std::abs(want));
+  const double tol = 0.01 * on0.fy_true[kFront];
+  for (int a = 0; a < kNumAxles; ++a)
+    EXPECT_LE(std::abs((on1.fy[a] - on1.fy_true[a]) - (on0.fy[a] - on0.fy_true[a])), tol) << kAxleNames[a];
+  EXPECT_GT(std::abs((off1.fy[kFront] - off1.fy_true[kFront]) - (off0.fy[kFront] - off0.fy_true[kFront])), 2.0 * tol);
+}
+
 TEST(EstimatorParams, ScenarioKeysApplyAndUnknownKeysAreErrors) {
   const EstimatorParams base = nominal();
   EstimatorParams p = base;
@@ -799,19 +870,26 @@ TEST(EstimatorParams, ScenarioKeysApplyAndUnknownKeysAreErrors) {
   EXPECT_FALSE(base.wheel_rolling_resistance);
   EXPECT_FALSE(base.fy_load_split);
   EXPECT_EQ(base.ax_model_error, 0.0);
+  EXPECT_EQ(base.x_bias_time, 0.0);  // off
   {
     EstimatorParams q = base;
-    Json k = {{"rolling_resistance", true}, {"fy_load_split", true}, {"ax_model_error_mps2", 0.5}};
+    Json k = {{"rolling_resistance", true}, {"fy_load_split", true}, {"ax_model_error_mps2", 0.5}, {"x_bias_time_constant_s", 3.0},
+              {"x_bias_sd_mps2", 0.2}, {"x_bias_drift_mps2", 0.02}, {"x_bias_max_mps2", 0.3}};
     JsonObject ok(k, "s.json", "estimator");
     parse_estimator_keys(ok, &q);
     EXPECT_TRUE(q.wheel_rolling_resistance);
     EXPECT_EQ(q.rolling_resistance, base.rolling_resistance);
     EXPECT_TRUE(q.fy_load_split);
     EXPECT_EQ(q.ax_model_error, 0.5);
+    EXPECT_EQ(q.x_bias_time, 3.0);
+    EXPECT_EQ(q.x_bias_sd, 0.2);
+    EXPECT_EQ(q.x_bias_drift, 0.02);
+    EXPECT_EQ(q.x_bias_max, 0.3);
   }
   expect_estimator_key_errors(base, {Json{{"bogus", 1}}, Json{{"form", "ekf"}}, Json{{"mass_scale", -1.0}}, Json{{"gate_probability", 1.5}},
                           Json{{"rolling_resistance", 0.01}}, Json{{"ax_model_error_mps2", -0.1}}, Json{{"sigma_omega_rel", -0.001}},
-                          Json{{"sigma_omega_rel", 0.2}}});
+                          Json{{"sigma_omega_rel", 0.2}}, Json{{"x_bias_time_constant_s", -1.0}}, Json{{"x_bias_max_mps2", 6.0}},
+                          Json{{"x_bias_sd_mps2", 0.0}}});
 }
 
 // sigma_omega_rel adds (sigma_omega_rel omega_read)^2 to a wheel reading's

@@ -35,12 +35,13 @@ SensorFrame frame_at(double t) {
   return s;
 }
 
-void expect_no_allocation(FilterForm form, bool pitch_dynamics = false) {
+void expect_no_allocation(FilterForm form, bool pitch_dynamics = false, double x_bias_time = 0.0) {
   const VehicleParams v = load_vehicle_file(std::string(GRIPLAB_SOURCE_DIR) + "/data/vehicles/sedan.json");
   EstimatorParams p = estimator_params_from_vehicle(v);
   p.form = form;
   p.downweight_outliers = true;  // down-weight and inflate past max_reject_time
   p.pitch_dynamics = pitch_dynamics;
+  p.x_bias_time = x_bias_time;
   TireForceEstimator est(p);
   est.update(frame_at(0.0));
   est.update(frame_at(0.001));
@@ -59,11 +60,17 @@ void expect_no_allocation(FilterForm form, bool pitch_dynamics = false) {
   EXPECT_TRUE(finite);
   EXPECT_NE(used & (1u << kZFreeFL), 0u) << "the free-rolling channels were not exercised";
   EXPECT_NE(rejected & (1u << kZAx), 0u) << "the gate was not exercised";
+  if (x_bias_time > 0.0) {
+    EXPECT_NE(est.x_bias(), 0.0) << "the X-force bias was not exercised";
+  }
 }
 
 TEST(TireForceEstimator, UpdateDoesNotAllocateKalmanBucy) { expect_no_allocation(FilterForm::kKalmanBucy); }
 TEST(TireForceEstimator, UpdateDoesNotAllocateContinuousDiscrete) { expect_no_allocation(FilterForm::kContinuousDiscrete); }
 TEST(TireForceEstimator, UpdateDoesNotAllocateWithPitchDynamics) { expect_no_allocation(FilterForm::kKalmanBucy, true); }
+// The two-stage X-force bias: its shadow filter and scalar update (the brake
+// is released at 0.5 s, so b adapts).
+TEST(TireForceEstimator, UpdateDoesNotAllocateWithTheXForceBias) { expect_no_allocation(FilterForm::kKalmanBucy, false, 10.0); }
 
 }  // namespace
 }  // namespace griplab

@@ -147,6 +147,21 @@ struct EstimatorParams {
   // (README, EKBF front-axle Fy bias). 0.5 with the two model terms above
   // removes the bias on the sedan and the volvo_v40.
   double ax_model_error = 0.0;  // m/s^2 [0]
+  // Two-stage (Friedland) X-force bias, EstInput::x_bias (README, "two-stage
+  // X-force bias"): a scalar random walk b, N, estimated outside the 21-state
+  // filter from every fused channel through the sensitivity V = dx/db of the
+  // bias-free filter (a shadow filter started each step from the filter at
+  // x + delta V, run with b + delta). A constant X-balance residual then ends
+  // in b, not in -Fy_f sin(delta) or the wheel forces, while ax keeps its
+  // sensor weight. b is held in braking (a wheel's brake capacity at
+  // free_rolling_torque or more: the pad friction's error is what ax must
+  // correct there), below health_min_speed and while ax is not fused.
+  // x_bias_time = 0: off (b = 0, no shadow filter, the estimator is bitwise
+  // the one without it). Costs one more EKBF step per frame when on.
+  double x_bias_time = 0.0;    // tau, s: b's drift is x_bias_drift per tau [0 = off]
+  double x_bias_sd = 0.1;      // m/s^2: b's prior sd, over the mass [0.1]
+  double x_bias_drift = 0.05;  // m/s^2: b's random-walk sd over tau, over the mass [0.05]
+  double x_bias_max = 0.5;     // m/s^2: |b| <= x_bias_max mass [0.5]
   double sigma_r = 0.002, sigma_p = 0.002;  // rad/s
   double sigma_omega = 0.1;                 // rad/s
   // Relative noise of a tooth-wheel reading (the sensors' noise_rel: a
@@ -184,6 +199,13 @@ struct EstimatorParams {
   bool free_rolling = true;
   double free_rolling_torque = 20.0;  // N m: brake capacity and |drive torque| below this count as free
   double free_slip = 0.005;           // slip of a free-rolling wheel (rolling resistance, noise)
+  // A free wheel is also required to be settled: the road's torque on it,
+  // R |Fx_w| of the estimate, below free_rolling_torque too (each sample).
+  // Without it a wheel released from deep slip on ice, still spinning up
+  // under its small tire force 0.2 s after the release (slip -0.074), was
+  // fused as free rolling and pulled vx 0.53 m/s low in two samples, with a
+  // reported sd of 0.13 m/s (README, icevx).
+  bool free_rolling_settled = false;  // [free_rolling_settled]
   // Locked-wheel hold: a wheel whose last speed reading was 0 (below
   // wheel_speed_min) while its brake capacity exceeds the tire's torque R |Fx_w|
   // is held by the brake; its wheel equation then says nothing about Fx_w
@@ -303,11 +325,14 @@ double nominal_rolling_radius(const MagicFormula& tire, const VehicleParams& v);
 //   sigma_ax_mps2, sigma_ay_mps2, sigma_r_radps, sigma_p_radps,
 //   sigma_omega_radps, sigma_vx_mps, sigma_vy_mps          (defaults above)
 //   ax_model_error_mps2 [0]
+//   x_bias_time_constant_s [0 = off], x_bias_sd_mps2 [0.1], x_bias_drift_mps2 [0.05],
+//   x_bias_max_mps2 [0.5]
 //   gss_x_m, gss_y_m                                       [0, 0]
 //   wheel_teeth [48], wheel_speed_min_radps [2]
 //   gating (bool) [true], gate_probability [0.9999], max_reject_time_s [0.05],
 //   reject_inflation [1], downweight_outliers (bool) [false],
 //   free_rolling (bool) [true], free_rolling_torque_Nm [20], free_slip [0.005]
+//   free_rolling_settled (bool) [false]
 //   sensor_checks (bool) [true], repeat_false_alarm [1e-6], gyro_range_radps [0 = unknown],
 //   wheel_cusum_drift [2], wheel_cusum_threshold [10], health_min_speed_mps [5],
 //   fault_hold_s [0.05], intermittent_window_s [0.1]

@@ -26,10 +26,12 @@
 //   (Ixx + m_s h'^2) dp/dt - m_s h' (dvy/dt + r vx) = m_s g h' sin phi - K_phi phi - C_phi p
 //   dphi/dt = p
 // (the two roll-coupled equations are solved for dp/dt and dvy/dt exactly).
-// Wheels: Iw domega_w/dt = -R Fx_w + T_d,w - M_rr,w - B_w, the rolling
+// Wheels: Iw domega_w/dt = -R_l,w Fx_w + T_d,w - M_rr,w - B_w (R_l,w the force's
+//   lever: R, or with loaded_radius_lever the loaded radius R0 - Fz_w / k_t at
+//   the input load), the rolling
 //   resistance as the plant's, M_rr,w = c_rr Fz_w R tanh(omega_w R / v_rr)
 //   (Fz_w the input load), the brake torque as dry
-//   friction: B_w = clamp(-R Fx_w + T_d,w - M_rr,w + Iw omega_w / tau_lock, -T_b,w, T_b,w)
+//   friction: B_w = clamp(-R_l,w Fx_w + T_d,w - M_rr,w + Iw omega_w / tau_lock, -T_b,w, T_b,w)
 //   (T_b,w against a spinning wheel; a locked wheel held while T_b,w suffices).
 // Forces (second-order random walks): dF/dt = dF, d(dF)/dt = w (white noise).
 //
@@ -48,6 +50,7 @@
 #include <Eigen/Core>
 #include <unsupported/Eigen/AutoDiff>
 
+#include <algorithm>
 #include <array>
 #include <cmath>
 
@@ -217,6 +220,16 @@ class EstimationModel {
     }
   }
 
+  // The lever arm of wheel w's tire force in its wheel equation, m: the
+  // kinematic radius R, or with loaded_radius_lever (and a known unloaded
+  // radius and input load) the loaded radius R0 - Fz_w / k_t, the plant's
+  // contact depth below the wheel centre (never above R0).
+  double lever(const Input& u, int w) const {
+    if (!p_.loaded_radius_lever || !(p_.unloaded_radius > 0.0) || !(u.fz[w] > 0.0) || !(p_.tire_vertical_stiffness > 0.0))
+      return p_.wheel_radius;
+    return std::max(0.5 * p_.unloaded_radius, p_.unloaded_radius - u.fz[w] / p_.tire_vertical_stiffness);
+  }
+
   // Road-wheel steer of each wheel from the held input and the state.
   template <class S>
   void steer(const StateT<S>& x, const Input& u, PerWheel<S>* delta) const {
@@ -306,7 +319,7 @@ class EstimationModel {
     for (int w = 0; w < kNumWheels; ++w) {
       // Brake as dry friction (as the plant's): the torque B that would stop
       // the wheel within brake_lock_time, limited to the capacity T_b.
-      const S net = -p_.wheel_radius * x(kFx + w) + u.drive_torque[w] - rolling_torque(x(kOmega + w), u, w);
+      const S net = -lever(u, w) * x(kFx + w) + u.drive_torque[w] - rolling_torque(x(kOmega + w), u, w);
       const double tb = u.brake_torque[w];
       S B = net + (p_.wheel_inertia / p_.brake_lock_time) * x(kOmega + w);
       if (B > tb) B = S(tb);
@@ -410,14 +423,15 @@ class EstimationModel {
       // As evaluate: B = net + Iw omega / tau_lock, clamped to +-T_b.
       const double g_rr = rolling_gain(u, w), k_rr = rolling_speed_gain(), z_rr = x(kOmega + w) * k_rr;
       const double t_rr = g_rr == 0.0 ? 0.0 : smooth_sign(z_rr), mrr = g_rr == 0.0 ? 0.0 : g_rr * t_rr;  // rolling_torque()
-      const double net = -p_.wheel_radius * x(kFx + w) + u.drive_torque[w] - mrr;
+      const double lw = lever(u, w);
+      const double net = -lw * x(kFx + w) + u.drive_torque[w] - mrr;
       const double tb = u.brake_torque[w];
       double B = net + (p_.wheel_inertia / p_.brake_lock_time) * x(kOmega + w);
       bool held = true;  // B inside the capacity: the wheel is being stopped
       if (B > tb) B = tb, held = false;
       else if (B < -tb) B = -tb, held = false;
       c.omega_dot[w] = (net - B) / p_.wheel_inertia;
-      c.omega_fx[w] = held ? 0.0 : -p_.wheel_radius / p_.wheel_inertia;
+      c.omega_fx[w] = held ? 0.0 : -lw / p_.wheel_inertia;
       // Sliding: -dM_rr/domega / Iw, dM_rr/domega = c_rr Fz R (R / v_rr) (1 - tanh^2) (0 where saturated).
       const double d_rr = g_rr != 0.0 && std::abs(z_rr) < kSignSat ? g_rr * k_rr * (1.0 - t_rr * t_rr) : 0.0;
       c.omega_om[w] = held ? -(p_.wheel_inertia / p_.brake_lock_time) / p_.wheel_inertia : d_rr != 0.0 ? -d_rr / p_.wheel_inertia : 0.0;

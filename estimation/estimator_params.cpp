@@ -29,7 +29,13 @@ EstimatorParams estimator_params_from_vehicle(const VehicleParams& v) {
   // vehicle file's wheel_radius_m (volvo_v40: 0.312 against 0.305, a
   // free-rolling slip offset of +0.02 in the estimate; uahl_vehicle: 0.320
   // against 0.337, -0.05).
-  p.wheel_radius = v.tire_file.empty() ? v.wheel_radius : nominal_rolling_radius(MagicFormula(load_tir_file(v.tire_file)), v);
+  if (v.tire_file.empty()) {
+    p.wheel_radius = v.wheel_radius;
+  } else {
+    const MagicFormula tire(load_tir_file(v.tire_file));
+    p.wheel_radius = nominal_rolling_radius(tire, v);
+    p.unloaded_radius = tire.unloaded_radius();
+  }
   p.mass = v.mass;
   p.sprung_mass = v.sprung_mass();
   p.yaw_inertia = v.yaw_inertia;
@@ -125,6 +131,7 @@ void parse_estimator_keys(JsonObject& est, EstimatorParams* p) {
   p->brake_gain[kRear] *= pad;
 
   p->wheel_rolling_resistance = est.boolean_or("rolling_resistance", p->wheel_rolling_resistance);
+  p->loaded_radius_lever = est.boolean_or("loaded_radius_lever", p->loaded_radius_lever);
   p->fy_load_split = est.boolean_or("fy_load_split", p->fy_load_split);
   p->pitch_dynamics = est.boolean_or("pitch_dynamics", p->pitch_dynamics);
   p->max_substep = est.positive_or("max_substep_s", p->max_substep);

@@ -66,6 +66,20 @@ struct EstimatorParams {
   PerAxle<double> tire_roll_stiffness{};        // N m/rad
   PerAxle<double> suspension_roll_damping{};    // N m s/rad
   double wheel_radius = 0.0;   // R, m: kinematic rolling radius v / omega (see estimator_params_from_vehicle)
+  // The tire force's lever arm in the wheel equation (issue 5, absfx2). The
+  // road force acts at the contact, the loaded radius R0 - Fz_w / k_t below
+  // the wheel centre (the plant's), not at the kinematic radius R: under
+  // braking the loaded fronts' lever is about 4 % shorter than R (sedan 0.323
+  // against 0.337 m) and the unloaded rears' 0.5 %, so with R the wheel
+  // equation read the fronts' |Fx| about 4 % low, and the ax update spread the
+  // sum's mismatch over all four wheels (the steady +60 N front / -90 N rear
+  // bias while rolling, README "Per-wheel Fx RMSE ... absfx2"). With
+  // loaded_radius_lever the lever of wheel w is R0 - Fz_w / k_t at the input
+  // load (the estimator's own, EstInput::fz); R stays the kinematic radius
+  // (slips, free rolling). R0 is the tire file's UNLOADED_RADIUS (0 without a
+  // tire file: the lever stays R).
+  bool loaded_radius_lever = false;  // [loaded_radius_lever]
+  double unloaded_radius = 0.0;      // R0, m (0: unknown)
   double wheel_inertia = 0.0;  // Iw, kg m^2
   PerAxle<double> brake_gain{};  // brake torque per wheel pressure at a CONSTANT pad friction, N m/Pa
   double steering_ratio = 16.0;  // steering-wheel angle / road-wheel angle

@@ -172,6 +172,7 @@ TEST(AnalyticJacobian, EqualsAutoDiffAtRandomStatesAndParameters) {
     p.roll_steer = {0.1 * U(rng), 0.1 * U(rng)};
     p.compliance_steer = {3e-6 * U(rng), 3e-6 * U(rng)};
     p.pitch_gain = 0.01 * U(rng);
+    p.loaded_radius_lever = k % 2 == 0;  // the tire force's lever at the input load (half the points)
     expect_analytic_equals_autodiff(Model(p), ops[k], &worst);
   }
   std::printf("analytic vs AutoDiff at 300 random points, worst |difference| / row max: %.3g\n", worst);

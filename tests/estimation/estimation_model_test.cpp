@@ -8,6 +8,9 @@
 #include <string>
 
 #include "common/units.hpp"
+#include "common/json_io.hpp"
+#include "common/vehicle_params.hpp"
+#include "tire/tir_file.hpp"
 #include "estimation/ekbf.hpp"
 #include "estimation/estimation_model.hpp"
 #include "estimation/estimator_params.hpp"
@@ -177,6 +180,65 @@ TEST(EstimationModel, RollingResistanceTorqueInTheWheelEquation) {
   q.wheel_rolling_resistance = false;
   Model(q).evaluate(x0, u, &xdot, static_cast<Filter::MeasVec*>(nullptr));
   for (int w = 0; w < 4; ++w) EXPECT_EQ(xdot(Model::kOmega + w), 0.0) << w;
+}
+
+// The tire force's lever arm in the wheel equation (loaded_radius_lever): the
+// loaded radius R0 - Fz_w / k_t at the input load, the plant's contact depth,
+// in f and in the Jacobian's wheel row (closed form); R, bitwise, when the
+// key is off, without a load or without the tire's unloaded radius.
+TEST(EstimationModel, LoadedRadiusIsTheTireForceLeverInTheWheelEquation) {
+  EstimatorParams p = sedan_params();
+  const VehicleParams veh = load_vehicle_file(std::string(GRIPLAB_SOURCE_DIR) + "/data/vehicles/sedan.json");
+  EXPECT_EQ(p.unloaded_radius, load_tir_file(veh.tire_file).UNLOADED_RADIUS);  // from the vehicle's tire file
+  EXPECT_GT(p.unloaded_radius, p.wheel_radius);
+  EXPECT_FALSE(p.loaded_radius_lever);  // off by default
+  EstInput u;
+  u.fz = {6200.0, 5800.0, 2400.0, 2600.0};  // braking: loaded fronts, unloaded rears
+  u.brake_torque = {900.0, 900.0, 300.0, 300.0};
+  u.drive_torque = {0.0, 25.0, 0.0, -10.0};
+  Filter::StateVec x = Filter::StateVec::Zero(), xdot, xdot_off;
+  x(Model::kVx) = 15.0;
+  const double fx[4] = {-5200.0, -4700.0, -1900.0, -2100.0};
+  for (int w = 0; w < 4; ++w) x(Model::kOmega + w) = 40.0, x(Model::kFx + w) = fx[w];
+  EstimatorParams on = p;
+  on.loaded_radius_lever = true;
+  const Model model(on), model_off(p);
+  model.evaluate(x, u, &xdot, static_cast<Filter::MeasVec*>(nullptr));
+  model_off.evaluate(x, u, &xdot_off, static_cast<Filter::MeasVec*>(nullptr));
+  Filter::StateVec f;
+  Eigen::Matrix<double, Model::kN, Model::kN> F;
+  F.setZero();
+  model.f_jacobian(x, u, &f, &F);
+  for (int w = 0; w < 4; ++w) {
+    const double rl = p.unloaded_radius - u.fz[w] / p.tire_vertical_stiffness;
+    // Sliding against the brake (B at the capacity): Iw domega/dt = -R_l Fx + T_d - T_b.
+    const double expect = (-rl * fx[w] + u.drive_torque[w] - u.brake_torque[w]) / p.wheel_inertia;
+    EXPECT_NEAR(xdot(Model::kOmega + w), expect, 1e-12 * std::abs(expect)) << w;
+    EXPECT_EQ(f(Model::kOmega + w), xdot(Model::kOmega + w)) << w;
+    EXPECT_NEAR(F(Model::kOmega + w, Model::kFx + w), -rl / p.wheel_inertia, 1e-15) << w;
+    const double expect_off = (-p.wheel_radius * fx[w] + u.drive_torque[w] - u.brake_torque[w]) / p.wheel_inertia;
+    EXPECT_NEAR(xdot_off(Model::kOmega + w), expect_off, 1e-12 * std::abs(expect_off)) << w;
+  }
+  // The loaded fronts' lever is shorter than R and than the unloaded rears'.
+  EXPECT_LT(p.unloaded_radius - u.fz[0] / p.tire_vertical_stiffness, p.wheel_radius);
+  EXPECT_LT(p.unloaded_radius - u.fz[0] / p.tire_vertical_stiffness, p.unloaded_radius - u.fz[2] / p.tire_vertical_stiffness);
+  // No loads or no unloaded radius: the lever is R, bitwise the model without the key.
+  EstInput u0 = u;
+  u0.fz = {};
+  model.evaluate(x, u0, &xdot, static_cast<Filter::MeasVec*>(nullptr));
+  model_off.evaluate(x, u0, &xdot_off, static_cast<Filter::MeasVec*>(nullptr));
+  for (int w = 0; w < 4; ++w) EXPECT_EQ(xdot(Model::kOmega + w), xdot_off(Model::kOmega + w)) << w;
+  EstimatorParams no_r0 = on;
+  no_r0.unloaded_radius = 0.0;
+  Model(no_r0).evaluate(x, u, &xdot, static_cast<Filter::MeasVec*>(nullptr));
+  model_off.evaluate(x, u, &xdot_off, static_cast<Filter::MeasVec*>(nullptr));
+  for (int i = 0; i < Model::kN; ++i) EXPECT_EQ(xdot(i), xdot_off(i)) << i;
+  // The key is parsed.
+  EstimatorParams q = p;
+  Json j = {{"loaded_radius_lever", true}};
+  JsonObject ob(j, "s.json", "estimator");
+  parse_estimator_keys(ob, &q);
+  EXPECT_TRUE(q.loaded_radius_lever);
 }
 
 // The axle Fy split by the input loads: with loads 3:1 on the front axle

@@ -33,11 +33,12 @@ namespace {
 
 using test::kScenarios;
 
-Json estimation(const std::string& scenario, const std::string& abs, bool fixes) {
+Json estimation(const std::string& scenario, const std::string& abs, bool fixes, bool lever = false) {
   std::vector<Override> ov = {parse_override("controller.abs=\"" + abs + "\"")};
   const std::string on = fixes ? "true" : "false";
   ov.push_back(parse_override("estimator.locked_hold=" + on));
   ov.push_back(parse_override("estimator.missing_reading_bound=" + on));
+  if (lever) ov.push_back(parse_override("estimator.loaded_radius_lever=true"));
   return run_scenario(load_scenario(kScenarios + scenario + ".json", ov), RunOptions{}).metrics["estimation"];
 }
 
@@ -73,6 +74,25 @@ TEST(AbsFxRmse, MissingReadingBoundAndLockedHoldReduceTheLockedWheelError) {
   std::printf("brake_snow oracle: worst-wheel Fx RMSE %.1f %% with the fixes, %.1f %% without\n", 100.0 * with, 100.0 * without);
   ASSERT_TRUE(std::isfinite(with) && std::isfinite(without));
   EXPECT_LT(with, 0.75 * without);
+}
+
+// The tire force's lever at the loaded radius (EstimatorParams::
+// loaded_radius_lever, off by default: README, absfx2). With the kinematic
+// radius as the lever the loaded fronts' |Fx| read low and the rears' high
+// (the steady +60 N front / -90 N rear bias while the wheels roll); the
+// oracle ABS does not use the estimate, so both runs see the same plant and
+// samples. Measured 2026-12-18: dry oracle 10.0 -> 6.5 % (seed 1).
+TEST(AbsFxRmse, LoadedRadiusLeverReducesTheDryOracleError) {
+  const Json off = estimation("brake_dry", "oracle", true);
+  const Json on = estimation("brake_dry", "oracle", true, true);
+  const double a = number(off["fx_rmse_rel_max"]), b = number(on["fx_rmse_rel_max"]);
+  std::printf("brake_dry oracle: worst-wheel Fx RMSE %.1f %% with the kinematic radius as the lever, %.1f %% with the loaded radius\n", 100.0 * a,
+              100.0 * b);
+  for (const char* w : {"fl", "fr", "rl", "rr"})
+    std::printf("  %s: %.0f -> %.0f N\n", w, number(off[std::string("fx_") + w + "_rmse_N"]), number(on[std::string("fx_") + w + "_rmse_N"]));
+  ASSERT_TRUE(std::isfinite(a) && std::isfinite(b));
+  EXPECT_LT(b, 0.8 * a);
+  EXPECT_LE(number(on["vx_rmse_mps"]), 0.5);
 }
 
 }  // namespace

@@ -175,6 +175,7 @@ void parse_estimator_keys(JsonObject& est, EstimatorParams* p) {
   p->force_noise_speed_bound = est.boolean_or("force_noise_speed_bound", p->force_noise_speed_bound);
   p->force_noise_max_speed = est.nonnegative_or("force_noise_max_speed_mps", p->force_noise_max_speed);
   p->common_mode_excludes_ax = est.boolean_or("common_mode_excludes_ax", p->common_mode_excludes_ax);
+  p->ax_rejoin_on_agreement = est.boolean_or("ax_rejoin_on_agreement", p->ax_rejoin_on_agreement);
   if (p->reject_inflation < 1.0) est.fail("reject_inflation", "expected a factor >= 1");
   p->sensor_checks = est.boolean_or("sensor_checks", p->sensor_checks);
   p->repeat_false_alarm = est.number_or("repeat_false_alarm", p->repeat_false_alarm);

@@ -265,6 +265,22 @@ struct EstimatorParams {
   // torques (EstimatorOnPlant.WrongModelMassInertiaAndPadFriction worst Fx
   // RMSE 7.2 -> 10.9 %, limit 10 %; README, falarm).
   bool common_mode_excludes_ax = false;
+  // With common_mode_excludes_ax (README, falarm2):
+  // - the alarm is taken as ax's only when fused ax was itself over its
+  //   one-channel gate chi2(1, gate_probability) from max_reject_time before
+  //   the CUSUM left 0 until the alarm (a bias step shows as a 16-18 sigma ax
+  //   innovation one or two frames before the wheels disagree). A wrong brake
+  //   model (pad friction x0.8) makes the wheels alarm while ax stays inside
+  //   its gate: ax stays fused (measured: left out, the wheels-only prediction
+  //   of ax is 5-8 sigma off, so rejoining on agreement alone does not help);
+  // - ax, once left out, rejoins only when it agrees with the state predicted
+  //   from the other channels: its normalised innovation against the full
+  //   S = H P H' + R at the prior inside the same gate, with the alarm down
+  //   (like a stuck wheel that rejoins when its reading changes).
+  // Without it ax is left out on exactly the frames on which the alarm holds.
+  // Off by default: with it and the three keys above the dropout_zero
+  // peak-aware target still misses (one seed's stop, not the estimator's health).
+  bool ax_rejoin_on_agreement = false;
   // Sensor-level fault checks (estimation/sensor_health.hpp): repeats
   // (stuck, clipped), the gyro range, the wheel-speed rate bound and zero
   // test, and a CUSUM on the wheel speeds' common-mode normalised innovation.
@@ -313,7 +329,7 @@ double nominal_rolling_radius(const MagicFormula& tire, const VehicleParams& v);
 //   fault_hold_s [0.05], intermittent_window_s [0.1]
 //   adaptive_force_noise (bool) [false], force_noise_gain [0.5], force_noise_max_scale [1000],
 //   force_noise_speed_bound (bool) [false], force_noise_max_speed_mps [0 = from the estimator's parameters],
-//   common_mode_excludes_ax (bool) [false]
+//   common_mode_excludes_ax (bool) [false], ax_rejoin_on_agreement (bool) [false]
 // Unknown key -> InputError naming it. Calls est.finish().
 void parse_estimator_keys(JsonObject& est, EstimatorParams* p);
 

@@ -183,10 +183,10 @@ const TireForceEstimate& TireForceEstimator::update(const SensorFrame& s) {
   // speeds do not observe in braking (the slips are free), and vx stays off
   // by the bias times its duration long after the fault (README, falarm;
   // off by default: EstimatorParams::common_mode_excludes_ax).
-  ax_excluded_ = params_.common_mode_excludes_ax && health_.cusum_alarm() && (used_mask & (1u << kZAx));
-  if (ax_excluded_) used_mask &= ~(1u << kZAx);
   u_ = u_new;
   pitch_to(s.t);
+  ax_excluded_ = exclude_ax(s, used_mask);
+  if (ax_excluded_) used_mask &= ~(1u << kZAx);
   Filter::MeasVec r = filter_.config().r;
   if ((mask & health_.clipped() & (1u << kZR)) && kinematic_yaw_rate(s, &z, &r)) used_mask |= 1u << kZR;
   if (used_mask) {
@@ -199,10 +199,43 @@ const TireForceEstimate& TireForceEstimator::update(const SensorFrame& s) {
     for (int c = 0; c < kEstMeasurements; ++c)
       nu[c] = info.innovation_var(c) > 0.0 ? info.innovation(c) / std::sqrt(info.innovation_var(c)) : 0.0;
     health_.after_update(info.used, nu, s.omega, filter_.x()(Model::kVx));
+    if ((info.used & (1u << kZAx)) && nu[kZAx] * nu[kZAx] > wheel_gate_) ax_jump_t_ = s.t;
+    if (!(health_.cusum_plus() > 0.0) && !(health_.cusum_minus() > 0.0)) cusum_rise_t_ = -1.0;
+    else if (cusum_rise_t_ < 0.0) cusum_rise_t_ = s.t;
     adapt_force_noise(s.t, info.used, nu);
   }
   fill_estimate(s);
   return est_;
+}
+
+// Whether ax is left out of this frame's update (EstimatorParams::
+// common_mode_excludes_ax, ax_rejoin_on_agreement); `used`: the channels the
+// sensor checks let through. Runs at the prior (after the prediction, with
+// this frame's inputs).
+bool TireForceEstimator::exclude_ax(const SensorFrame& s, std::uint32_t used) {
+  ax_nu_ = std::numeric_limits<double>::quiet_NaN();
+  if (!params_.common_mode_excludes_ax || !(used & (1u << kZAx))) {
+    ax_suspect_ = false;
+    return false;
+  }
+  const bool alarm = health_.cusum_alarm();
+  if (!params_.ax_rejoin_on_agreement) return alarm;
+  // The alarm is ax's when ax itself was over its gate (a step that the
+  // forces then took up) from max_reject_time before the wheels began to
+  // disagree (the CUSUM left 0) until now; a wrong brake model or a
+  // wheel-speed delay makes the wheels disagree while ax stays inside its gate.
+  if (alarm && cusum_rise_t_ >= 0.0 && ax_jump_t_ >= cusum_rise_t_ - params_.max_reject_time) ax_suspect_ = true;
+  if (!ax_suspect_) return false;
+  // ax's innovation against the full S = H P H' + R at the prior: what the
+  // state predicted from the other channels says of it.
+  Filter::MeasJac H;
+  Filter::MeasVec zp;
+  filter_.jacobians(filter_.x(), u_, nullptr, &H, nullptr, &zp);
+  const Filter::StateVec h = H.row(kZAx).transpose();
+  const double S = h.dot(filter_.P() * h) + filter_.config().r(kZAx);
+  ax_nu_ = S > 0.0 ? (s.ax - zp(kZAx)) / std::sqrt(S) : std::numeric_limits<double>::quiet_NaN();
+  if (!alarm && std::isfinite(ax_nu_) && ax_nu_ * ax_nu_ <= wheel_gate_) ax_suspect_ = false;
+  return ax_suspect_;
 }
 
 // Innovation-matched force process noise (EstimatorParams::adaptive_force_noise).

@@ -64,6 +64,10 @@ class TireForceEstimator {
   // The accelerometer's ax was left out of the last update because the
   // common-mode CUSUM was in alarm (EstimatorParams::common_mode_excludes_ax).
   bool ax_excluded() const { return ax_excluded_; }
+  // With ax_rejoin_on_agreement, while ax is suspect: its normalised
+  // innovation against the full S = H P H' + R at the last frame's prior
+  // (NaN when not computed).
+  double ax_shadow_innovation() const { return ax_nu_; }
   // The pitch and heave model behind the normal loads' longitudinal transfer
   // (used when EstimatorParams::pitch_dynamics is set).
   const PitchModel& pitch_model() const { return pitch_; }
@@ -79,6 +83,7 @@ class TireForceEstimator {
   // the extra dFx variance over the interval dt before a prediction, and the
   // per-wheel scale's update from the wheels' normalised innovations.
   void inflate_force_noise(double dt);
+  bool exclude_ax(const SensorFrame& s, std::uint32_t used);
   void adapt_force_noise(double t, std::uint32_t used, const double* normalised_innovation);
   void pitch_to(double t);
   void set_pitch_input(double ax, double vx);
@@ -115,6 +120,10 @@ class TireForceEstimator {
   PerWheel<double> force_noise_vmax_{0.0, 0.0, 0.0, 0.0};
   double force_noise_vmax_interval_ = -1.0;
   bool ax_excluded_ = false;
+  bool ax_suspect_ = false;  // left out since a common-mode alarm, until it agrees again (ax_rejoin_on_agreement)
+  double ax_nu_ = 0.0;       // ax_shadow_innovation()
+  double ax_jump_t_ = -1e9;     // last frame on which fused ax was over its one-channel gate
+  double cusum_rise_t_ = -1.0;  // frame on which the common-mode CUSUM last left 0 (< 0: at 0)
   double wheel_gate_ = 0.0;  // chi2(1, gate_probability): the gate of one wheel-speed channel
   PerWheel<double> wheel_flag_t_{-1e9, -1e9, -1e9, -1e9};  // last time each wheel's speed was over the gate  // since when each wheel has had no brake or drive torque  // shortest interval between readings seen, s
 };

@@ -158,8 +158,9 @@ TEST(AdaptiveForceNoise, KeysApplyAndBadValuesAreErrors) {
   EXPECT_EQ(p.force_noise_gain, 0.5);
   EXPECT_EQ(p.force_noise_max_scale, 1000.0);
   EXPECT_FALSE(p.common_mode_excludes_ax);
+  EXPECT_FALSE(p.ax_rejoin_on_agreement);
   Json j = {{"adaptive_force_noise", true}, {"force_noise_gain", 0.25}, {"force_noise_max_scale", 50.0}, {"force_noise_speed_bound", true},
-            {"force_noise_max_speed_mps", 8.0}, {"common_mode_excludes_ax", true}};
+            {"force_noise_max_speed_mps", 8.0}, {"common_mode_excludes_ax", true}, {"ax_rejoin_on_agreement", true}};
   JsonObject o(j, "s.json", "estimator");
   parse_estimator_keys(o, &p);
   EXPECT_TRUE(p.adaptive_force_noise);
@@ -168,8 +169,9 @@ TEST(AdaptiveForceNoise, KeysApplyAndBadValuesAreErrors) {
   EXPECT_TRUE(p.force_noise_speed_bound);
   EXPECT_EQ(p.force_noise_max_speed, 8.0);
   EXPECT_TRUE(p.common_mode_excludes_ax);
+  EXPECT_TRUE(p.ax_rejoin_on_agreement);
   expect_estimator_key_errors(nominal(), {Json{{"force_noise_gain", 0.0}}, Json{{"force_noise_gain", 3.0}}, Json{{"force_noise_max_scale", 0.5}}, Json{{"force_noise_max_speed_mps", -1.0}},
-                          Json{{"adaptive_force_noise", 1.0}}, Json{{"adaptive_force_noises", true}}, Json{{"common_mode_excludes_ax", 1.0}}});
+                          Json{{"adaptive_force_noise", 1.0}}, Json{{"adaptive_force_noises", true}}, Json{{"common_mode_excludes_ax", 1.0}}, Json{{"ax_rejoin_on_agreement", 1.0}}});
 }
 
 }  // namespace

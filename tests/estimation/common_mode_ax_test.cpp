@@ -67,7 +67,7 @@ struct BrakeRun {
   int alarms_before_bias = 0, alarms_in_bias = 0, excluded = 0, mismatches = 0;
 };
 
-BrakeRun run(const EstimatorParams& p) {
+BrakeRun run(const EstimatorParams& p, int* fused_at_end = nullptr) {
   TireForceEstimator est(p);
   std::mt19937 rng(11);
   BrakeRun r;
@@ -80,6 +80,7 @@ BrakeRun run(const EstimatorParams& p) {
     if (est.ax_excluded() != (p.common_mode_excludes_ax && alarm)) ++r.mismatches;
     if (s.t < kBiasStart) r.vx_error_before = e.vx - speed(s.t);
     if (s.t < kBiasEnd) r.vx_error_at_end = e.vx - speed(s.t);
+    if (fused_at_end && s.t >= kBiasEnd + 0.2) *fused_at_end += !est.ax_excluded();
   }
   return r;
 }
@@ -113,6 +114,29 @@ TEST(CommonModeExcludesAx, AnAxBiasIsLeftOutWhileTheCommonModeAlarmHoldsAndLessO
   EXPECT_GT(b.integrated(), 0.5 * kBias * (kBiasEnd - kBiasStart));
   EXPECT_LT(a.integrated(), 0.75 * b.integrated());
   EXPECT_GT(a.integrated(), -0.1);  // and nothing is overcorrected
+}
+
+// ax_rejoin_on_agreement: the alarm is taken as ax's only when ax itself was
+// over its gate from max_reject_time before the CUSUM left 0 (the bias's
+// step), and ax then stays out until its innovation against the full S is
+// inside the gate with the alarm down. The bias is still left out (no frame
+// before it), less of it reaches vx than fused, and ax is fused again once
+// the bias has gone.
+TEST(CommonModeExcludesAx, WithRejoinOnAgreementAStepBiasIsLeftOutUntilAxAgreesAgain) {
+  EstimatorParams off = nominal();
+  EXPECT_FALSE(off.ax_rejoin_on_agreement);  // off by default (README, falarm2)
+  EstimatorParams on = off;
+  on.common_mode_excludes_ax = on.ax_rejoin_on_agreement = true;
+  int fused_after = 0;
+  const BrakeRun a = run(on, &fused_after), b = run(off);
+  std::printf("rejoin: ax left out of %d updates, the bias added %.3f m/s to vx (fused %.3f); ax fused on %d frames from 0.2 s after it\n",
+              a.excluded, a.integrated(), b.integrated(), fused_after);
+  EXPECT_EQ(a.alarms_before_bias, 0);
+  EXPECT_GT(a.excluded, 0);
+  EXPECT_LT(a.integrated(), 0.75 * b.integrated());
+  EXPECT_GT(a.integrated(), -0.1);
+  const int frames_after = kFrames - static_cast<int>(std::lround((kBiasEnd + 0.2) / kDt));
+  EXPECT_EQ(fused_after, frames_after);  // the bias has gone: ax agrees and is fused on every frame
 }
 
 }  // namespace

@@ -548,6 +548,21 @@ TEST(EstimatorOnPlant, WrongModelMassInertiaAndPadFriction) {
   }
 }
 
+// The same wrong model with the adaptive force noise, its speed bound and the
+// ax exclusion with rejoin on agreement (all off by default; README, falarm2):
+// the pad error makes the wheels' common mode alarm, but ax stays inside its
+// gate, so the alarm is not taken as ax's and ax stays fused (common_mode_excludes_ax
+// alone left it out and went to 10.85 % with pad x0.8).
+TEST(EstimatorOnPlant, WrongPadFrictionIsNotTakenAsAnAxFaultWithRejoinOnAgreement) {
+  EstimatorParams p = nominal();
+  p.adaptive_force_noise = p.force_noise_speed_bound = p.common_mode_excludes_ax = p.ax_rejoin_on_agreement = true;
+  for (double pad : {1.2, 0.8}) {
+    char name[96];
+    std::snprintf(name, sizeof name, "wrong model (m +10 %%, Iz -10 %%, pad x%.1f), ax rejoin on agreement", pad);
+    EXPECT_LE(wrong_model_fx(p, pad, name).worst_ratio(), 0.10) << "pad " << pad;
+  }
+}
+
 TEST(EstimatorOnPlant, CovarianceStaysSymmetricPositiveDefinite) {
   for (const auto* run : {&dry_ramp(), &steer_ramp()})
     for (const Sample& s : *run) {

@@ -344,12 +344,18 @@ TEST(SensorFaultClosedLoop, AdaptiveForceNoiseRemovesTheBaselineFalseAlarm) {
 // estimator's rolling radius moved by 1e-5 m on the sedan (h-radius) one
 // seed of dropout_zero with the peak-aware ABS stops in 38.4 m (mean +16.6 %,
 // limit 15 %): the targets are reported, not asserted, as for the defaults.
+// With estimator.ax_rejoin_on_agreement (falarm2) ax is left out only when it
+// stepped itself before the alarm, and until it agrees again: imu_bias_step
+// peak-aware +1.5 %, baseline vx error after 0.60 m/s; dropout_zero seed 2
+// still stops in 38.4 m (35.1 m with the defaults: the peak-aware law brakes
+// at about 2 m/s^2 for 0.5 s after the dropout with a healthy estimate).
 TEST(SensorFaultClosedLoop, AdaptiveForceNoiseWithAxExclusionAgainstEveryFaultTarget) {
   for (const char* abs : {"baseline", "peak_aware"}) {
     std::vector<Override> ov = base_overrides(abs);
     ov.push_back({"estimator.adaptive_force_noise", "true"});
     ov.push_back({"estimator.force_noise_speed_bound", "true"});
     ov.push_back({"estimator.common_mode_excludes_ax", "true"});
+    ov.push_back({"estimator.ax_rejoin_on_agreement", "true"});
     print_header();
     check_cases(kBrakeDry, ov, abs, cases(), kStart, kEnd);
   }

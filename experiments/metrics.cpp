@@ -23,6 +23,14 @@ bool is_braking(ManeuverType t) {
 
 }  // namespace
 
+double plant_understeer_gradient(const VehiclePlant& plant) {
+  const VehicleParams& v = plant.vehicle();
+  const double L = v.wheelbase();
+  const double cf = 2.0 * std::abs(plant.tire().kya(plant.static_fz()[kFL]));
+  const double cr = 2.0 * std::abs(plant.tire().kya(plant.static_fz()[kRL]));
+  return L > 0.0 && cf > 0.0 && cr > 0.0 ? v.mass / L * (v.b / cf - v.a / cr) : 0.0;
+}
+
 MetricsRecorder::MetricsRecorder(const Scenario& s, const VehiclePlant& plant, const DriverModel& driver, long n_steps)
     : s_(&s), plant_(&plant), brake_onset_(driver.brake_onset()), steer_begin_(driver.steer_begin()), steer_end_(driver.steer_end()), dt_(plant.dt()) {
   const std::size_t n = static_cast<std::size_t>(n_steps) + 1;
@@ -202,9 +210,7 @@ Json MetricsRecorder::finish(double wall_s) {
   {
     const VehicleParams& v = plant_->vehicle();
     const double L = v.wheelbase();
-    const double cf = 2.0 * std::abs(plant_->tire().kya(plant_->static_fz()[kFL]));
-    const double cr = 2.0 * std::abs(plant_->tire().kya(plant_->static_fz()[kRL]));
-    const double kus = v.mass / L * (v.b / cf - v.a / cr);
+    const double kus = plant_understeer_gradient(*plant_);
     double beta_max = 0.0, yaw_err = 0.0;
     for (std::size_t i = 0; i < n; ++i) {
       if (vx_[i] > 2.0) beta_max = std::max(beta_max, std::abs(std::atan2(vy_[i], vx_[i])));

@@ -36,6 +36,12 @@
 
 namespace griplab {
 
+// The plant's understeer gradient K_us = m / L (b / C_f - a / C_r), rad s^2/m,
+// with C_f, C_r each axle's cornering stiffness of the plant's tire at the
+// static loads (the yaw-rate-error metric's reference, and what the split-
+// friction driver knows of his car); 0 when L or a stiffness is not positive.
+double plant_understeer_gradient(const VehiclePlant& plant);
+
 class MetricsRecorder {
  public:
   MetricsRecorder(const Scenario& s, const VehiclePlant& plant, const DriverModel& driver, long n_steps);

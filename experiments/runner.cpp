@@ -255,14 +255,9 @@ RunResult run_scenario(const Scenario& scenario, const RunOptions& opt) {
                                          : FrictionEstimator(MagicFormula(load_tir_file(s.nominal_tire_file)), s.friction);
   ControlStack control(s.est_vehicle, s.controller);
   DriverModel driver(s.maneuver, veh, s.plant.initial_speed);
-  {
-    // The driver knows his car's understeer gradient (its tire's cornering
-    // stiffness at the static loads, as the yaw-rate-error metric takes it).
-    const double L = veh.wheelbase();
-    const double cf = 2.0 * std::abs(plant.tire().kya(plant.static_fz()[kFL]));
-    const double cr = 2.0 * std::abs(plant.tire().kya(plant.static_fz()[kRL]));
-    if (L > 0.0 && cf > 0.0 && cr > 0.0) driver.set_understeer_gradient(veh.mass / L * (veh.b / cf - veh.a / cr));
-  }
+  // The driver knows his car's understeer gradient (its tire's cornering
+  // stiffness at the static loads, as the yaw-rate-error metric takes it).
+  driver.set_understeer_gradient(plant_understeer_gradient(plant));
   const bool oracle = is_oracle(s.controller.abs) || is_oracle(s.controller.tcs) || is_oracle(s.controller.esc);
   std::unique_ptr<OraclePeakTable> oracle_peaks;
   if (oracle) oracle_peaks = std::make_unique<OraclePeakTable>(plant.tire(), s.plant.road, 4.0 * plant.tire().fz_nominal());

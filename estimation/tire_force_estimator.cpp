@@ -13,37 +13,6 @@ namespace {
 using Model = EstimationModel;
 using Filter = Ekbf<EstimationModel>;
 
-Filter::Config filter_config(const EstimatorParams& p) {
-  Filter::Config c;
-  c.form = p.form;
-  c.max_substep = p.max_substep;
-  c.q.setZero();
-  c.q(Model::kVx) = c.q(Model::kVy) = p.q_v;
-  c.q(Model::kR) = c.q(Model::kP) = p.q_r;
-  c.q(Model::kPhi) = p.q_phi;
-  for (int w = 0; w < kNumWheels; ++w) {
-    c.q(Model::kOmega + w) = p.q_omega;
-    c.q(Model::kFx + w) = p.q_f;
-    c.q(Model::kDFx + w) = p.q_dfx;
-  }
-  for (int a = 0; a < kNumAxles; ++a) {
-    c.q(Model::kFy + a) = p.q_f;
-    c.q(Model::kDFy + a) = p.q_dfy;
-  }
-  c.r(kZAx) = p.sigma_ax * p.sigma_ax + p.ax_model_error * p.ax_model_error;
-  c.r(kZAy) = p.sigma_ay * p.sigma_ay;
-  c.r(kZR) = p.sigma_r * p.sigma_r;
-  c.r(kZP) = p.sigma_p * p.sigma_p;
-  for (int w = 0; w < kNumWheels; ++w) c.r(kZOmegaFL + w) = p.sigma_omega * p.sigma_omega;
-  c.r(kZVx) = p.sigma_vx * p.sigma_vx;
-  c.r(kZVy) = p.sigma_vy * p.sigma_vy;
-  c.gating = p.gating;
-  c.gate_probability = p.gate_probability;
-  c.max_reject_time = p.max_reject_time;
-  c.reject_inflation = p.reject_inflation;
-  c.downweight.fill(p.downweight_outliers);
-  return c;
-}
 
 // SensorFrame channels -> measurement vector and its valid mask.
 std::uint32_t measurement(const SensorFrame& s, Filter::MeasVec* z) {
@@ -78,12 +47,45 @@ constexpr double kSideslipAccel = 0.5;   // m/s^2: sd of dvy/dt in the kinematic
 
 }  // namespace
 
+Ekbf<EstimationModel>::Config estimator_filter_config(const EstimatorParams& p) {
+  using Model = EstimationModel;
+  Ekbf<EstimationModel>::Config c;
+  c.form = p.form;
+  c.max_substep = p.max_substep;
+  c.q.setZero();
+  c.q(Model::kVx) = c.q(Model::kVy) = p.q_v;
+  c.q(Model::kR) = c.q(Model::kP) = p.q_r;
+  c.q(Model::kPhi) = p.q_phi;
+  for (int w = 0; w < kNumWheels; ++w) {
+    c.q(Model::kOmega + w) = p.q_omega;
+    c.q(Model::kFx + w) = p.q_f;
+    c.q(Model::kDFx + w) = p.q_dfx;
+  }
+  for (int a = 0; a < kNumAxles; ++a) {
+    c.q(Model::kFy + a) = p.q_f;
+    c.q(Model::kDFy + a) = p.q_dfy;
+  }
+  c.r(kZAx) = p.sigma_ax * p.sigma_ax + p.ax_model_error * p.ax_model_error;
+  c.r(kZAy) = p.sigma_ay * p.sigma_ay;
+  c.r(kZR) = p.sigma_r * p.sigma_r;
+  c.r(kZP) = p.sigma_p * p.sigma_p;
+  for (int w = 0; w < kNumWheels; ++w) c.r(kZOmegaFL + w) = p.sigma_omega * p.sigma_omega;
+  c.r(kZVx) = p.sigma_vx * p.sigma_vx;
+  c.r(kZVy) = p.sigma_vy * p.sigma_vy;
+  c.gating = p.gating;
+  c.gate_probability = p.gate_probability;
+  c.max_reject_time = p.max_reject_time;
+  c.reject_inflation = p.reject_inflation;
+  c.downweight.fill(p.downweight_outliers);
+  return c;
+}
+
 TireForceEstimator::TireForceEstimator(const EstimatorParams& params)
     : params_(params),
-      filter_(EstimationModel(params), filter_config(params)),
+      filter_(EstimationModel(params), estimator_filter_config(params)),
       health_(params),
       pitch_(params),
-      shadow_(EstimationModel(params), filter_config(params)),
+      shadow_(EstimationModel(params), estimator_filter_config(params)),
       wheel_gate_(chi_square_quantile(1, params.gate_probability)) {
   est_.mz_front = {std::numeric_limits<double>::quiet_NaN(), std::numeric_limits<double>::quiet_NaN()};
 }

@@ -28,6 +28,11 @@
 
 namespace griplab {
 
+// The filter configuration the estimator runs with: the process-noise
+// intensities and sensor variances of `p` on the state and measurement
+// vectors, its form, sub-step, gating and down-weighting.
+Ekbf<EstimationModel>::Config estimator_filter_config(const EstimatorParams& p);
+
 class TireForceEstimator {
  public:
   explicit TireForceEstimator(const EstimatorParams& params);

@@ -133,15 +133,18 @@ TEST(AxleLogic, TheYawRateGateStopsTheBuildUpWhileTheCarYawsTowardsTheHighSide) 
   EXPECT_NEAR(st_r.allowance, a_r - p.yaw_moment_delay_rate * dt, 1e-6);
 }
 
+// The controller keys of a JSON text parsed into p (throws InputError).
+void parse_keys(const char* text, ControllerParams* p) {
+  const Json j = parse_json_text(text, "s.json");
+  JsonObject o(j, "s.json", "controller");
+  parse_controller_keys(o, p);
+}
+
 TEST(AxleLogic, YawRateGateKeyParsesAndRejectsNegative) {
   ControllerParams p;
-  const Json j_ok = parse_json_text(R"({"yaw_moment_yaw_rate_gate_radps": 0.07})", "s.json");
-  JsonObject ok(j_ok, "s.json", "controller");
-  parse_controller_keys(ok, &p);
+  parse_keys(R"({"yaw_moment_yaw_rate_gate_radps": 0.07})", &p);
   EXPECT_DOUBLE_EQ(p.yaw_moment_yaw_rate_gate, 0.07);
-  const Json j_bad = parse_json_text(R"({"yaw_moment_yaw_rate_gate_radps": -1})", "s.json");
-  JsonObject bad(j_bad, "s.json", "controller");
-  EXPECT_THROW(parse_controller_keys(bad, &p), InputError);
+  EXPECT_THROW(parse_keys(R"({"yaw_moment_yaw_rate_gate_radps": -1})", &p), InputError);
 }
 
 // The build-up delay as a yaw moment: with the vehicle's yaw moment per Pa
@@ -197,28 +200,21 @@ TEST(AxleLogic, TheMomentFormScalesTheBuildUpWithTheVehicleAndTheSpeed) {
 TEST(AxleLogic, PressureKeysTurnTheMomentFormOffAndMomentKeysParse) {
   {
     ControllerParams p;
-    const Json j = parse_json_text(R"({"yaw_moment_delay_rate_bar_per_s": 20})", "s.json");
-    JsonObject o(j, "s.json", "controller");
-    parse_controller_keys(o, &p);
+    parse_keys(R"({"yaw_moment_delay_rate_bar_per_s": 20})", &p);
     EXPECT_EQ(p.yaw_moment_delay_moment_rate, 0.0);
     EXPECT_DOUBLE_EQ(p.yaw_moment_delay_rate, bar_to_pa(20.0));
   }
   {
     ControllerParams p;
-    const Json j = parse_json_text(
-        R"({"yaw_moment_delay_moment_rate_Nm_per_s": 1000, "yaw_moment_delay_moment_initial_Nm": 200,
-            "yaw_moment_delay_reference_speed_kph": 72})",
-        "s.json");
-    JsonObject o(j, "s.json", "controller");
-    parse_controller_keys(o, &p);
+    parse_keys(R"({"yaw_moment_delay_moment_rate_Nm_per_s": 1000, "yaw_moment_delay_moment_initial_Nm": 200,
+                  "yaw_moment_delay_reference_speed_kph": 72})",
+               &p);
     EXPECT_DOUBLE_EQ(p.yaw_moment_delay_moment_rate, 1000.0);
     EXPECT_DOUBLE_EQ(p.yaw_moment_delay_moment_initial, 200.0);
     EXPECT_DOUBLE_EQ(p.yaw_moment_delay_reference_speed, 20.0);
   }
   ControllerParams p;
-  const Json j_bad = parse_json_text(R"({"yaw_moment_delay_moment_rate_Nm_per_s": -1})", "s.json");
-  JsonObject bad(j_bad, "s.json", "controller");
-  EXPECT_THROW(parse_controller_keys(bad, &p), InputError);
+  EXPECT_THROW(parse_keys(R"({"yaw_moment_delay_moment_rate_Nm_per_s": -1})", &p), InputError);
 }
 
 // ---------------------------------------------------------------- signal loss

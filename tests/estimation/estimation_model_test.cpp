@@ -14,6 +14,7 @@
 #include "estimation/ekbf.hpp"
 #include "estimation/estimation_model.hpp"
 #include "estimation/estimator_params.hpp"
+#include "estimation/tire_force_estimator.hpp"
 #include "tests/estimation/operating_points.hpp"
 
 namespace griplab {
@@ -353,27 +354,7 @@ TEST(EstimationModel, LongitudinalForceBiasInputMovesOnlyTheXBalance) {
 TEST(EstimationModel, TwoStageBiasSensitivityMatchesTwoFiltersAtBAndBPlusDelta) {
   const EstimatorParams p = sedan_params();
   const Model model(p);
-  Filter::Config cfg;
-  cfg.q.setZero();
-  cfg.q(Model::kVx) = cfg.q(Model::kVy) = p.q_v;
-  cfg.q(Model::kR) = cfg.q(Model::kP) = p.q_r;
-  cfg.q(Model::kPhi) = p.q_phi;
-  for (int w = 0; w < kNumWheels; ++w) {
-    cfg.q(Model::kOmega + w) = p.q_omega;
-    cfg.q(Model::kFx + w) = p.q_f;
-    cfg.q(Model::kDFx + w) = p.q_dfx;
-  }
-  for (int a = 0; a < kNumAxles; ++a) {
-    cfg.q(Model::kFy + a) = p.q_f;
-    cfg.q(Model::kDFy + a) = p.q_dfy;
-  }
-  cfg.r(kZAx) = p.sigma_ax * p.sigma_ax;
-  cfg.r(kZAy) = p.sigma_ay * p.sigma_ay;
-  cfg.r(kZR) = p.sigma_r * p.sigma_r;
-  cfg.r(kZP) = p.sigma_p * p.sigma_p;
-  for (int w = 0; w < kNumWheels; ++w) cfg.r(kZOmegaFL + w) = p.sigma_omega * p.sigma_omega;
-  cfg.r(kZVx) = p.sigma_vx * p.sigma_vx;
-  cfg.r(kZVy) = p.sigma_vy * p.sigma_vy;
+  Filter::Config cfg = estimator_filter_config(p);
   cfg.gating = false;  // the reference's two filters must fuse alike
   const double delta = 0.01 * p.mass;  // N, the estimator's step
   std::uint32_t valid = 0;

@@ -254,6 +254,15 @@ TEST(EstimatorOnPlant, RampSteerLateralForcesAndNormalLoads) {
 
 // Steady cornering (constant steering-wheel angle, speed held), averaged
 // over the last 2 s of 10 s.
+// A steering-wheel ramp to sw_deg over 3 s at 22 m/s held by the drive
+// torque: the steady corner of the lateral tests.
+Actuation steady_corner_command(const TruthFrame& t, double sw_deg) {
+  Actuation a;
+  a.steer_sw = deg_to_rad(sw_deg) * std::min(1.0, t.t / 3.0);
+  a.drive_torque_cmd = std::max(0.0, 300.0 + 3000.0 * (22.0 - t.vx));
+  return a;
+}
+
 struct SteadyCorner {
   double ay = 0.0, phi_plant = 0.0, phi_est = 0.0;
   PerWheel<double> fz_plant{}, fz_est{};
@@ -271,10 +280,7 @@ SteadyCorner steady_corner(const VehicleParams& veh, const std::optional<TirFile
   SteadyCorner out;
   int n = 0;
   for (int i = 0; i < 10000; ++i) {
-    Actuation a;
-    a.steer_sw = deg_to_rad(sw_deg) * std::min(1.0, plant.truth().t / 3.0);
-    a.drive_torque_cmd = std::max(0.0, 300.0 + 3000.0 * (22.0 - plant.truth().vx));
-    plant.step(a);
+    plant.step(steady_corner_command(plant.truth(), sw_deg));
     const TruthFrame& t = plant.truth();
     if (!sensors.sample(t, &frame)) continue;
     const TireForceEstimate& e = est.update(frame);
@@ -829,10 +835,7 @@ XResidualRun steady_turn_with_rolling_resistance(const EstimatorParams& p, doubl
   XResidualRun out;
   int n = 0;
   for (int i = 0; i < 12000; ++i) {
-    Actuation a;
-    a.steer_sw = deg_to_rad(60.0) * std::min(1.0, plant.truth().t / 3.0);
-    a.drive_torque_cmd = std::max(0.0, 300.0 + 3000.0 * (22.0 - plant.truth().vx));
-    plant.step(a);
+    plant.step(steady_corner_command(plant.truth(), 60.0));
     const TruthFrame& t = plant.truth();
     if (!sensors.sample(t, &frame)) continue;
     const TireForceEstimate& e = est.update(frame);

@@ -84,21 +84,26 @@ SplitRun run(const std::string& abs, const std::vector<std::string>& extra = {})
   return s;
 }
 
+// No lock over 0.1 s; pulled towards the high-friction (left) side; the
+// driver counter-steers right, within the follower's limit; the lane held
+// (0.5 m) with no right wheel on the high-friction side.
+void expect_lane_held(const SplitRun& s, const char* abs) {
+  EXPECT_LE(s.lock, 0.1) << abs;
+  EXPECT_GT(s.y_at_max, 0.0) << abs;
+  EXPECT_LT(s.steer_min_deg, -5.0) << abs;
+  EXPECT_GE(s.steer_min_deg, -540.0) << abs;
+  EXPECT_LE(s.lateral, 0.5) << abs << ": split-friction lateral deviation";
+  EXPECT_FALSE(s.right_on_high) << abs << ": a right wheel reached the high-friction side";
+}
+
 TEST(SplitFrictionLane, EveryAbsHoldsTheLaneWithThePathFollower) {
   SplitRun base;
   SplitRun peak;
   for (const char* abs : {"baseline", "peak_aware", "oracle"}) {
     const SplitRun s = run(abs);
     ASSERT_TRUE(std::isfinite(s.stop)) << abs << ": the car did not stop";
-    EXPECT_LE(s.lock, 0.1) << abs;
-    // Pulled towards the high-friction (left) side.
-    EXPECT_GT(s.y_at_max, 0.0) << abs;
-    // The driver counter-steers right, within the follower's limit.
-    EXPECT_LT(s.steer_min_deg, -5.0) << abs;
-    EXPECT_GE(s.steer_min_deg, -540.0) << abs;
-    EXPECT_LE(s.lateral, 0.5) << abs << ": split-friction lateral deviation";
+    expect_lane_held(s, abs);
     EXPECT_LT(s.yaw_max_dps, 10.0) << abs << ": split-friction largest yaw rate";
-    EXPECT_FALSE(s.right_on_high) << abs << ": a right wheel reached the high-friction side";
     if (std::string(abs) == "baseline") base = s;
     if (std::string(abs) == "peak_aware") peak = s;
   }
@@ -122,13 +127,8 @@ TEST(SplitFrictionLane, VolvoHoldsTheLaneWithThePathFollower) {
   for (const char* abs : {"baseline", "peak_aware", "oracle"}) {
     const SplitRun s = run(abs, volvo);
     ASSERT_TRUE(std::isfinite(s.stop)) << abs << ": the car did not stop";
-    EXPECT_LE(s.lock, 0.1) << abs;
-    EXPECT_GT(s.y_at_max, 0.0) << abs;
-    EXPECT_LT(s.steer_min_deg, -5.0) << abs;
-    EXPECT_GE(s.steer_min_deg, -540.0) << abs;
-    EXPECT_LE(s.lateral, 0.5) << abs << ": split-friction lateral deviation";
+    expect_lane_held(s, abs);
     EXPECT_LT(s.yaw_max3_dps, 10.0) << abs << ": split-friction largest yaw rate above 3 m/s";
-    EXPECT_FALSE(s.right_on_high) << abs << ": a right wheel reached the high-friction side";
     GRIPLAB_TARGET(s.yaw_max_dps < 10.0, abs << ": largest yaw rate above 1 m/s " << s.yaw_max_dps << " deg/s (bound 10)");
     if (std::string(abs) == "baseline") base = s;
     if (std::string(abs) == "peak_aware") peak = s;

@@ -20,6 +20,7 @@
 #include "estimation/ekbf.hpp"
 #include "estimation/estimation_model.hpp"
 #include "estimation/estimator_params.hpp"
+#include "estimation/tire_force_estimator.hpp"
 #include "tests/estimation/reference_ekbf.hpp"
 
 namespace griplab {
@@ -33,32 +34,16 @@ EstimatorParams sedan_params() {
   return estimator_params_from_vehicle(load_vehicle_file(std::string(GRIPLAB_SOURCE_DIR) + "/data/vehicles/sedan.json"));
 }
 
-// As the tire-force estimator configures its filter.
+// As the tire-force estimator configures its filter (its Q, R, form and
+// sub-step; the gating settings stay each filter's defaults).
 template <class Config>
 Config config_of(const EstimatorParams& p, bool downweight) {
+  const Filter::Config e = estimator_filter_config(p);
   Config c;
-  c.form = p.form;
-  c.max_substep = p.max_substep;
-  c.q.setZero();
-  c.q(Model::kVx) = c.q(Model::kVy) = p.q_v;
-  c.q(Model::kR) = c.q(Model::kP) = p.q_r;
-  c.q(Model::kPhi) = p.q_phi;
-  for (int w = 0; w < kNumWheels; ++w) {
-    c.q(Model::kOmega + w) = p.q_omega;
-    c.q(Model::kFx + w) = p.q_f;
-    c.q(Model::kDFx + w) = p.q_dfx;
-  }
-  for (int a = 0; a < kNumAxles; ++a) {
-    c.q(Model::kFy + a) = p.q_f;
-    c.q(Model::kDFy + a) = p.q_dfy;
-  }
-  c.r(kZAx) = p.sigma_ax * p.sigma_ax;
-  c.r(kZAy) = p.sigma_ay * p.sigma_ay;
-  c.r(kZR) = p.sigma_r * p.sigma_r;
-  c.r(kZP) = p.sigma_p * p.sigma_p;
-  for (int w = 0; w < kNumWheels; ++w) c.r(kZOmegaFL + w) = p.sigma_omega * p.sigma_omega;
-  c.r(kZVx) = p.sigma_vx * p.sigma_vx;
-  c.r(kZVy) = p.sigma_vy * p.sigma_vy;
+  c.form = e.form;
+  c.max_substep = e.max_substep;
+  c.q = e.q;
+  c.r = e.r;
   c.downweight.fill(downweight);
   return c;
 }

@@ -269,24 +269,26 @@ double DriverModel::path_steer(const TruthFrame& tr) const {
   const double c = std::cos(tr.psi), s = std::sin(tr.psi);
   const double dx = c * dxw + s * dyw, dy = -s * dxw + c * dyw;
   const double eta = std::atan2(dy, dx);
-  if (m_.driver_yaw_gain <= 0.0) return std::clamp(v_->steering_ratio * std::atan(2.0 * L * std::sin(eta) / ld), -deg_to_rad(540.0), deg_to_rad(540.0));
-  // The driver with the yaw-rate loop also knows his car: the steady-state
-  // steer of a curvature kappa at speed v is (L + K_us v^2) kappa, so both
-  // the pure-pursuit arc and the yaw-rate loop use L_eff = L + K_us v^2 (a
-  // human operator adapts his gain to the controlled element's, McRuer's
-  // crossover model; K_us 0: the kinematic L). An oversteering car's
-  // L + K_us v^2 falls towards 0 at its critical speed; it is held at L / 4
-  // or more so the loop does not vanish.
-  const double v = std::max(1.0, std::abs(tr.vx));
-  // The yaw-rate gain L_eff / v is held below the speed where the preview
-  // reaches its 6 m floor (10 m/s): there the follower stops scaling with
-  // speed, and r / v, noisy with the ABS's brake pulses, no longer is a
-  // curvature.
-  const double v_gain = std::max(v, kPreviewMin / kPreviewTime);
-  const double L_eff = std::max(0.25 * L, L + k_us_ * v_gain * v_gain);
-  const double kappa_aim = 2.0 * std::sin(eta) / ld;
-  double delta = std::atan(L_eff * kappa_aim);
-  delta += m_.driver_yaw_gain * (L_eff / v_gain) * (v * kappa_aim - tr.r);
+  double delta = std::atan(2.0 * L * std::sin(eta) / ld);  // pure pursuit
+  if (m_.driver_yaw_gain > 0.0) {
+    // The driver with the yaw-rate loop also knows his car: the steady-state
+    // steer of a curvature kappa at speed v is (L + K_us v^2) kappa, so both
+    // the pure-pursuit arc and the yaw-rate loop use L_eff = L + K_us v^2 (a
+    // human operator adapts his gain to the controlled element's, McRuer's
+    // crossover model; K_us 0: the kinematic L). An oversteering car's
+    // L + K_us v^2 falls towards 0 at its critical speed; it is held at L / 4
+    // or more so the loop does not vanish.
+    const double v = std::max(1.0, std::abs(tr.vx));
+    // The yaw-rate gain L_eff / v is held below the speed where the preview
+    // reaches its 6 m floor (10 m/s): there the follower stops scaling with
+    // speed, and r / v, noisy with the ABS's brake pulses, no longer is a
+    // curvature.
+    const double v_gain = std::max(v, kPreviewMin / kPreviewTime);
+    const double L_eff = std::max(0.25 * L, L + k_us_ * v_gain * v_gain);
+    const double kappa_aim = 2.0 * std::sin(eta) / ld;
+    delta = std::atan(L_eff * kappa_aim);
+    delta += m_.driver_yaw_gain * (L_eff / v_gain) * (v * kappa_aim - tr.r);
+  }
   return std::clamp(v_->steering_ratio * delta, -deg_to_rad(540.0), deg_to_rad(540.0));
 }
 

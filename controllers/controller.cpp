@@ -137,6 +137,7 @@ void parse_controller_keys(JsonObject& j, ControllerParams* p) {
   read(j, "ref_peak_interval_s", &p->ref_peak_interval, 1.0, R::kNonnegative);
   read(j, "ref_peak_slip", &p->ref_peak_slip, 1.0, R::kNonnegative);
   p->rear_select_low = j.boolean_or("rear_select_low", p->rear_select_low);
+  p->abs_hand_back_ramp = j.boolean_or("abs_hand_back_ramp", p->abs_hand_back_ramp);
   // A build-up delay given in pressure (either pressure key, and neither
   // moment key) is used as given: the moment form is turned off.
   if ((j.has("yaw_moment_delay_rate_bar_per_s") || j.has("yaw_moment_delay_initial_bar")) &&
@@ -242,6 +243,11 @@ struct ControlStack::Impl {
   PerWheel<bool> lo_struck{};     // ... and the baseline had to hold or dump it since: no more take-over this stop
   PerWheel<double> peak_scale{1.0, 1.0, 1.0, 1.0};  // the law ran on this fraction of the belief's peaks (1: confident; (mu_lo / mu_mean) sqrt(1 - u^2): lower-bound take-over on its friction ellipse)
   PerWheel<double> rolling_radius{};  // calibrated effective rolling radius, m (0: not yet)
+  PerWheel<double> hb_level{};   // hand-back ramp: the recent largest applied pressure (decaying), then the ramp's level, Pa
+  bool hb_ramp = false;          // a hand-back ramp is under way
+  double t_abs = 0.0;            // time in this stop with some wheel below its demand, above the hand-back, s
+  double t_front_split = 0.0;    // ... of it with the build-up delay's split test holding, s
+  bool abs_was_active = false;   // some wheel was below its demand in the last step
   double torque_model = 0.0;     // engine lag model, N m
   double ax = 0.0;               // last longitudinal specific force, m/s^2
   double ay = 0.0;               // last lateral specific force, m/s^2
@@ -285,6 +291,14 @@ double wheel_heading_speed(const VehicleParams& v, int w, double vx, double vy, 
   const double uy = vy + r * v.wheel_x(w);
   const double d = axle_of(w) == kFront ? delta : 0.0;
   return ux * std::cos(d) + uy * std::sin(d);
+}
+
+// The yaw moment of a unit left-right brake-pressure difference on one axle:
+// brake_gain / wheel_radius * track / 2, N m/Pa (0 if any is not positive).
+double axle_yaw_moment_per_pa(const VehicleParams& v, int axle) {
+  const double k = v.brake_gain[axle], R = v.wheel_radius, t = v.track[axle];
+  if (!(k > 0.0) || !(R > 0.0) || !(t > 0.0)) return 0.0;
+  return k / R * 0.5 * t;
 }
 
 bool estimate_finite(const TireForceEstimate* e) {
@@ -680,6 +694,49 @@ Actuation ControlStack::step(const ControlInputs& in) {
                                 : std::numeric_limits<double>::quiet_NaN();
     m.axle.apply(limited, limit, dt, &pressure, &m.axle_st, yaw_rate, v_ref);
     if (hand_back) pressure = demand;
+    // Hand-back ramp (abs_hand_back_ramp): below the speed where this mode's
+    // ABS ends, a stop the ABS was regulating goes on from each wheel's
+    // recent largest pressure, rising at the rate that lets the brake-force
+    // yaw moment grow no faster than the build-up delay's (every wheel
+    // rising at q, the low side's wheels saturated: dM/dt <= q (m_f + m_r)).
+    if (p.abs_hand_back_ramp) {
+      const bool ended = v_ref < (peak_mode && !oracle ? p.abs_peak_min_speed : p.abs_min_speed);
+      const double m_f = front_yaw_moment_per_pa(v);
+      const double m_r = axle_yaw_moment_per_pa(v, kRear);
+      const double m_dot = m.axle.build_up_rate(v_ref) * m_f;  // N m/s (Pa/s of front difference x N m/Pa)
+      const double q = m_f > 0.0 ? m_dot / (m_f + m_r) : m.axle.build_up_rate(v_ref);
+      if (!braking) {
+        m.hb_ramp = false;
+        m.hb_level = pressure;
+        m.t_abs = m.t_front_split = 0.0;
+      } else if (ended) {
+        // Only on split friction: the build-up delay's split test held for
+        // more than half of the stop's ABS time. A uniform road's fronts
+        // cycle near the same level (the test fires only transiently); there
+        // the hand-back stays the jump to the demand.
+        if (!m.hb_ramp && m.abs_was_active && m.t_front_split > 0.5 * m.t_abs) m.hb_ramp = true;
+        if (m.hb_ramp) {
+          bool done = true;
+          for (int w = 0; w < kNumWheels; ++w) {
+            m.hb_level[w] = std::min(pressure[w], m.hb_level[w] + q * dt);
+            pressure[w] = m.hb_level[w];
+            done = done && pressure[w] >= demand[w];
+          }
+          if (done) m.hb_ramp = false;
+        } else {
+          m.hb_level = pressure;
+        }
+      } else {
+        m.hb_ramp = false;
+        for (int w = 0; w < kNumWheels; ++w) m.hb_level[w] = std::max(pressure[w], m.hb_level[w] - q * dt);
+        if (m.abs_was_active) m.t_abs += dt;
+        if (m.abs_was_active && m.axle_st.front_split) m.t_front_split += dt;
+      }
+      status_.abs_hand_back_ramp = m.hb_ramp;
+    }
+    bool any_active = false;
+    for (int w = 0; w < kNumWheels; ++w) any_active = any_active || pressure[w] < demand[w];
+    m.abs_was_active = any_active;
     for (int w = 0; w < kNumWheels; ++w) status_.abs_active[w] = pressure[w] < demand[w];
   }
 

@@ -107,6 +107,20 @@ struct ControllerParams {
   // below (AxleLogic without a vehicle, or either key given without a moment key).
   double yaw_moment_delay_rate = 40e5;    // front left-right pressure difference may grow at most this fast on split friction, Pa/s [yaw_moment_delay_rate_bar_per_s]
   double yaw_moment_delay_initial = 10e5; // difference allowed at once, Pa [yaw_moment_delay_initial_bar]
+  // Hand-back ramp (all ABS modes): when the ABS ends under the brake (the
+  // peak-aware law below abs_peak_min_speed, the baseline and the oracle
+  // below abs_min_speed), each wheel's pressure rises towards the demand at
+  // the build-up delay's yaw-moment rate over the car's yaw moment per Pa of
+  // all four wheels (front + rear), from the largest pressure the wheel had
+  // recently (a peak hold that decays at that rate while the ABS runs),
+  // instead of jumping to the demand in one step, on split friction (the
+  // build-up delay's split test, yaw_moment_split_ratio, held for more than
+  // half of the stop's ABS time; off a split the jump stays). There the
+  // jump locked all four wheels at 1-3 m/s: the high side's sliding force
+  // against the low side's yawed volvo_v40 at 15-24 deg/s with the tires'
+  // lateral force gone (README "Split friction: the ABS hand-back"). The
+  // ramp lets the yaw moment grow no faster than the build-up delay does.
+  bool abs_hand_back_ramp = true;         // [abs_hand_back_ramp]
   double yaw_moment_split_ratio = 0.5;    // split friction: one front's ABS limit below this fraction of the other's pressure [yaw_moment_split_ratio]
   // The build-up delay as a yaw moment (used by the ControlStack, which knows
   // the vehicle; 0: the two pressure keys above are used as they are). The
@@ -386,6 +400,7 @@ struct ControlStatus {
   PerWheel<bool> abs_rise_probe{};  // the peak-aware law handed the wheel back while it delivered more than its believed peak: the baseline re-builds fast (abs_rise_probe_sigma)
   PerWheel<bool> abs_wheel_faulty{};  // the wheel's speed is not trusted (abs_per_wheel_fallback)
   PerWheel<int> abs_follows{-1, -1, -1, -1};  // ... and it takes this wheel's ABS command (-1: its own law)
+  bool abs_hand_back_ramp = false;  // the ABS has ended under the brake and the pressures ramp to the demand (abs_hand_back_ramp)
   bool abs_belief_contradicted = false;  // the belief's peaks do not explain the measured acceleration (too low or, under ABS, too high)
   PerWheel<int> abs_phase{};        // baseline phase (AbsPhase in abs_baseline.hpp)
   double v_ref = 0.0;               // baseline reference speed, m/s

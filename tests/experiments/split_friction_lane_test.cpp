@@ -116,9 +116,10 @@ TEST(SplitFrictionLane, EveryAbsHoldsTheLaneWithThePathFollower) {
 // the sedan's 34.4, an understeer gradient of 0.00096 against 0.00022 rad
 // s^2/m). The yaw-moment build-up delay is a yaw-moment rate and the driver
 // knows his car's understeer gradient, so the lane is held on this car too
-// (0.79-0.81 m, the split line, before). The yaw rate below 3 m/s comes from
-// the ABS's hand-back at the end of the stop (all four wheels get the pedal's
-// 150 bar and lock: README), a target here.
+// (0.79-0.81 m, the split line, before). The yaw rate below 3 m/s came from
+// the ABS's hand-back at the end of the stop (all four wheels got the pedal's
+// 150 bar in one step and locked: peak-aware 15-24, oracle 10.3-10.8 deg/s);
+// with the hand-back ramp (abs_hand_back_ramp) it is asserted.
 TEST(SplitFrictionLane, VolvoHoldsTheLaneWithThePathFollower) {
   const std::vector<std::string> volvo = {"vehicle=\"" + std::string(GRIPLAB_SOURCE_DIR) +
                                           "/data/vehicles/volvo_v40.json\""};
@@ -129,12 +130,98 @@ TEST(SplitFrictionLane, VolvoHoldsTheLaneWithThePathFollower) {
     ASSERT_TRUE(std::isfinite(s.stop)) << abs << ": the car did not stop";
     expect_lane_held(s, abs);
     EXPECT_LT(s.yaw_max3_dps, 10.0) << abs << ": split-friction largest yaw rate above 3 m/s";
-    GRIPLAB_TARGET(s.yaw_max_dps < 10.0, abs << ": largest yaw rate above 1 m/s " << s.yaw_max_dps << " deg/s (bound 10)");
+    EXPECT_LT(s.yaw_max_dps, 10.0) << abs << ": split-friction largest yaw rate above 1 m/s";
     if (std::string(abs) == "baseline") base = s;
     if (std::string(abs) == "peak_aware") peak = s;
   }
   EXPECT_LE(peak.stop, base.stop);
-  GRIPLAB_TARGETS_DONE();
+}
+
+// The hand-back ramp (abs_hand_back_ramp), closed form: once the ABS has
+// ended under the brake on split friction (peak-aware: the reference speed
+// below abs_peak_min_speed), no wheel's pressure command rises faster than
+// q = yaw_moment_delay_moment_rate / (m_f + m_r), m_x = k_b,x / R * t_x / 2
+// the yaw moment of one Pa of left-right difference on axle x (every wheel
+// rising at q, the low side's saturated: the yaw moment grows at most at the
+// build-up delay's rate), and every command stays at or below the pedal's.
+// Without the key the commands jump to the pedal's 150 bar within a step
+// (the check can fail). On a uniform road the ramp does not act: brake_dry's
+// stop is the same to the last bit with the key on and off.
+struct HandBackTrace {
+  double q = 0.0;              // closed-form ramp rate, Pa/s
+  double max_rise = 0.0;       // largest command rise per second after the hand-back, Pa/s
+  double max_cmd = 0.0;        // largest command after the hand-back, Pa
+  bool handed_back = false;
+};
+
+HandBackTrace hand_back_trace(bool ramp) {
+  std::vector<Override> ov = {
+      parse_override("controller.abs=\"peak_aware\""),
+      parse_override("vehicle=\"" + std::string(GRIPLAB_SOURCE_DIR) + "/data/vehicles/volvo_v40.json\""),
+      parse_override(std::string("controller.abs_hand_back_ramp=") + (ramp ? "true" : "false"))};
+  const Scenario sc = load_scenario(kSplit, ov);
+  RunOptions opt;
+  opt.log_signals = true;
+  const RunResult r = run_scenario(sc, opt);
+  const VehicleParams& v = sc.plant.vehicle;
+  auto moment = [&](int axle) { return v.brake_gain[axle] / v.wheel_radius * 0.5 * v.track[axle]; };
+  HandBackTrace h;
+  h.q = sc.controller.yaw_moment_delay_moment_rate / (moment(kFront) + moment(kRear));
+  const CsvTable t = parse_csv(r.signals.text(), "signals.csv");
+  const auto& time = t.col("t");
+  const auto& v_ref = t.col("v_ref");
+  const auto& pedal = t.col("brake_pedal");
+  const char* cols[] = {"pressure_cmd_fl", "pressure_cmd_fr", "pressure_cmd_rl", "pressure_cmd_rr"};
+  PerWheel<double> before{};  // each wheel's largest command before the hand-back
+  std::size_t first = 0;      // the first step below the hand-back speed
+  for (std::size_t i = 1; i < t.rows() && first == 0; ++i) {
+    if (pedal[i] > 0.0 && v_ref[i] > 0.0 && v_ref[i] < sc.controller.abs_peak_min_speed) first = i;
+    for (int w = 0; w < kNumWheels && first == 0; ++w) before[w] = std::max(before[w], t.col(cols[w])[i]);
+  }
+  h.handed_back = first > 0;
+  if (!h.handed_back) return h;
+  // The first step continues from at most the wheel's largest earlier
+  // command (the peak hold) plus one step of the ramp: counted as a rise
+  // above that level.
+  const double dt0 = time[first] - time[first - 1];
+  for (int w = 0; w < kNumWheels; ++w) {
+    const double p0 = t.col(cols[w])[first];
+    h.max_cmd = std::max(h.max_cmd, p0);
+    h.max_rise = std::max(h.max_rise, std::min(p0 - before[w], p0 - t.col(cols[w])[first - 1]) / dt0);
+  }
+  for (std::size_t i = first + 1; i < t.rows(); ++i) {
+    if (!(pedal[i] > 0.0)) break;
+    const double dt = time[i] - time[i - 1];
+    for (int w = 0; w < kNumWheels; ++w) {
+      const auto& p = t.col(cols[w]);
+      h.max_rise = std::max(h.max_rise, (p[i] - p[i - 1]) / dt);
+      h.max_cmd = std::max(h.max_cmd, p[i]);
+    }
+  }
+  return h;
+}
+
+TEST(SplitFrictionLane, TheHandBackRampsThePressureAtTheBuildUpRate) {
+  const HandBackTrace on = hand_back_trace(true);
+  ASSERT_TRUE(on.handed_back);
+  EXPECT_GT(on.q, 0.0);
+  EXPECT_LE(on.max_rise, on.q * (1.0 + 1e-9)) << "q " << on.q / 1e5 << " bar/s";
+  EXPECT_LE(on.max_cmd, 150e5 * (1.0 + 1e-12));
+  const HandBackTrace off = hand_back_trace(false);
+  ASSERT_TRUE(off.handed_back);
+  EXPECT_GT(off.max_rise, 10.0 * off.q) << "without the ramp the hand-back jumps to the demand";
+
+  const std::string dry = std::string(GRIPLAB_SOURCE_DIR) + "/experiments/scenarios/brake_dry.json";
+  for (const char* abs : {"baseline", "peak_aware"}) {
+    double stop[2];
+    for (int k = 0; k < 2; ++k) {
+      std::vector<Override> ov = {parse_override("controller.abs=\"" + std::string(abs) + "\""),
+                                  parse_override(std::string("controller.abs_hand_back_ramp=") + (k ? "true" : "false"))};
+      if (std::string(abs) == "baseline") ov.push_back(parse_override("estimator.enabled=false"));
+      stop[k] = metric(run_scenario(load_scenario(dry, ov), RunOptions{}), "stopping_distance_m");
+    }
+    EXPECT_EQ(stop[0], stop[1]) << abs << ": the ramp acted on a uniform road";
+  }
 }
 
 }  // namespace

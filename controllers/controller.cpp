@@ -10,6 +10,7 @@
 #include "controllers/abs_peak_aware.hpp"
 #include "controllers/esc.hpp"
 #include "controllers/tcs.hpp"
+#include "controllers/wheel_delay.hpp"
 
 namespace griplab {
 
@@ -173,6 +174,8 @@ void parse_controller_keys(JsonObject& j, ControllerParams* p) {
   if (p->abs_belief_upper_margin >= 1.0) j.fail("abs_belief_upper_margin", "expected a fraction in [0, 1) (0: off)");
   p->abs_per_wheel_fallback = j.boolean_or("abs_per_wheel_fallback", p->abs_per_wheel_fallback);
   read(j, "abs_fault_return_s", &p->abs_fault_return, 1.0, R::kNonnegative);
+  p->abs_delay_compensation = j.boolean_or("abs_delay_compensation", p->abs_delay_compensation);
+  read(j, "abs_delay_torque_filter_s", &p->abs_delay_torque_filter, 1.0, R::kNonnegative);
   // TCS.
   read(j, "tcs_slip_threshold", &p->tcs_slip_threshold, 1.0, R::kNonnegative);
   read(j, "tcs_slip_offset_mps", &p->tcs_slip_offset, 1.0, R::kNonnegative);
@@ -217,8 +220,16 @@ void parse_controller_keys(JsonObject& j, ControllerParams* p) {
 
 struct ControlStack::Impl {
   Impl(const VehicleParams& v, const ControllerParams& p)
-      : kin(v.wheel_radius, p), ref(p), base(p), peak(v, p), axle(p, front_yaw_moment_per_pa(v)), tcs(v, p), esc(v, p) {}
+      : kin(v.wheel_radius, p),
+        delay(v, p.abs_delay_torque_filter),
+        ref(p),
+        base(p),
+        peak(v, p),
+        axle(p, front_yaw_moment_per_pa(v)),
+        tcs(v, p),
+        esc(v, p) {}
   WheelKinematics kin;
+  WheelDelayPredictor delay;
   ReferenceSpeed ref;
   BaselineAbs base;
   PeakAwareAbs peak;
@@ -227,6 +238,7 @@ struct ControlStack::Impl {
   Esc esc;
 
   WheelKinematics::State kin_st;
+  WheelDelayPredictor::State delay_st;
   ReferenceSpeed::State ref_st;
   BaselineAbs::State base_st;
   PeakAwareAbs::State peak_st;
@@ -379,6 +391,20 @@ Actuation ControlStack::step(const ControlInputs& in) {
   for (int w = 0; w < kNumWheels; ++w) {
     v_wheel[w] = m.kin.speed(m.kin_st, w);
     p_actual[w] = has_pressure && std::isfinite(in.sensors->pbrake[w]) ? in.sensors->pbrake[w] : m.p_model[w];
+  }
+  // Delayed wheel-speed messages (abs_delay_compensation): the brake-torque
+  // history and the tire-torque observer of the wheel-speed predictor, which
+  // the peak-aware law reads for a stale wheel (below). Only that law uses
+  // the prediction: the baseline law, the reference and TCS keep the
+  // readings as they come (measured: the baseline law on predicted speeds,
+  // delayed wheel speeds over 12 seeds, 34.70 -> 36.22 m; its dump-rebuild
+  // cycles move the tire torque with the slip faster than the predictor's
+  // held tire torque follows).
+  const double t_now = in.sensors != nullptr && !(std::isfinite(in.t) && in.t >= in.sensors->t) ? in.sensors->t : in.t;
+  if (p.abs_delay_compensation && in.sensors != nullptr) {
+    PerWheel<double> brake_torque{};
+    for (int w = 0; w < kNumWheels; ++w) brake_torque[w] = v.brake_gain[axle_of(w)] * std::max(0.0, finite_or(p_actual[w], 0.0));
+    m.delay.step(t_now, brake_torque, *in.sensors, &m.delay_st);
   }
   // Wheels whose speed the ABS cannot trust (abs_per_wheel_fallback, in the
   // modes that read the estimate): the estimator's per-wheel flag, or a
@@ -617,7 +643,17 @@ Actuation ControlStack::step(const ControlInputs& in) {
         // delay, +22 % stopping distance with the feedback on 50 ms old
         // speeds, +12 % without). The law then applies the believed peak's
         // torque (feedforward) and its integral as it stands.
-        if (!oracle && (e->stale & omega_bit(w))) pi.omega = m.peak.target_omega(pi);
+        // With abs_delay_compensation the feedback runs on the wheel's speed
+        // now, predicted from its newest sample and the brake torque applied
+        // since (WheelDelayPredictor; measured: delayed wheel speeds, 12
+        // seeds, +17.5 % -> +3.7 % against the fault-free stop); without it,
+        // or while the predictor cannot predict (no torque estimate yet, a
+        // sample older than its history), there is no feedback.
+        if (!oracle && ((e->stale & omega_bit(w)) || m.delay_st.stale[w])) {
+          const double predicted = p.abs_delay_compensation ? m.delay.predict(w, t_now, m.delay_st)
+                                                            : std::numeric_limits<double>::quiet_NaN();
+          pi.omega = std::isfinite(predicted) ? predicted : m.peak.target_omega(pi);
+        }
         PeakAwareAbs::WheelState& pws = m.peak_st.wheel[w];
         if (!m.peak_used[w]) {
           pws = PeakAwareAbs::WheelState{};

@@ -311,6 +311,17 @@ struct ControllerParams {
   // better, spikes and an ax bias much worse (README, fb), because the
   // baseline law then runs longer. s [abs_fault_return_s]
   double abs_fault_return = 0.0;
+  // Delayed wheel-speed messages (a sample whose time stamp,
+  // SensorFrame::sample_t, is before the frame that brought it): the
+  // peak-aware law runs its speed feedback on the wheel's speed now,
+  // predicted from its newest sample and the brake torque applied since
+  // (WheelDelayPredictor, controllers/wheel_delay.hpp: a Smith predictor).
+  // false: no speed feedback on a stale wheel (the believed peak's torque and
+  // the integral as it stands). [abs_delay_compensation]
+  bool abs_delay_compensation = true;
+  // Time constant of the predictor's tire-torque observer, s
+  // [abs_delay_torque_filter_s]
+  double abs_delay_torque_filter = 0.01;
 
   // --- TCS ---
   double tcs_slip_threshold = 0.08;       // baseline: spin (driven vs non-driven speed) threshold as a fraction of speed [tcs_slip_threshold]

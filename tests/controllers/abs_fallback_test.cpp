@@ -252,6 +252,44 @@ TEST(AbsPerWheelFallback, AStaleWheelRunsThePeakLawWithoutSpeedFeedback) {
   EXPECT_GT(fresh_diff, bar_to_pa(0.1));  // fresh: the feedback acts on 0.02 m/s
 }
 
+// Stamped stale messages (SensorFrame::sample_t 50 ms before the frame):
+// with abs_delay_compensation (default) the peak-aware law keeps its speed
+// feedback, on the wheel's predicted speed, so RR's command follows a 0.02
+// m/s change of its reading; with the key off a stale wheel has no feedback
+// (bitwise the same command for both readings).
+TEST(AbsPerWheelFallback, AStampedStaleWheelKeepsItsFeedbackOnThePredictedSpeed) {
+  auto rr_pressure = [](bool compensate, double rr_offset) {
+    Case c;
+    c.p.abs_delay_compensation = compensate;
+    ControlStack stack(c.v, c.p, AbsMode::kPeakAware, TcsMode::kOff, EscMode::kOff);
+    std::vector<double> p;
+    run(
+        c, stack,
+        [&](int k, SensorFrame* s, TireForceEstimate* e) {
+          if (k < kFaultStart || k >= kFaultEnd) return;
+          s->omega[kRR] += rr_offset / c.v.wheel_radius;
+          for (int w = 0; w < kNumWheels; ++w) s->sample_t[4 + w] = s->t - 0.05;
+          e->stale = kFaultWheelStaleBits;
+        },
+        [&](int k, const ControlStack& st, const Actuation& a, const SensorFrame&) {
+          if (k < kFaultStart || k >= kFaultEnd) return;
+          for (int w = 0; w < kNumWheels; ++w) ASSERT_TRUE(st.status().abs_peak_law[w]) << k << " wheel " << w;
+          p.push_back(a.pressure_cmd[kRR]);
+        });
+    return p;
+  };
+  const auto on_lo = rr_pressure(true, -0.01), on_hi = rr_pressure(true, 0.01);
+  const auto off_lo = rr_pressure(false, -0.01), off_hi = rr_pressure(false, 0.01);
+  ASSERT_EQ(on_lo.size(), static_cast<std::size_t>(kFaultEnd - kFaultStart));
+  ASSERT_EQ(off_lo.size(), on_lo.size());
+  double on_diff = 0.0;
+  for (std::size_t i = 0; i < on_lo.size(); ++i) {
+    EXPECT_EQ(off_lo[i], off_hi[i]) << i;
+    on_diff = std::max(on_diff, std::abs(on_lo[i] - on_hi[i]));
+  }
+  EXPECT_GT(on_diff, bar_to_pa(0.1));
+}
+
 TEST(AbsPerWheelFallback, KeysParseAndBadValuesAreRejected) {
   const auto parse = test::parse_controller;
   ControllerParams p;
@@ -264,6 +302,14 @@ TEST(AbsPerWheelFallback, KeysParseAndBadValuesAreRejected) {
   EXPECT_NE(parse(R"({"abs_fault_return_s": -0.1})", &q).find("abs_fault_return_s"), std::string::npos);
   EXPECT_NE(parse(R"({"abs_per_wheel_fallback": 1})", &q).find("abs_per_wheel_fallback"), std::string::npos);
   EXPECT_NE(parse(R"({"abs_per_wheel_fallbak": true})", &q).find("abs_per_wheel_fallbak"), std::string::npos);
+  ControllerParams d;
+  EXPECT_TRUE(d.abs_delay_compensation);
+  EXPECT_EQ(d.abs_delay_torque_filter, 0.01);
+  EXPECT_EQ(parse(R"({"abs_delay_compensation": false, "abs_delay_torque_filter_s": 0.02})", &d), "");
+  EXPECT_FALSE(d.abs_delay_compensation);
+  EXPECT_EQ(d.abs_delay_torque_filter, 0.02);
+  EXPECT_NE(parse(R"({"abs_delay_compensation": 1})", &q).find("abs_delay_compensation"), std::string::npos);
+  EXPECT_NE(parse(R"({"abs_delay_torque_filter_s": -1})", &q).find("abs_delay_torque_filter_s"), std::string::npos);
 }
 
 }  // namespace

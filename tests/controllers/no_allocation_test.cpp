@@ -35,6 +35,9 @@ TEST(ControlStack, StepDoesNotAllocate) {
     const double t = 1e-3 * k;
     const double vk = 25.0 - 5e-3 * (k % 2000);
     SensorFrame s = test::frame(v, t, {vk, vk * 0.97, vk * 0.9, vk * 1.05}, -3.0, 0.1, 0.2);
+    // Part of the run with wheel messages 50 ms old (the delay predictor).
+    if (k % 3000 >= 1000 && k % 3000 < 2000)
+      for (int w = 0; w < kNumWheels; ++w) s.sample_t[4 + w] = t - 0.05;
     ControlInputs in = test::inputs(&s, t, 1e-3, k % 4000 < 2000 ? bar_to_pa(120.0) : 0.0, 0.7, 0.2);
     in.estimate = &est;
     in.belief = &bel;

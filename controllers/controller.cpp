@@ -646,7 +646,7 @@ Actuation ControlStack::step(const ControlInputs& in) {
         // With abs_delay_compensation the feedback runs on the wheel's speed
         // now, predicted from its newest sample and the brake torque applied
         // since (WheelDelayPredictor; measured: delayed wheel speeds, 12
-        // seeds, +17.5 % -> +3.7 % against the fault-free stop); without it,
+        // seeds, +17.5 % -> +3.8 % against the fault-free stop); without it,
         // or while the predictor cannot predict (no torque estimate yet, a
         // sample older than its history), there is no feedback.
         if (!oracle && ((e->stale & omega_bit(w)) || m.delay_st.stale[w])) {

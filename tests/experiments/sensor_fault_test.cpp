@@ -362,6 +362,42 @@ TEST(SensorFaultClosedLoop, AdaptiveForceNoiseWithAxExclusionAgainstEveryFaultTa
   GRIPLAB_TARGETS_DONE();
 }
 
+// Delayed wheel speeds (10 samples, 50 ms, all four wheels) with the
+// peak-aware ABS over 12 seeds (the 4 of PeakAwareAbs above met the 15 %
+// only on that sample: +11.7 %, against +17.5 % over 12): the law's speed
+// feedback on a stale wheel runs on its predicted speed
+// (controller.abs_delay_compensation, default; WheelDelayPredictor). Asserted:
+// the mean stop within 15 % of the fault-free mean over seeds 1-12
+// (measured 2026-12-18: 24.44 m against 23.56 m, +3.8 %), and shorter than
+// with the key off (no feedback on a stale wheel: 27.69 m, +17.5 %).
+TEST(SensorFaultClosedLoop, DelayedWheelSpeedsOverTwelveSeedsWithThePredictedSpeed) {
+  constexpr int kManySeeds = 12;
+  const std::string delay = R"("type": "delayed_samples", "channel": "wheel_speed", "delay_samples": 10)";
+  std::vector<double> clean, on, off;
+  for (int seed = 1; seed <= kManySeeds; ++seed) {
+    std::vector<Override> ov = base_overrides("peak_aware");
+    ov.push_back({"seed", std::to_string(seed)});
+    const double s0 = kStart + phase(seed), s1 = kEnd + phase(seed);
+    const SimRun c = simulate(kBrakeDry, ov, "", s0, s1);
+    const SimRun a = simulate(kBrakeDry, ov, delay, s0, s1);
+    ov.push_back({"controller.abs_delay_compensation", "false"});
+    const SimRun b = simulate(kBrakeDry, ov, delay, s0, s1);
+    for (const SimRun* r : {&c, &a, &b}) {
+      ASSERT_TRUE(r->finite) << "seed " << seed;
+      ASSERT_TRUE(std::isfinite(r->stopping_distance)) << "seed " << seed;
+      EXPECT_TRUE(analyse(*r, s0, s1, r != &c).actuation_finite) << "seed " << seed;
+    }
+    clean.push_back(c.stopping_distance), on.push_back(a.stopping_distance), off.push_back(b.stopping_distance);
+    std::printf("seed %d: fault-free %.2f m, delayed %.2f m (key off %.2f m)\n", seed, c.stopping_distance, a.stopping_distance,
+                b.stopping_distance);
+  }
+  const Stat sc = stat(clean), son = stat(on), soff = stat(off);
+  std::printf("mean: fault-free %.2f, delayed %.2f (%+.1f %%), key off %.2f (%+.1f %%)\n", sc.mean, son.mean,
+              100.0 * (son.mean / sc.mean - 1.0), soff.mean, 100.0 * (soff.mean / sc.mean - 1.0));
+  EXPECT_LE(son.mean / sc.mean - 1.0, 0.15);
+  EXPECT_LT(son.mean, soff.mean);
+}
+
 // Gyro saturation shows only where the yaw rate exceeds the range (in
 // straight braking r is about 0): braking in a turn (about 0.2 rad/s at
 // 80 km/h), with the range at 0.1 rad/s.

@@ -1135,6 +1135,64 @@ TEST(EstimatorOnPlant, ReleasedWheelOnIceIsNotTakenAsFreeRolling) {
   EXPECT_LT(coast[1], 0.1);
 }
 
+// The quasi-static pitch of the ax channel (EstimatorParams::pitch_gain:
+// theta = -m_s h a_x / K_theta, springs only; the model without
+// pitch_dynamics) against the plant's body pitch in steady braking (50 bar,
+// no wheel near its peak), as the change from rolling, on three vehicles.
+// Measured 2026-12-18 (unblock): the model gives 0.77 / 0.70 / 0.71 of the
+// plant's pitch at 0.65 g (sedan / volvo_v40 / uahl_vehicle), and 0.87 on the
+// sedan at 1.17 g (brake_dry, from the ax sensor's gravity share): the ax
+// channel reads more deceleration than the tire forces make (sedan 1.2 g:
+// 0.07 m/s^2, 80 N), which sum Fx and vx take up. It is what the
+// loaded_radius_lever's vx cost uncovers (tests/experiments/abs_fx_rmse_test.cpp).
+// Left out of the gain: the sprung mass's own CG height (h_s, above h by the
+// unsprung masses at the wheel centres) and the tires' vertical compliance in
+// series (a diagnostic gain -m_s h_s / K_theta - m h / (k_t L^2), not kept:
+// 0.87 / 0.85 / 0.84 at 0.65 g, and still low-friction runs worse in the
+// compare), and the pitch's nonlinearity (the plant's pitch per a_x is 14 %
+// lower at 1.17 g than at 0.65 g on the sedan), which a constant gain cannot
+// follow. A target, not met: the pitch model's work (README, pitch2).
+TEST(EstimatorParams, QuasiStaticPitchIsThePlantsSteadyBrakingPitchOnThreeVehicles) {
+  const std::string dir = std::string(GRIPLAB_SOURCE_DIR) + "/data/vehicles/";
+  for (const char* name : {"sedan.json", "volvo_v40.json", "uahl_vehicle.json"}) {
+    PlantConfig pc;
+    pc.vehicle = vehicle_with_tire(dir + name);
+    pc.road.mu = 1.0;
+    pc.initial_speed = 25.0;
+    const EstimatorParams p = estimator_params_from_vehicle(pc.vehicle);
+    VehiclePlant plant(pc);
+    // Rolling (0.1-0.3 s: the static pitch and the drag's), then 50 bar
+    // from 0.3 s; steady from 1.3 s.
+    double theta0 = 0.0, ax0 = 0.0, theta = 0.0, ax = 0.0, kappa = 0.0;
+    int n0 = 0, n = 0;
+    const int steps = static_cast<int>(std::lround(2.3 / plant.dt()));
+    for (int i = 0; i < steps; ++i) {
+      Actuation a;
+      a.pressure_cmd.fill(bar_to_pa(std::clamp(200.0 * (plant.truth().t - 0.3), 0.0, 50.0)));
+      plant.step(a);
+      const TruthFrame& t = plant.truth();
+      if (t.t >= 0.1 && t.t < 0.3) theta0 += t.theta, ax0 += t.ax, ++n0;
+      if (t.t < 1.3) continue;
+      theta += t.theta;
+      ax += t.ax;
+      for (int w = 0; w < kNumWheels; ++w) kappa = std::max(kappa, std::abs(t.kappa[w]));
+      ++n;
+    }
+    theta = theta / n - theta0 / n0;
+    ax = ax / n - ax0 / n0;
+    const double model = p.pitch_gain * ax;
+    std::printf("%s: a_x change %.2f m/s^2, largest |kappa| %.3f, pitch change plant %.5f rad, quasi-static model %.5f rad (ratio %.3f)\n", name,
+                ax, kappa, theta, model, model / theta);
+    ASSERT_LT(ax, -3.0) << name;  // braking, and steady: no wheel past its peak
+    ASSERT_LT(kappa, 0.1) << name;
+    EXPECT_GT(theta, 0.0) << name;  // nose down, as the model's sign
+    EXPECT_GT(model, 0.0) << name;
+    GRIPLAB_TARGET(std::abs(model / theta - 1.0) <= 0.05,
+                   name << ": quasi-static pitch " << model / theta << " of the plant's in steady braking (target within 5 %)");
+  }
+  GRIPLAB_TARGETS_DONE();
+}
+
 TEST(EstimatorParams, FreeRollingSettledKeyParses) {
   EXPECT_FALSE(EstimatorParams{}.free_rolling_settled);
   Json j = {{"free_rolling_settled", true}};

@@ -33,12 +33,13 @@ namespace {
 
 using test::kScenarios;
 
-Json estimation(const std::string& scenario, const std::string& abs, bool fixes, bool lever = false) {
+Json estimation(const std::string& scenario, const std::string& abs, bool fixes, bool lever = false, bool pitch_dynamics = false) {
   std::vector<Override> ov = {parse_override("controller.abs=\"" + abs + "\"")};
   const std::string on = fixes ? "true" : "false";
   ov.push_back(parse_override("estimator.locked_hold=" + on));
   ov.push_back(parse_override("estimator.missing_reading_bound=" + on));
   if (lever) ov.push_back(parse_override("estimator.loaded_radius_lever=true"));
+  if (pitch_dynamics) ov.push_back(parse_override("estimator.pitch_dynamics=true"));
   return run_scenario(load_scenario(kScenarios + scenario + ".json", ov), RunOptions{}).metrics["estimation"];
 }
 
@@ -93,6 +94,33 @@ TEST(AbsFxRmse, LoadedRadiusLeverReducesTheDryOracleError) {
   ASSERT_TRUE(std::isfinite(a) && std::isfinite(b));
   EXPECT_LT(b, 0.8 * a);
   EXPECT_LE(number(on["vx_rmse_mps"]), 0.5);
+}
+
+// Why the lever costs vx with the default quasi-static pitch, and not with
+// the pitch dynamics (README, unblock, 2026-12-18; dry oracle, seed 1). With R
+// as the lever the loaded fronts' |Fx| read 4 % low, and the wheel
+// equations' innovations push vx up through the update: +0.076 m/s over the
+// 1.75 s from 1.0 s (quasi-static pitch), +0.051 m/s (pitch dynamics); the
+// loaded radius removes that push (+0.025, +0.005 m/s). What it uncovers is
+// the ax channel's pitch error: in 1.2 g braking the plant's body pitches
+// 0.048-0.052 rad, the quasi-static pitch_gain a_x gives 0.044 rad, so ax
+// reads about 0.07 m/s^2 more deceleration than the tire forces make and
+// sum Fx_est is 80 N below the truth with either lever: vx drifts down, and
+// the push had cancelled part of it (vx RMSE 0.046 -> 0.076 m/s with the
+// lever). With pitch_dynamics sum Fx_est is 50 N above the truth, vx drifts
+// up, and the push added to it; there the lever lowers both errors.
+// Measured (keys of the fifth session off): vx RMSE 0.044 -> 0.030 m/s,
+// worst wheel 10.9 -> 4.9 %.
+TEST(AbsFxRmse, LoadedRadiusLeverWithThePitchDynamicsLowersTheVxAndFxErrors) {
+  const Json off = estimation("brake_dry", "oracle", false, false, true);
+  const Json on = estimation("brake_dry", "oracle", false, true, true);
+  const double fa = number(off["fx_rmse_rel_max"]), fb = number(on["fx_rmse_rel_max"]);
+  const double va = number(off["vx_rmse_mps"]), vb = number(on["vx_rmse_mps"]);
+  std::printf("brake_dry oracle, pitch_dynamics: worst-wheel Fx RMSE %.1f -> %.1f %%, vx RMSE %.3f -> %.3f m/s (kinematic -> loaded radius)\n",
+              100.0 * fa, 100.0 * fb, va, vb);
+  ASSERT_TRUE(std::isfinite(fa) && std::isfinite(fb) && std::isfinite(va) && std::isfinite(vb));
+  EXPECT_LT(fb, 0.8 * fa);
+  EXPECT_LT(vb, 0.85 * va);
 }
 
 }  // namespace

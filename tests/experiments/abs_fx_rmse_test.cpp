@@ -33,13 +33,15 @@ namespace {
 
 using test::kScenarios;
 
-Json estimation(const std::string& scenario, const std::string& abs, bool fixes, bool lever = false, bool pitch_dynamics = false) {
+Json estimation(const std::string& scenario, const std::string& abs, bool fixes, bool lever = false, bool pitch_dynamics = false,
+                const std::string& vehicle = "") {
   std::vector<Override> ov = {parse_override("controller.abs=\"" + abs + "\"")};
   const std::string on = fixes ? "true" : "false";
   ov.push_back(parse_override("estimator.locked_hold=" + on));
   ov.push_back(parse_override("estimator.missing_reading_bound=" + on));
   if (lever) ov.push_back(parse_override("estimator.loaded_radius_lever=true"));
   if (pitch_dynamics) ov.push_back(parse_override("estimator.pitch_dynamics=true"));
+  if (!vehicle.empty()) ov.push_back(parse_override("vehicle=\"" + std::string(GRIPLAB_SOURCE_DIR) + "/data/vehicles/" + vehicle + ".json\""));
   return run_scenario(load_scenario(kScenarios + scenario + ".json", ov), RunOptions{}).metrics["estimation"];
 }
 
@@ -109,18 +111,23 @@ TEST(AbsFxRmse, LoadedRadiusLeverReducesTheDryOracleError) {
 // the push had cancelled part of it (vx RMSE 0.046 -> 0.076 m/s with the
 // lever). With pitch_dynamics sum Fx_est is 50 N above the truth, vx drifts
 // up, and the push added to it; there the lever lowers both errors.
-// Measured (keys of the fifth session off): vx RMSE 0.044 -> 0.030 m/s,
-// worst wheel 10.9 -> 4.9 %.
+// Measured (keys of the fifth session off), vx RMSE and worst wheel, lever
+// off -> on: sedan 0.044 -> 0.030 m/s, 10.9 -> 4.9 %; volvo_v40 0.130 ->
+// 0.054 m/s, 17.7 -> 6.5 %; uahl_vehicle 0.050 -> 0.030 m/s, 16.1 -> 11.7 %
+// (with the quasi-static pitch: 0.046 -> 0.076, 0.029 -> 0.155, 0.052 ->
+// 0.082 m/s).
 TEST(AbsFxRmse, LoadedRadiusLeverWithThePitchDynamicsLowersTheVxAndFxErrors) {
-  const Json off = estimation("brake_dry", "oracle", false, false, true);
-  const Json on = estimation("brake_dry", "oracle", false, true, true);
-  const double fa = number(off["fx_rmse_rel_max"]), fb = number(on["fx_rmse_rel_max"]);
-  const double va = number(off["vx_rmse_mps"]), vb = number(on["vx_rmse_mps"]);
-  std::printf("brake_dry oracle, pitch_dynamics: worst-wheel Fx RMSE %.1f -> %.1f %%, vx RMSE %.3f -> %.3f m/s (kinematic -> loaded radius)\n",
-              100.0 * fa, 100.0 * fb, va, vb);
-  ASSERT_TRUE(std::isfinite(fa) && std::isfinite(fb) && std::isfinite(va) && std::isfinite(vb));
-  EXPECT_LT(fb, 0.8 * fa);
-  EXPECT_LT(vb, 0.85 * va);
+  for (const char* veh : {"sedan", "volvo_v40", "uahl_vehicle"}) {
+    const Json off = estimation("brake_dry", "oracle", false, false, true, veh);
+    const Json on = estimation("brake_dry", "oracle", false, true, true, veh);
+    const double fa = number(off["fx_rmse_rel_max"]), fb = number(on["fx_rmse_rel_max"]);
+    const double va = number(off["vx_rmse_mps"]), vb = number(on["vx_rmse_mps"]);
+    std::printf("%s brake_dry oracle, pitch_dynamics: worst-wheel Fx RMSE %.1f -> %.1f %%, vx RMSE %.3f -> %.3f m/s (kinematic -> loaded radius)\n",
+                veh, 100.0 * fa, 100.0 * fb, va, vb);
+    ASSERT_TRUE(std::isfinite(fa) && std::isfinite(fb) && std::isfinite(va) && std::isfinite(vb)) << veh;
+    EXPECT_LT(fb, 0.8 * fa) << veh;
+    EXPECT_LT(vb, 0.85 * va) << veh;
+  }
 }
 
 }  // namespace

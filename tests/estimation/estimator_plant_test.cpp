@@ -1135,6 +1135,57 @@ TEST(EstimatorOnPlant, ReleasedWheelOnIceIsNotTakenAsFreeRolling) {
   EXPECT_LT(coast[1], 0.1);
 }
 
+// While every wheel is braked nothing observes vx but the integral of the
+// modelled X force, which the accelerometer pins: a constant accelerometer
+// bias b therefore goes into vx as b t (icevx2: the ice stops of seeds 1-4
+// drift high with free_rolling_settled because the default sensors' initial
+// ax biases of those seeds are +0.026 / +0.030 / +0.018 / +0.010 m/s^2, not
+// through a missing force). Same noise streams, bias 0 and b; ice, all four
+// wheels at a constant pressure below their lock (no wheel is free after the
+// onset): the difference of the vx errors is b (t - onset).
+TEST(EstimatorOnPlant, AnAccelerometerBiasGoesIntoVxWhileEveryWheelIsBraked) {
+  const double b = 0.03, onset = 1.0;
+  auto run_with_bias = [&](double bias) {
+    PlantRun run;
+    run.mu = 0.1;
+    run.v0 = 27.0;
+    run.duration = 9.0;
+    // 3.5 / 5.5 bar: 60 N m / 48 N m of brake torque, about 0.6 of what locks
+    // each axle on mu 0.1 (above free_rolling_torque, so no wheel is free).
+    run.driver = [onset](const TruthFrame& t) {
+      Actuation a;
+      if (t.t >= onset)
+        for (int w = 0; w < kNumWheels; ++w) a.pressure_cmd[w] = bar_to_pa(axle_of(w) == kFront ? 3.5 : 5.5);
+      return a;
+    };
+    run.sensors.imu.ax.bias = bias;
+    run.sensors.imu.ax.bias_sd = 0.0;
+    run.sensors.imu.ax.bias_walk = 0.0;
+    run.estimators = {nominal()};
+    return simulate(run);
+  };
+  const std::vector<Sample> zero = run_with_bias(0.0), biased = run_with_bias(b);
+  ASSERT_EQ(zero.size(), biased.size());
+  double worst_rel = 0.0, end0 = 0.0, end1 = 0.0, deepest = 0.0;
+  for (std::size_t i = 0; i < zero.size(); ++i) {
+    const Sample &s0 = zero[i], &s1 = biased[i];
+    for (int w = 0; w < kNumWheels; ++w) deepest = std::min(deepest, s1.truth.kappa[w]);
+    if (!s0.est[0].valid || !s1.est[0].valid) continue;
+    end0 = s0.est[0].vx - s0.truth.vx;
+    end1 = s1.est[0].vx - s1.truth.vx;
+    const double dt = s1.truth.t - onset;
+    if (dt < 2.0) continue;
+    worst_rel = std::max(worst_rel, std::abs((end1 - end0) / (b * dt) - 1.0));
+  }
+  const double span = biased.back().truth.t - onset;
+  std::printf("ax bias %.3f m/s^2 over %.1f s of braking (deepest slip %.3f): vx error %+.3f m/s with it, %+.3f without; "
+              "difference %.3f m/s against b t = %.3f; worst relative departure from b t after 2 s %.3f\n",
+              b, span, deepest, end1, end0, end1 - end0, b * span, worst_rel);
+  ASSERT_GT(deepest, -0.1);  // below the peak: the wheels are braked, not locked
+  ASSERT_LT(deepest, -0.005);
+  EXPECT_LT(worst_rel, 0.2);
+}
+
 TEST(EstimatorParams, FreeRollingSettledKeyParses) {
   EXPECT_FALSE(EstimatorParams{}.free_rolling_settled);
   Json j = {{"free_rolling_settled", true}};

@@ -131,6 +131,7 @@ const TireForceEstimate& TireForceEstimator::update(const SensorFrame& s) {
   const std::uint32_t mask = measurement(s, &z);
   EstInput u_new = input_from(s);
   u_new.x_bias = x_bias_;
+  std::uint32_t start_unread = 0;  // wheel channels whose start-up reading of 0 is not a speed
   if (!started_) {
     // A tooth-wheel sensor reads 0 until its first edges: wait for a moving
     // wheel or a ground speed, or kStartWait s of zeros (a car at rest).
@@ -157,8 +158,20 @@ const TireForceEstimate& TireForceEstimator::update(const SensorFrame& s) {
     x0(Model::kVy) = s.has(kHasVy) ? s.vy : 0.0;
     x0(Model::kR) = s.has(kHasR) ? s.r : 0.0;
     x0(Model::kP) = s.has(kHasP) ? s.p : 0.0;
-    for (int w = 0; w < kNumWheels; ++w)
-      x0(Model::kOmega + w) = s.has(omega_bit(w)) ? s.omega[w] : vx / p.wheel_radius;
+    // A reading of 0 is "below wheel_speed_min" (or no tooth period yet: a
+    // ground-speed sensor starts the filter at the first frame, before the
+    // tooth wheels have completed one), not a speed: such a wheel starts at
+    // the car's speed when that is above the minimum. Started at 0 while the
+    // car moves, the next reading's jump of omega went into the forces
+    // (characterise_lateral, 16.7 m/s: +-300 N, and up to 6.5 kN through the
+    // rolling resistance's tanh, whose slope at 0 is c_rr Fz R^2 / v_rr).
+    // That reading is then not fused in this first update either.
+    for (int w = 0; w < kNumWheels; ++w) {
+      const double rolling = vx / p.wheel_radius;
+      const bool reads = s.has(omega_bit(w)) && (s.omega[w] > 0.0 || !(std::abs(rolling) > p.wheel_speed_min));
+      x0(Model::kOmega + w) = reads ? s.omega[w] : rolling;
+      if (!reads) start_unread |= 1u << (kZOmegaFL + w);
+    }
     const double ax = s.has(kHasAx) ? s.ax : 0.0, ay = s.has(kHasAy) ? s.ay : 0.0;
     const double L = p.a + p.b;
     for (int w = 0; w < kNumWheels; ++w) x0(Model::kFx + w) = 0.25 * p.mass * ax;
@@ -195,7 +208,7 @@ const TireForceEstimate& TireForceEstimator::update(const SensorFrame& s) {
     tb[w] = std::max(u_.brake_torque[w], u_new.brake_torque[w]);
     td[w] = std::max(std::abs(u_.drive_torque[w]), std::abs(u_new.drive_torque[w]));
   }
-  std::uint32_t used_mask = mask & ~health_.screen(s, tb, td);
+  std::uint32_t used_mask = mask & ~health_.screen(s, tb, td) & ~start_unread;
   // A common-mode alarm (an ax bias or a wheel-speed delay) leaves ax out
   // while it holds: fused, a biased ax is integrated into vx, which the wheel
   // speeds do not observe in braking (the slips are free), and vx stays off

@@ -1186,6 +1186,52 @@ TEST(EstimatorOnPlant, AnAccelerometerBiasGoesIntoVxWhileEveryWheelIsBraked) {
   EXPECT_LT(worst_rel, 0.2);
 }
 
+// With a ground-speed sensor the filter starts at the first frame, t = 0,
+// before the tooth wheels have completed a period: their readings are 0
+// ("below the minimum"), not the wheels' speed. Started at omega = 0 the next
+// reading's jump of 49 rad/s went into the forces, up to 14 kN through the
+// rolling resistance's tanh (its slope at 0 is c_rr Fz R^2 / v_rr);
+// characterise_lateral's "untraced start-up transient" (twostage). The
+// wheels start at vx / R and the zero readings are not fused then: the forces
+// stay inside their prior sd (p0_force) from the start.
+TEST(EstimatorOnPlant, AStartBeforeTheFirstToothPeriodTakesTheWheelsAtTheCarsSpeed) {
+  PlantConfig pc;
+  pc.vehicle = load_vehicle_file(kSedan);
+  pc.road.mu = 0.5;
+  pc.initial_speed = 16.67;
+  SensorConfig sc;
+  sc.ground_speed.enabled = true;
+  for (bool rr : {false, true}) {
+    EstimatorParams p = nominal();
+    p.wheel_rolling_resistance = rr;
+    TireForceEstimator est(p);
+    VehiclePlant pl(pc);
+    SensorSuite sn(sc, pl.vehicle(), 1);
+    SensorFrame fr;
+    double worst_fx = 0.0, first_omega_err = -1.0, first_reading = -1.0;
+    for (int i = 0; i < 100; ++i) {  // the first 0.1 s, sampled before each plant step (as the runner)
+      const TruthFrame& t = pl.truth();
+      if (sn.sample(t, &fr)) {
+        if (first_reading < 0.0) first_reading = fr.omega[kFL];
+        const TireForceEstimate& e = est.update(fr);
+        if (e.valid) {
+          if (first_omega_err < 0.0) first_omega_err = std::abs(e.omega[kFL] - t.omega[kFL]);
+          for (int w = 0; w < kNumWheels; ++w) worst_fx = std::max(worst_fx, std::abs(e.fx[w] - t.fx[w]));
+        }
+        fr.valid = 0;
+      }
+      pl.step(Actuation{});
+    }
+    std::printf("start with a ground-speed sensor, rolling_resistance %d: first fl reading %.1f rad/s, fl omega error after "
+                "the first update %.3f rad/s, worst |Fx error| in 0.1 s %.0f N (p0_force %.0f N)\n",
+                rr, first_reading, first_omega_err, worst_fx, p.p0_force);
+    ASSERT_EQ(first_reading, 0.0);  // the case: the first frame's reading is 0
+    ASSERT_GE(first_omega_err, 0.0);
+    EXPECT_LT(first_omega_err, 1.0);
+    EXPECT_LT(worst_fx, 0.5 * p.p0_force);
+  }
+}
+
 TEST(EstimatorParams, FreeRollingSettledKeyParses) {
   EXPECT_FALSE(EstimatorParams{}.free_rolling_settled);
   Json j = {{"free_rolling_settled", true}};

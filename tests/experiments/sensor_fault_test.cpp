@@ -54,7 +54,7 @@ double phase(int seed) { return kPhases[(seed - 1) % 2]; }
 struct FaultCase {
   const char* name;
   std::string fault;  // one element of sensors.faults, without the window
-  bool detectable;    // the innovation test can see it (an invalid or missing sample it cannot)
+  bool detectable;    // the innovation test can see it (an invalid or missing sample it cannot, nor a stamped delay)
 };
 
 std::vector<FaultCase> cases() {
@@ -65,7 +65,13 @@ std::vector<FaultCase> cases() {
       {"spikes", R"("type": "wheel_speed_spikes", "wheel": "rl", "amplitude_rad_per_s": 20, "probability": 0.1)", true},
       {"imu_bias_step", R"("type": "imu_bias_step", "axis": "ax", "bias_mps2": 2.0)", true},
       {"lost_samples", R"("type": "lost_samples", "channel": "wheel_speed", "probability": 0.5)", false},
-      {"delayed_samples", R"("type": "delayed_samples", "channel": "wheel_speed", "delay_samples": 10)", true},
+      // A delayed sample keeps its measurement time: the estimator knows it is
+      // stale from its stamp (TireForceEstimate::stale, asserted over the whole
+      // window by EstimatorOnPlant.DelayedWheelSpeedsAreReportedStaleFromTheirTimeStamps),
+      // not from its innovation, and the peak-aware law predicts the wheel
+      // forward over the sample's age (controllers/wheel_delay.hpp): what the
+      // innovation test used to see was the wheel cycling the delay caused.
+      {"delayed_samples", R"("type": "delayed_samples", "channel": "wheel_speed", "delay_samples": 10)", false},
   };
 }
 

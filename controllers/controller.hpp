@@ -118,7 +118,7 @@ struct ControllerParams {
   // half of the stop's ABS time; off a split the jump stays). There the
   // jump locked all four wheels at 1-3 m/s: the high side's sliding force
   // against the low side's yawed volvo_v40 at 15-24 deg/s with the tires'
-  // lateral force gone (README "Split friction: the ABS hand-back"). The
+  // lateral force gone (README "Split friction: the ABS hand-back ramp"). The
   // ramp lets the yaw moment grow no faster than the build-up delay does.
   bool abs_hand_back_ramp = true;         // [abs_hand_back_ramp]
   double yaw_moment_split_ratio = 0.5;    // split friction: one front's ABS limit below this fraction of the other's pressure [yaw_moment_split_ratio]

@@ -147,5 +147,50 @@ TEST(EstimatorClosedLoop, NormalLoadsThroughABrakeOnsetOnThreeVehicles) {
   GRIPLAB_TARGETS_DONE();
 }
 
+// Split friction (issue 7; pitch2, 2026-12-18): the pitch model's loads on
+// the run where the key once cost 12 % of the stop (84.14 -> 94.02 m, third
+// session). Sedan, brake_split, peak-aware ABS in the loop, from the brake
+// onset while the true vx > 5 m/s, key off (static transfer m a_x h / L) and
+// on. Asserted: with the key every wheel's Fz RMSE is within the normal-load
+// target (5 % of the largest load), and each rear wheel's (the onset's load
+// error the model is for) is below the static transfer's. Measured on main
+// 1148e2c: fl fr rl rr 104 68 82 57 N (off) -> 76 66 46 36 N (on), largest
+// load 3852 N; the stops 80.73 / 80.75 m (the loss is gone on this main).
+TEST(EstimatorClosedLoop, NormalLoadsOnSplitFrictionWithThePitchModel) {
+  PerWheel<double> rmse[2];
+  double fz_max = 0.0;
+  for (int on = 0; on < 2; ++on) {
+    const std::vector<Override> ov = {parse_override(std::string("estimator.pitch_dynamics=") + (on ? "true" : "false"))};
+    const RunResult r = run_scenario(load_scenario(kScenarios + "brake_split.json", ov), RunOptions{});
+    ASSERT_TRUE(r.finite);
+    auto c = columns(r);
+    const std::vector<double>& t = c["t"];
+    const std::vector<double>& vx = c["vx_true"];
+    const std::vector<double>& pedal = c["brake_pedal"];
+    PerWheel<double> se{};
+    int n = 0;
+    bool braking = false;
+    for (std::size_t i = 0; i < t.size(); ++i) {
+      braking = braking || pedal[i] > 0.0;
+      if (!braking || !(vx[i] > 5.0)) continue;
+      ++n;
+      for (int w = 0; w < kNumWheels; ++w) {
+        const double tr = c["fz_" + std::string(kWheelNames[w]) + "_true"][i];
+        const double es = c["fz_" + std::string(kWheelNames[w]) + "_est"][i];
+        ASSERT_TRUE(std::isfinite(es));
+        fz_max = std::max(fz_max, tr);
+        se[w] += (es - tr) * (es - tr);
+      }
+    }
+    ASSERT_GT(n, 500);
+    for (int w = 0; w < kNumWheels; ++w) rmse[on][w] = std::sqrt(se[w] / n);
+    std::printf("brake_split, pitch_dynamics %s: Fz RMSE fl %.0f fr %.0f rl %.0f rr %.0f N (largest load %.0f N); stop %.2f m\n",
+                on ? "on " : "off", rmse[on][kFL], rmse[on][kFR], rmse[on][kRL], rmse[on][kRR], fz_max,
+                number(r.metrics["stopping_distance_m"]));
+  }
+  for (int w = 0; w < kNumWheels; ++w) EXPECT_LE(rmse[1][w], 0.05 * fz_max) << kWheelNames[w];
+  for (int w : {kRL, kRR}) EXPECT_LT(rmse[1][w], rmse[0][w]) << kWheelNames[w];
+}
+
 }  // namespace
 }  // namespace griplab

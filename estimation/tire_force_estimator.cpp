@@ -763,8 +763,15 @@ void TireForceEstimator::fill_estimate(const SensorFrame& s) {
   }
   for (int w = 0; w < kNumWheels; ++w) {
     if (info.rejected & (1u << (kZOmegaFL + w))) wheel_flag_t_[w] = s.t;
+    // A wheel whose speed has not been read for kWheelQuiet (a lost signal:
+    // a healthy tooth-wheel sensor gives a reading, 0 when slow, at least
+    // every pitch / min_speed = 65 ms) is not consistent either: its speed
+    // state runs open loop, so its slip and force are not measured (measured,
+    // README dropout2: with an invalid dropout the friction belief of the
+    // wheel became confident on 0.05 or 1.29 from them).
+    const bool unread = t_omega_[w] >= 0.0 && s.t - t_omega_[w] > kWheelQuiet;
     e.wheel_consistent[w] = !(s.t - wheel_flag_t_[w] < kWheelQuiet) && !health_.wheel_fault(w, s.t) &&
-                            !(health_.excluded() & (1u << (kZOmegaFL + w)));
+                            !(health_.excluded() & (1u << (kZOmegaFL + w))) && !unread;
   }
   e.P = P;
 }

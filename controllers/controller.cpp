@@ -173,6 +173,7 @@ void parse_controller_keys(JsonObject& j, ControllerParams* p) {
   if (p->abs_belief_upper_margin >= 1.0) j.fail("abs_belief_upper_margin", "expected a fraction in [0, 1) (0: off)");
   p->abs_per_wheel_fallback = j.boolean_or("abs_per_wheel_fallback", p->abs_per_wheel_fallback);
   read(j, "abs_fault_return_s", &p->abs_fault_return, 1.0, R::kNonnegative);
+  p->abs_follower_lower_bound = j.boolean_or("abs_follower_lower_bound", p->abs_follower_lower_bound);
   // TCS.
   read(j, "tcs_slip_threshold", &p->tcs_slip_threshold, 1.0, R::kNonnegative);
   read(j, "tcs_slip_offset_mps", &p->tcs_slip_offset, 1.0, R::kNonnegative);
@@ -345,6 +346,29 @@ bool tcs_belief_cautious(const FrictionBelief* b, int w) {
   return std::isfinite(f.fx_peak) && f.fx_peak > 0.0 && std::isfinite(f.kappa_peak) && f.kappa_peak > 0.0 &&
          f.kappa_peak < 1.0 && std::isfinite(f.mu_lo) && std::isfinite(f.mu_mean) && f.mu_mean > 0.0 &&
          f.mu_lo >= 0.0 && f.mu_lo <= f.mu_mean;
+}
+
+// The largest pressure of a faulty wheel that follows its partner
+// (ControllerParams::abs_follower_lower_bound): the peak-aware law's
+// feed-forward on the peaks of the lower end of the wheel's belief,
+// (mu_lo / mu_mean) fx_peak and kappa_peak. +inf when the belief is not
+// confident or its peaks or interval are not finite (the partner's command
+// then stands).
+double follower_cap(const VehicleParams& v, const PeakAwareAbs& law, const FrictionBelief* b, int w, double a_dec) {
+  const double none = std::numeric_limits<double>::infinity();
+  if (!wheel_belief_usable(b, w)) return none;
+  const WheelFriction& f = b->wheel[w];
+  if (!std::isfinite(f.mu_lo) || !std::isfinite(f.mu_mean) || !(f.mu_mean > 0.0) || !(f.mu_lo >= 0.0) ||
+      !std::isfinite(a_dec))
+    return none;
+  const double ratio = std::min(1.0, f.mu_lo / f.mu_mean);
+  PeakAwareAbs::WheelInput in;
+  in.fx_peak = ratio * f.fx_peak;
+  in.kappa_peak = ratio * f.kappa_peak;
+  in.a_dec = a_dec;
+  const double gain = v.brake_gain[axle_of(w)];
+  const double cap = law.feedforward_torque(in) / gain;
+  return std::isfinite(cap) && gain > 0.0 ? std::max(0.0, cap) : none;
 }
 
 }  // namespace
@@ -671,6 +695,15 @@ Actuation ControlStack::step(const ControlInputs& in) {
       limited[w] = limited[q];
       limit[w] = limit[q];
       pressure[w] = limited[q] ? std::min(demand[w], limit[q]) : demand[w];
+      // Open loop: at most the torque of its own belief's lower bound
+      // (abs_follower_lower_bound).
+      const double cap = p.abs_follower_lower_bound ? follower_cap(v, m.peak, b, w, std::max(0.0, -m.ax)) : max_p;
+      if (cap < pressure[w]) {
+        pressure[w] = cap;
+        limited[w] = true;
+        limit[w] = cap;
+        bws.p_cmd = std::min(bws.p_cmd, cap);
+      }
       m.peak_used[w] = false;
       status_.abs_phase[w] = bws.phase;
       status_.abs_follows[w] = q;

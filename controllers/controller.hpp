@@ -311,6 +311,28 @@ struct ControllerParams {
   // better, spikes and an ax bias much worse (README, fb), because the
   // baseline law then runs longer. s [abs_fault_return_s]
   double abs_fault_return = 0.0;
+  // A faulty wheel that takes its partner's command (abs_per_wheel_fallback)
+  // runs open loop: its own speed is not read, so nothing sees it if the
+  // partner's level is past its own peak (a lighter wheel, a lower road, a
+  // partner whose integral sits above its believed peak), and it locks. With
+  // this key the follower's pressure is at most the feed-forward of the
+  // peak-aware law on the lower end of its own belief, the brake torque
+  //   T = R F_lo + I (1 - s*) a_dec / R,  F_lo = (mu_lo / mu_mean) fx_peak,
+  // s* = abs_target_slip_fraction (mu_lo / mu_mean) kappa_peak: the road
+  // carries F_lo with 95 % posterior probability, so the wheel is held on the
+  // stable side of its peak without a speed (for a one-sided belief fx_peak
+  // is already mu_lo's, and F_lo is lower still by mu_lo / mu_mean >= 0.85).
+  // Only while the wheel's belief is confident with finite peaks and interval
+  // (else the partner's command as before: the lower end of an unexcited
+  // belief, 0.15 of the mean on dry at the onset, would leave the wheel
+  // almost unbraked); a pure longitudinal peak, so in a turn it caps less
+  // than the friction ellipse would (never more than the partner's command).
+  // false: the partner's command alone (the former rule). Measured (README,
+  // dropout2): dropout_zero of fl, peak-aware, seed 2: fl locked (slip
+  // -0.17 -> -0.68) at fr's 101 bar in the 0.5 s window, and the stop took
+  // 35.1 m (38.4 m with the four health keys) against 23.5-23.9 m of the
+  // other seeds. [abs_follower_lower_bound]
+  bool abs_follower_lower_bound = true;
 
   // --- TCS ---
   double tcs_slip_threshold = 0.08;       // baseline: spin (driven vs non-driven speed) threshold as a fraction of speed [tcs_slip_threshold]

@@ -82,6 +82,7 @@ std::vector<double> fault_free_reference(const ControllerParams& p) {
 
 TEST(AbsPerWheelFallback, AFlaggedWheelFollowsItsPartnerAndTheOthersKeepThePeakLaw) {
   Case c;
+  c.p.abs_follower_lower_bound = false;  // the partner's command alone (the cap: its own test below)
   ControlStack stack(c.v, c.p, AbsMode::kPeakAware, TcsMode::kOff, EscMode::kOff);
   const std::vector<double> clean_ref = fault_free_reference(c.p);
   int peak_steps = 0, follow_steps = 0;
@@ -171,6 +172,7 @@ TEST(AbsPerWheelFallback, AFaultThatIsNotLocalSendsEveryWheelToTheBaseline) {
 
 TEST(AbsPerWheelFallback, AFlaggedRearWheelFollowsTheOtherRear) {
   Case c;
+  c.p.abs_follower_lower_bound = false;  // the fixture's beliefs have mu_lo = 0 (the cap: its own test below)
   ControlStack stack(c.v, c.p, AbsMode::kPeakAware, TcsMode::kOff, EscMode::kOff);
   run(
       c, stack,
@@ -252,16 +254,63 @@ TEST(AbsPerWheelFallback, AStaleWheelRunsThePeakLawWithoutSpeedFeedback) {
   EXPECT_GT(fresh_diff, bar_to_pa(0.1));  // fresh: the feedback acts on 0.02 m/s
 }
 
+// abs_follower_lower_bound: the follower runs open loop, so its pressure is
+// at most the peak-aware law's feed-forward on its own belief's lower bound,
+// T = R F_lo + I (1 - s*) a_dec / R with F_lo = (mu_lo / mu_mean) fx_peak and
+// s* = abs_target_slip_fraction (mu_lo / mu_mean) kappa_peak, in closed form;
+// the partner's command as before with the key off or an unconfident belief.
+TEST(AbsPerWheelFallback, AFollowerIsHeldAtTheTorqueOfItsBeliefsLowerBound) {
+  for (const int variant : {0, 1, 2}) {  // 0: the cap, 1: key off, 2: FR's belief not confident
+    Case c;
+    for (int w = 0; w < kNumWheels; ++w) {
+      c.bel.wheel[w].mu_lo = 0.8;
+      c.bel.wheel[w].mu_mean = 1.0;
+    }
+    c.p.abs_follower_lower_bound = variant != 1;
+    if (variant == 2) c.bel.wheel[kFR].confident = false;
+    const double ratio = 0.8, a_dec = 9.0;  // the frames' ax = -9 m/s^2
+    const double s_star = c.p.abs_target_slip_fraction * ratio * c.bel.wheel[kFR].kappa_peak;
+    const double cap = (c.v.wheel_radius * ratio * c.bel.wheel[kFR].fx_peak +
+                        c.v.wheel_inertia * (1.0 - s_star) * a_dec / c.v.wheel_radius) /
+                       c.v.brake_gain[kFront];
+    ControlStack stack(c.v, c.p, AbsMode::kPeakAware, TcsMode::kOff, EscMode::kOff);
+    int capped = 0, followed = 0;
+    run(
+        c, stack, fr_reads_high,
+        [&](int k, const ControlStack& st, const Actuation& a, const SensorFrame&) {
+          if (k < kFaultStart || k >= kFaultEnd) return;
+          ASSERT_EQ(st.status().abs_follows[kFR], kFL) << k;
+          if (variant == 0 && a.pressure_cmd[kFL] > cap) {
+            ASSERT_NEAR(a.pressure_cmd[kFR], cap, 1e-9 * cap) << k;
+            ++capped;
+          } else {
+            ASSERT_EQ(a.pressure_cmd[kFR], a.pressure_cmd[kFL]) << k << " variant " << variant;
+            ++followed;
+          }
+        });
+    if (variant == 0) {
+      // FL regulates at its peak, above the lower bound's torque: FR is held
+      // below it on every step of the fault.
+      EXPECT_EQ(capped, kFaultEnd - kFaultStart);
+    } else {
+      EXPECT_EQ(followed, kFaultEnd - kFaultStart) << variant;
+    }
+  }
+}
+
 TEST(AbsPerWheelFallback, KeysParseAndBadValuesAreRejected) {
   const auto parse = test::parse_controller;
   ControllerParams p;
   EXPECT_TRUE(p.abs_per_wheel_fallback);
   EXPECT_EQ(p.abs_fault_return, 0.0);
-  EXPECT_EQ(parse(R"({"abs_per_wheel_fallback": false, "abs_fault_return_s": 0.1})", &p), "");
+  EXPECT_TRUE(p.abs_follower_lower_bound);
+  EXPECT_EQ(parse(R"({"abs_per_wheel_fallback": false, "abs_fault_return_s": 0.1, "abs_follower_lower_bound": false})", &p), "");
   EXPECT_FALSE(p.abs_per_wheel_fallback);
   EXPECT_EQ(p.abs_fault_return, 0.1);
+  EXPECT_FALSE(p.abs_follower_lower_bound);
   ControllerParams q;
   EXPECT_NE(parse(R"({"abs_fault_return_s": -0.1})", &q).find("abs_fault_return_s"), std::string::npos);
+  EXPECT_NE(parse(R"({"abs_follower_lower_bound": 0})", &q).find("abs_follower_lower_bound"), std::string::npos);
   EXPECT_NE(parse(R"({"abs_per_wheel_fallback": 1})", &q).find("abs_per_wheel_fallback"), std::string::npos);
   EXPECT_NE(parse(R"({"abs_per_wheel_fallbak": true})", &q).find("abs_per_wheel_fallbak"), std::string::npos);
 }

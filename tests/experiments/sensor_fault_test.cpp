@@ -346,9 +346,13 @@ TEST(SensorFaultClosedLoop, AdaptiveForceNoiseRemovesTheBaselineFalseAlarm) {
 // limit 15 %): the targets are reported, not asserted, as for the defaults.
 // With estimator.ax_rejoin_on_agreement (falarm2) ax is left out only when it
 // stepped itself before the alarm, and until it agrees again: imu_bias_step
-// peak-aware +1.5 %, baseline vx error after 0.60 m/s; dropout_zero seed 2
-// still stops in 38.4 m (35.1 m with the defaults: the peak-aware law brakes
-// at about 2 m/s^2 for 0.5 s after the dropout with a healthy estimate).
+// peak-aware +1.5 %, baseline vx error after 0.60 m/s. dropout_zero seed 2
+// stopped in 38.4 m (35.1 m with the defaults): the dropped fl, taking fr's
+// command open loop (abs_per_wheel_fallback), locked at fr's 101 bar in the
+// window (slip -0.17 -> -0.68), and the baseline's cycling took it over after
+// it. With controller.abs_follower_lower_bound (on) the follower is held at
+// its belief's lower bound: 24.21 m, and every target of this test is met
+// (README, dropout2: dropout_zero +3.4 %, fault-free baseline false alarm 3 %).
 TEST(SensorFaultClosedLoop, AdaptiveForceNoiseWithAxExclusionAgainstEveryFaultTarget) {
   for (const char* abs : {"baseline", "peak_aware"}) {
     std::vector<Override> ov = base_overrides(abs);

@@ -10,6 +10,7 @@
 #include "controllers/abs_peak_aware.hpp"
 #include "controllers/esc.hpp"
 #include "controllers/tcs.hpp"
+#include "controllers/wheel_delay.hpp"
 
 namespace griplab {
 
@@ -137,6 +138,7 @@ void parse_controller_keys(JsonObject& j, ControllerParams* p) {
   read(j, "ref_peak_interval_s", &p->ref_peak_interval, 1.0, R::kNonnegative);
   read(j, "ref_peak_slip", &p->ref_peak_slip, 1.0, R::kNonnegative);
   p->rear_select_low = j.boolean_or("rear_select_low", p->rear_select_low);
+  p->abs_hand_back_ramp = j.boolean_or("abs_hand_back_ramp", p->abs_hand_back_ramp);
   // A build-up delay given in pressure (either pressure key, and neither
   // moment key) is used as given: the moment form is turned off.
   if ((j.has("yaw_moment_delay_rate_bar_per_s") || j.has("yaw_moment_delay_initial_bar")) &&
@@ -174,6 +176,8 @@ void parse_controller_keys(JsonObject& j, ControllerParams* p) {
   p->abs_per_wheel_fallback = j.boolean_or("abs_per_wheel_fallback", p->abs_per_wheel_fallback);
   read(j, "abs_fault_return_s", &p->abs_fault_return, 1.0, R::kNonnegative);
   p->abs_follower_lower_bound = j.boolean_or("abs_follower_lower_bound", p->abs_follower_lower_bound);
+  p->abs_delay_compensation = j.boolean_or("abs_delay_compensation", p->abs_delay_compensation);
+  read(j, "abs_delay_torque_filter_s", &p->abs_delay_torque_filter, 1.0, R::kNonnegative);
   // TCS.
   read(j, "tcs_slip_threshold", &p->tcs_slip_threshold, 1.0, R::kNonnegative);
   read(j, "tcs_slip_offset_mps", &p->tcs_slip_offset, 1.0, R::kNonnegative);
@@ -218,8 +222,16 @@ void parse_controller_keys(JsonObject& j, ControllerParams* p) {
 
 struct ControlStack::Impl {
   Impl(const VehicleParams& v, const ControllerParams& p)
-      : kin(v.wheel_radius, p), ref(p), base(p), peak(v, p), axle(p, front_yaw_moment_per_pa(v)), tcs(v, p), esc(v, p) {}
+      : kin(v.wheel_radius, p),
+        delay(v, p.abs_delay_torque_filter),
+        ref(p),
+        base(p),
+        peak(v, p),
+        axle(p, front_yaw_moment_per_pa(v)),
+        tcs(v, p),
+        esc(v, p) {}
   WheelKinematics kin;
+  WheelDelayPredictor delay;
   ReferenceSpeed ref;
   BaselineAbs base;
   PeakAwareAbs peak;
@@ -228,6 +240,7 @@ struct ControlStack::Impl {
   Esc esc;
 
   WheelKinematics::State kin_st;
+  WheelDelayPredictor::State delay_st;
   ReferenceSpeed::State ref_st;
   BaselineAbs::State base_st;
   PeakAwareAbs::State peak_st;
@@ -243,6 +256,11 @@ struct ControlStack::Impl {
   PerWheel<bool> lo_struck{};     // ... and the baseline had to hold or dump it since: no more take-over this stop
   PerWheel<double> peak_scale{1.0, 1.0, 1.0, 1.0};  // the law ran on this fraction of the belief's peaks (1: confident; (mu_lo / mu_mean) sqrt(1 - u^2): lower-bound take-over on its friction ellipse)
   PerWheel<double> rolling_radius{};  // calibrated effective rolling radius, m (0: not yet)
+  PerWheel<double> hb_level{};   // hand-back ramp: the recent largest applied pressure (decaying), then the ramp's level, Pa
+  bool hb_ramp = false;          // a hand-back ramp is under way
+  double t_abs = 0.0;            // time in this stop with some wheel below its demand, above the hand-back, s
+  double t_front_split = 0.0;    // ... of it with the build-up delay's split test holding, s
+  bool abs_was_active = false;   // some wheel was below its demand in the last step
   double torque_model = 0.0;     // engine lag model, N m
   double ax = 0.0;               // last longitudinal specific force, m/s^2
   double ay = 0.0;               // last lateral specific force, m/s^2
@@ -286,6 +304,14 @@ double wheel_heading_speed(const VehicleParams& v, int w, double vx, double vy, 
   const double uy = vy + r * v.wheel_x(w);
   const double d = axle_of(w) == kFront ? delta : 0.0;
   return ux * std::cos(d) + uy * std::sin(d);
+}
+
+// The yaw moment of a unit left-right brake-pressure difference on one axle:
+// brake_gain / wheel_radius * track / 2, N m/Pa (0 if any is not positive).
+double axle_yaw_moment_per_pa(const VehicleParams& v, int axle) {
+  const double k = v.brake_gain[axle], R = v.wheel_radius, t = v.track[axle];
+  if (!(k > 0.0) || !(R > 0.0) || !(t > 0.0)) return 0.0;
+  return k / R * 0.5 * t;
 }
 
 bool estimate_finite(const TireForceEstimate* e) {
@@ -403,6 +429,20 @@ Actuation ControlStack::step(const ControlInputs& in) {
   for (int w = 0; w < kNumWheels; ++w) {
     v_wheel[w] = m.kin.speed(m.kin_st, w);
     p_actual[w] = has_pressure && std::isfinite(in.sensors->pbrake[w]) ? in.sensors->pbrake[w] : m.p_model[w];
+  }
+  // Delayed wheel-speed messages (abs_delay_compensation): the brake-torque
+  // history and the tire-torque observer of the wheel-speed predictor, which
+  // the peak-aware law reads for a stale wheel (below). Only that law uses
+  // the prediction: the baseline law, the reference and TCS keep the
+  // readings as they come (measured: the baseline law on predicted speeds,
+  // delayed wheel speeds over 12 seeds, 34.70 -> 36.22 m; its dump-rebuild
+  // cycles move the tire torque with the slip faster than the predictor's
+  // held tire torque follows).
+  const double t_now = in.sensors != nullptr && !(std::isfinite(in.t) && in.t >= in.sensors->t) ? in.sensors->t : in.t;
+  if (p.abs_delay_compensation && in.sensors != nullptr) {
+    PerWheel<double> brake_torque{};
+    for (int w = 0; w < kNumWheels; ++w) brake_torque[w] = v.brake_gain[axle_of(w)] * std::max(0.0, finite_or(p_actual[w], 0.0));
+    m.delay.step(t_now, brake_torque, *in.sensors, &m.delay_st);
   }
   // Wheels whose speed the ABS cannot trust (abs_per_wheel_fallback, in the
   // modes that read the estimate): the estimator's per-wheel flag, or a
@@ -641,7 +681,17 @@ Actuation ControlStack::step(const ControlInputs& in) {
         // delay, +22 % stopping distance with the feedback on 50 ms old
         // speeds, +12 % without). The law then applies the believed peak's
         // torque (feedforward) and its integral as it stands.
-        if (!oracle && (e->stale & omega_bit(w))) pi.omega = m.peak.target_omega(pi);
+        // With abs_delay_compensation the feedback runs on the wheel's speed
+        // now, predicted from its newest sample and the brake torque applied
+        // since (WheelDelayPredictor; measured: delayed wheel speeds, 12
+        // seeds, +17.5 % -> +3.8 % against the fault-free stop); without it,
+        // or while the predictor cannot predict (no torque estimate yet, a
+        // sample older than its history), there is no feedback.
+        if (!oracle && ((e->stale & omega_bit(w)) || m.delay_st.stale[w])) {
+          const double predicted = p.abs_delay_compensation ? m.delay.predict(w, t_now, m.delay_st)
+                                                            : std::numeric_limits<double>::quiet_NaN();
+          pi.omega = std::isfinite(predicted) ? predicted : m.peak.target_omega(pi);
+        }
         PeakAwareAbs::WheelState& pws = m.peak_st.wheel[w];
         if (!m.peak_used[w]) {
           pws = PeakAwareAbs::WheelState{};
@@ -713,6 +763,49 @@ Actuation ControlStack::step(const ControlInputs& in) {
                                 : std::numeric_limits<double>::quiet_NaN();
     m.axle.apply(limited, limit, dt, &pressure, &m.axle_st, yaw_rate, v_ref);
     if (hand_back) pressure = demand;
+    // Hand-back ramp (abs_hand_back_ramp): below the speed where this mode's
+    // ABS ends, a stop the ABS was regulating goes on from each wheel's
+    // recent largest pressure, rising at the rate that lets the brake-force
+    // yaw moment grow no faster than the build-up delay's (every wheel
+    // rising at q, the low side's wheels saturated: dM/dt <= q (m_f + m_r)).
+    if (p.abs_hand_back_ramp) {
+      const bool ended = v_ref < (peak_mode && !oracle ? p.abs_peak_min_speed : p.abs_min_speed);
+      const double m_f = front_yaw_moment_per_pa(v);
+      const double m_r = axle_yaw_moment_per_pa(v, kRear);
+      const double m_dot = m.axle.build_up_rate(v_ref) * m_f;  // N m/s (Pa/s of front difference x N m/Pa)
+      const double q = m_f > 0.0 ? m_dot / (m_f + m_r) : m.axle.build_up_rate(v_ref);
+      if (!braking) {
+        m.hb_ramp = false;
+        m.hb_level = pressure;
+        m.t_abs = m.t_front_split = 0.0;
+      } else if (ended) {
+        // Only on split friction: the build-up delay's split test held for
+        // more than half of the stop's ABS time. A uniform road's fronts
+        // cycle near the same level (the test fires only transiently); there
+        // the hand-back stays the jump to the demand.
+        if (!m.hb_ramp && m.abs_was_active && m.t_front_split > 0.5 * m.t_abs) m.hb_ramp = true;
+        if (m.hb_ramp) {
+          bool done = true;
+          for (int w = 0; w < kNumWheels; ++w) {
+            m.hb_level[w] = std::min(pressure[w], m.hb_level[w] + q * dt);
+            pressure[w] = m.hb_level[w];
+            done = done && pressure[w] >= demand[w];
+          }
+          if (done) m.hb_ramp = false;
+        } else {
+          m.hb_level = pressure;
+        }
+      } else {
+        m.hb_ramp = false;
+        for (int w = 0; w < kNumWheels; ++w) m.hb_level[w] = std::max(pressure[w], m.hb_level[w] - q * dt);
+        if (m.abs_was_active) m.t_abs += dt;
+        if (m.abs_was_active && m.axle_st.front_split) m.t_front_split += dt;
+      }
+      status_.abs_hand_back_ramp = m.hb_ramp;
+    }
+    bool any_active = false;
+    for (int w = 0; w < kNumWheels; ++w) any_active = any_active || pressure[w] < demand[w];
+    m.abs_was_active = any_active;
     for (int w = 0; w < kNumWheels; ++w) status_.abs_active[w] = pressure[w] < demand[w];
   }
 

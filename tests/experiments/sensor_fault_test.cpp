@@ -54,7 +54,7 @@ double phase(int seed) { return kPhases[(seed - 1) % 2]; }
 struct FaultCase {
   const char* name;
   std::string fault;  // one element of sensors.faults, without the window
-  bool detectable;    // the innovation test can see it (an invalid or missing sample it cannot)
+  bool detectable;    // the innovation test can see it (an invalid or missing sample it cannot, nor a stamped delay)
 };
 
 std::vector<FaultCase> cases() {
@@ -65,7 +65,13 @@ std::vector<FaultCase> cases() {
       {"spikes", R"("type": "wheel_speed_spikes", "wheel": "rl", "amplitude_rad_per_s": 20, "probability": 0.1)", true},
       {"imu_bias_step", R"("type": "imu_bias_step", "axis": "ax", "bias_mps2": 2.0)", true},
       {"lost_samples", R"("type": "lost_samples", "channel": "wheel_speed", "probability": 0.5)", false},
-      {"delayed_samples", R"("type": "delayed_samples", "channel": "wheel_speed", "delay_samples": 10)", true},
+      // A delayed sample keeps its measurement time: the estimator knows it is
+      // stale from its stamp (TireForceEstimate::stale, asserted over the whole
+      // window by EstimatorOnPlant.DelayedWheelSpeedsAreReportedStaleFromTheirTimeStamps),
+      // not from its innovation, and the peak-aware law predicts the wheel
+      // forward over the sample's age (controllers/wheel_delay.hpp): what the
+      // innovation test used to see was the wheel cycling the delay caused.
+      {"delayed_samples", R"("type": "delayed_samples", "channel": "wheel_speed", "delay_samples": 10)", false},
   };
 }
 
@@ -364,6 +370,42 @@ TEST(SensorFaultClosedLoop, AdaptiveForceNoiseWithAxExclusionAgainstEveryFaultTa
     check_cases(kBrakeDry, ov, abs, cases(), kStart, kEnd);
   }
   GRIPLAB_TARGETS_DONE();
+}
+
+// Delayed wheel speeds (10 samples, 50 ms, all four wheels) with the
+// peak-aware ABS over 12 seeds (the 4 of PeakAwareAbs above met the 15 %
+// only on that sample: +11.7 %, against +17.5 % over 12): the law's speed
+// feedback on a stale wheel runs on its predicted speed
+// (controller.abs_delay_compensation, default; WheelDelayPredictor). Asserted:
+// the mean stop within 15 % of the fault-free mean over seeds 1-12
+// (measured 2026-12-18: 24.44 m against 23.56 m, +3.8 %), and shorter than
+// with the key off (no feedback on a stale wheel: 27.69 m, +17.5 %).
+TEST(SensorFaultClosedLoop, DelayedWheelSpeedsOverTwelveSeedsWithThePredictedSpeed) {
+  constexpr int kManySeeds = 12;
+  const std::string delay = R"("type": "delayed_samples", "channel": "wheel_speed", "delay_samples": 10)";
+  std::vector<double> clean, on, off;
+  for (int seed = 1; seed <= kManySeeds; ++seed) {
+    std::vector<Override> ov = base_overrides("peak_aware");
+    ov.push_back({"seed", std::to_string(seed)});
+    const double s0 = kStart + phase(seed), s1 = kEnd + phase(seed);
+    const SimRun c = simulate(kBrakeDry, ov, "", s0, s1);
+    const SimRun a = simulate(kBrakeDry, ov, delay, s0, s1);
+    ov.push_back({"controller.abs_delay_compensation", "false"});
+    const SimRun b = simulate(kBrakeDry, ov, delay, s0, s1);
+    for (const SimRun* r : {&c, &a, &b}) {
+      ASSERT_TRUE(r->finite) << "seed " << seed;
+      ASSERT_TRUE(std::isfinite(r->stopping_distance)) << "seed " << seed;
+      EXPECT_TRUE(analyse(*r, s0, s1, r != &c).actuation_finite) << "seed " << seed;
+    }
+    clean.push_back(c.stopping_distance), on.push_back(a.stopping_distance), off.push_back(b.stopping_distance);
+    std::printf("seed %d: fault-free %.2f m, delayed %.2f m (key off %.2f m)\n", seed, c.stopping_distance, a.stopping_distance,
+                b.stopping_distance);
+  }
+  const Stat sc = stat(clean), son = stat(on), soff = stat(off);
+  std::printf("mean: fault-free %.2f, delayed %.2f (%+.1f %%), key off %.2f (%+.1f %%)\n", sc.mean, son.mean,
+              100.0 * (son.mean / sc.mean - 1.0), soff.mean, 100.0 * (soff.mean / sc.mean - 1.0));
+  EXPECT_LE(son.mean / sc.mean - 1.0, 0.15);
+  EXPECT_LT(son.mean, soff.mean);
 }
 
 // Gyro saturation shows only where the yaw rate exceeds the range (in

@@ -103,6 +103,9 @@ Maneuver parse_maneuver(JsonObject& m) {
   if (out.driver_delay > 1.0) m.fail("driver_delay_s", "expected at most 1 s");
   out.driver_lag = m.nonnegative_or("driver_lag_s", 0.0);
   out.driver_steer_rate = deg_to_rad(m.nonnegative_or("driver_steer_rate_deg_per_s", 0.0));
+  out.driver_lane_integral = m.nonnegative_or("driver_lane_integral_preview_times", 0.0);
+  if (out.driver_lane_integral > 0.0 && out.driver_lane_integral <= 0.5)
+    m.fail("driver_lane_integral_preview_times", "expected 0 (off) or more than 0.5 (the follower's loop is unstable below)");
   const double hold_kph = m.number_or("hold_speed_kph", -1.0);
   out.hold_speed = hold_kph < 0 ? -1.0 : kph_to_mps(hold_kph);
   switch (ty) {
@@ -258,13 +261,16 @@ constexpr double kPreviewMin = 6.0;   // m, shortest preview distance of the pat
 constexpr double kPreviewTime = 0.6;  // s, preview time above kPreviewMin / kPreviewTime
 }  // namespace
 
+double DriverModel::lane_reference(double x) const {
+  return m_.type == ManeuverType::kDoubleLaneChange ? iso3888_2_centerline(x - m_.start * target_speed_, m_.lane_offset, v_->width) : 0.0;
+}
+
 double DriverModel::path_steer(const TruthFrame& tr) const {
   // Pure pursuit on the reference centre line y_ref(x).
   const double L = v_->wheelbase();
   const double ld = std::max(kPreviewMin, kPreviewTime * std::abs(tr.vx));
-  double y_ref = 0.0;
   const double x_t = tr.x + ld;
-  if (m_.type == ManeuverType::kDoubleLaneChange) y_ref = iso3888_2_centerline(x_t - m_.start * target_speed_, m_.lane_offset, v_->width);
+  const double y_ref = lane_reference(x_t);
   const double dxw = x_t - tr.x, dyw = y_ref - tr.y;
   const double c = std::cos(tr.psi), s = std::sin(tr.psi);
   const double dx = c * dxw + s * dyw, dy = -s * dxw + c * dyw;
@@ -285,11 +291,38 @@ double DriverModel::path_steer(const TruthFrame& tr) const {
     // curvature.
     const double v_gain = std::max(v, kPreviewMin / kPreviewTime);
     const double L_eff = std::max(0.25 * L, L + k_us_ * v_gain * v_gain);
-    const double kappa_aim = 2.0 * std::sin(eta) / ld;
+    // The aim: the pure-pursuit arc plus the lane-offset integral (0 when off).
+    const double kappa_aim = 2.0 * std::sin(eta) / ld + kappa_i_;
     delta = std::atan(L_eff * kappa_aim);
     delta += m_.driver_yaw_gain * (L_eff / v_gain) * (v * kappa_aim - tr.r);
   }
   return std::clamp(v_->steering_ratio * delta, -deg_to_rad(540.0), deg_to_rad(540.0));
+}
+
+// The lane-offset integral of the driver with the yaw-rate loop. Pure
+// pursuit on a straight lane, small angles, the car following the aimed
+// curvature kappa (kinematic): y' = v psi, psi' = v kappa, eta = -y / ld - psi,
+// so with kappa = 2 eta / ld + kappa_i and dkappa_i/dt = -(2 / ld^2) y / T_i,
+//   s^3 + 2a s^2 + 2a^2 s + 2a^2 / T_i = 0,  a = v / ld (1 / 0.6 s above 10 m/s).
+// Without the integral (T_i -> inf) the follower is the PD pair
+// s^2 + 2a s + 2a^2 (wn = sqrt(2) a, zeta = 0.71): a ramping disturbance (the
+// split's growing yaw moment) then needs a growing steer that only a growing
+// offset provides, so the course error stays constant and the car drifts.
+// With the integral a constant disturbance leaves no offset and a ramp a
+// bounded one. T_i = c ld / v; Routh: stable for c > 1/2; c = 2 gives the
+// third-order Butterworth s^3 + 2a s^2 + 2a^2 s + a^3 (poles -a and
+// a (-1/2 +- i sqrt(3)/2)), the maximally flat loop of this structure. No
+// constant is fitted to a run. Below 10 m/s the preview holds at 6 m, so
+// a = v / 6 m falls with v and the integral fades to nothing at rest. The
+// curvature is bounded by the steering clamp's (no wind-up beyond it).
+void DriverModel::integrate_lane_offset(const TruthFrame& tr, double dt) {
+  if (m_.driver_yaw_gain <= 0.0 || m_.driver_lane_integral <= 0.0 || !(dt > 0.0)) return;
+  const double v = std::abs(tr.vx);
+  const double ld = std::max(kPreviewMin, kPreviewTime * v);
+  const double e = tr.y - lane_reference(tr.x);
+  if (!std::isfinite(e) || !std::isfinite(v)) return;
+  const double k_max = std::tan(std::min(deg_to_rad(540.0) / v_->steering_ratio, 1.2)) / v_->wheelbase();
+  kappa_i_ = std::clamp(kappa_i_ - 2.0 * e * v / (m_.driver_lane_integral * ld * ld * ld) * dt, -k_max, k_max);
 }
 
 // The slip_sweep reference tb after start_s: a ramp from slip_from to slip_to
@@ -428,7 +461,10 @@ DriverCommand DriverModel::command(double t, double dt, const TruthFrame& tr, co
       target_speed_ = m_.speed_profile(t);
       break;
   }
-  if (m_.follow_lane || m_.type == T::kDoubleLaneChange) c.steer_sw = driver_output(t, path_steer(tr), dt);
+  if (m_.follow_lane || m_.type == T::kDoubleLaneChange) {
+    c.steer_sw = driver_output(t, path_steer(tr), dt);
+    integrate_lane_offset(tr, dt);
+  }
   // Speed loop (PI on throttle) while the maneuver holds a speed and does not brake.
   const bool braking = c.brake_pressure > 0.0 || (m_.type == T::kBrakeInTurn && tb > 0.0);
   if (target_speed_ > 0.0 && !braking && m_.type != T::kAccelerate) {

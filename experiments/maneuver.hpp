@@ -72,6 +72,18 @@ struct Maneuver {
   double driver_delay = 0.0;      // s: the command the driver applies is this old [driver_delay_s]
   double driver_lag = 0.0;        // s: first-order (neuromuscular) lag after the delay [driver_lag_s]
   double driver_steer_rate = 0.0; // rad/s steering wheel, largest rate (0: unlimited) [driver_steer_rate_deg_per_s]
+  // The driver with the yaw-rate loop (driver_yaw_gain > 0) also corrects an
+  // accumulated lane offset: an integral of the offset e = y - y_ref at the
+  // car adds the curvature kappa_i to the aim, dkappa_i/dt = -(2 / ld^2) e / T_i,
+  // with the pure-pursuit arc's own proportional gain 2 / ld^2 and the
+  // integral time T_i = c ld / v, c this key (preview times). c = 2 makes the
+  // kinematic follower's closed loop the third-order Butterworth
+  // s^3 + 2a s^2 + 2a^2 s + a^3, a = v / ld (see DriverModel::path_steer).
+  // 0 (the default): off. Ignored without the yaw-rate loop (pure pursuit is
+  // unchanged). Off by default: with c = 2 every split run's lateral
+  // deviation falls, but the largest yaw rate rises in 49 of 108 runs
+  // (README, drv120).
+  double driver_lane_integral = 0.0;  // c, preview times [driver_lane_integral_preview_times]
   Profile steer_profile, pressure_profile, throttle_profile;  // kProfile
   // kReplay: steer_profile and pressure_profile from the log, the speed loop follows speed_profile.
   Profile speed_profile;
@@ -122,6 +134,8 @@ class DriverModel {
   // For sine with dwell: the end of the steering input (completion of steer), s (NaN otherwise).
   double steer_end() const;
   double steer_begin() const;
+  // The lane-offset integral's curvature, 1/m (0 without it).
+  double lane_integral_curvature() const { return kappa_i_; }
   // The car's understeer gradient K_us, rad s^2/m (steady-state road-wheel
   // steer = (L + K_us v^2) r / v), which the driver's yaw-rate loop uses as
   // his internal model of the car (0, the default: the kinematic L / v).
@@ -130,6 +144,9 @@ class DriverModel {
  private:
   double sine_with_dwell(double t) const;
   double path_steer(const TruthFrame& truth) const;
+  // Advances the lane-offset integral (kappa_i_) by dt after a path_steer.
+  void integrate_lane_offset(const TruthFrame& truth, double dt);
+  double lane_reference(double x) const;
   double driver_output(double t, double steer, double dt);
   static constexpr double kDelayStep = 1e-3;  // s between samples of the delay line
   Maneuver m_;
@@ -140,6 +157,7 @@ class DriverModel {
   bool steer_started_ = false;
   const VehicleParams* v_;
   double k_us_ = 0.0;
+  double kappa_i_ = 0.0;  // 1/m, the lane-offset integral's curvature (driver_lane_integral)
   double target_speed_ = 0.0;
   double speed_integral_ = 0.0;
   DriverCommand slip_sweep(double t, double dt, const SensorFrame* sensors);

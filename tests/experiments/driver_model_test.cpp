@@ -153,9 +153,77 @@ TEST(DriverModel, ReactionDelayLagAndSteeringRateShapeTheAppliedSteer) {
   }
 }
 
+// The lane-offset integral of the driver with the yaw-rate loop
+// (driver_lane_integral_preview_times c, off by default): with the offset e held,
+// its curvature grows at -2 e v / (c ld^3) per second (the pure-pursuit
+// arc's gain 2 / ld^2 over T_i = c ld / v), it enters the aim of the next
+// command, it does not run at rest, with c = 0 or without the yaw-rate loop.
+TEST(DriverModel, TheLaneOffsetIntegralGrowsAtItsClosedFormRate) {
+  const VehicleParams v = load_vehicle_file(kSedan);
+  const double L = v.wheelbase(), i = v.steering_ratio, dt = 0.001, y = 0.3;
+  for (const double c : {2.0, 4.0}) {
+    for (const double vx : {25.0, 5.0}) {
+      DriverModel d(maneuver(", \"driver_yaw_gain\": 1, \"driver_lane_integral_preview_times\": " + std::to_string(c)), v, vx);
+      const double ld = std::max(6.0, 0.6 * vx);
+      const int n = 500;
+      for (int k = 0; k < n; ++k) d.command(k * dt, dt, at(y, 0.0, vx, 0.0));
+      const double expect_ki = -2.0 * y * vx / (c * ld * ld * ld) * n * dt;
+      EXPECT_NEAR(d.lane_integral_curvature(), expect_ki, 1e-12 * std::abs(expect_ki) + 1e-15) << c << " " << vx;
+      EXPECT_LT(d.lane_integral_curvature(), 0.0);  // left of the lane: aim further right
+      // The next command aims at the pure-pursuit arc plus the integral.
+      const double kappa = 2.0 * std::sin(std::atan2(-y, ld)) / ld + expect_ki;
+      const double v_gain = std::max(vx, 10.0);
+      const double expect = std::atan(L * kappa) + (L / v_gain) * (vx * kappa - 0.0);
+      EXPECT_NEAR(d.command(n * dt, dt, at(y, 0.0, vx, 0.0)).steer_sw, i * expect, 1e-9) << c << " " << vx;
+    }
+  }
+  // At rest it does not run.
+  DriverModel rest(maneuver(", \"driver_yaw_gain\": 1, \"driver_lane_integral_preview_times\": 2"), v, 0.0);
+  for (int k = 0; k < 100; ++k) rest.command(k * dt, dt, at(y, 0.0, 0.0, 0.0));
+  EXPECT_EQ(rest.lane_integral_curvature(), 0.0);
+  // Off: by default, with c = 0, or with pure pursuit (no yaw-rate loop).
+  for (const char* keys : {", \"driver_yaw_gain\": 1", ", \"driver_yaw_gain\": 1, \"driver_lane_integral_preview_times\": 0",
+                           ", \"driver_lane_integral_preview_times\": 2"}) {
+    DriverModel d(maneuver(keys), v, 25.0);
+    for (int k = 0; k < 100; ++k) d.command(k * dt, dt, at(y, 0.0, 25.0, 0.0));
+    EXPECT_EQ(d.lane_integral_curvature(), 0.0) << keys;
+  }
+}
+
+// A kinematic car (r tends to v tan(delta) / L with a 0.1 s lag; the
+// driver's own model with K_us 0)
+// under a constant steer disturbance d (what a steady yaw moment asks of the
+// driver): the proportional follower settles at the offset where its steer
+// cancels d, y = d ld^2 / (4 L) for g = 1 (pure-pursuit arc plus the yaw
+// loop, each L kappa_aim at r = 0); with the lane-offset integral the offset
+// vanishes.
+TEST(DriverModel, TheLaneOffsetIntegralRemovesTheSteadyOffsetOfAConstantDisturbance) {
+  const VehicleParams v = load_vehicle_file(kSedan);
+  const double L = v.wheelbase(), i = v.steering_ratio, dt = 0.001, vx = 25.0, dist = 0.005, tau = 0.1;
+  const double ld = 0.6 * vx;
+  auto settle = [&](const std::string& keys) {
+    DriverModel d(maneuver(", \"driver_yaw_gain\": 1" + keys), v, vx);
+    double x = 0.0, y = 0.0, psi = 0.0, r = 0.0;
+    for (double t = 0.0; t < 40.0; t += dt) {
+      TruthFrame tr = at(y, psi, vx, r);
+      tr.x = x;
+      const double delta = d.command(t, dt, tr).steer_sw / i + dist;
+      r += (vx * std::tan(delta) / L - r) * dt / tau;  // the yaw rate follows the steer with a lag
+      psi += r * dt;
+      x += vx * std::cos(psi) * dt;
+      y += vx * std::sin(psi) * dt;
+    }
+    return y;
+  };
+  const double y_p = settle("");
+  EXPECT_NEAR(y_p, dist * ld * ld / (4.0 * L), 0.03 * dist * ld * ld / (4.0 * L));
+  EXPECT_LT(std::abs(settle(", \"driver_lane_integral_preview_times\": 2")), 0.01 * std::abs(y_p));
+}
+
 TEST(DriverModel, BadDriverKeysAreErrorsNamingTheKey) {
   for (const char* bad : {", \"driver_yaw_gain\": -1", ", \"driver_delay_s\": 2", ", \"driver_lag_s\": -0.1",
-                          ", \"driver_steer_rate_deg_per_s\": -5"}) {
+                          ", \"driver_steer_rate_deg_per_s\": -5", ", \"driver_lane_integral_preview_times\": 0.3",
+                          ", \"driver_lane_integral_preview_times\": -1"}) {
     try {
       maneuver(bad);
       ADD_FAILURE() << bad << ": accepted";

@@ -137,6 +137,33 @@ TEST(SplitFrictionLane, VolvoHoldsTheLaneWithThePathFollower) {
   EXPECT_LE(peak.stop, base.stop);
 }
 
+// volvo_v40 at 120 km/h. The build-up delay's yaw moment ramps for about
+// 2 s (its rate scaled by (100/120)^2) and the driver's proportional loop
+// (pure pursuit plus the yaw-rate loop) lags a ramp with a constant course
+// error, so the car drifted to 0.58-0.62 m. The driver's lane-offset integral
+// (driver_lane_integral_preview_times 2: the Butterworth loop, see
+// DriverModel; off by default, as it raises the largest yaw rate of other
+// runs) bounds that drift. Without it (the default) the oracle's run leaves
+// the 0.5 m, so the check can fail.
+TEST(SplitFrictionLane, VolvoAt120KphHoldsTheLaneWithTheLaneOffsetIntegral) {
+  const std::vector<std::string> base_keys = {
+      "vehicle=\"" + std::string(GRIPLAB_SOURCE_DIR) + "/data/vehicles/volvo_v40.json\"", "initial.speed_kph=120"};
+  std::vector<std::string> volvo = base_keys;
+  volvo.push_back("maneuver.driver_lane_integral_preview_times=2");
+  SplitRun base;
+  SplitRun peak;
+  for (const char* abs : {"baseline", "peak_aware", "oracle"}) {
+    const SplitRun s = run(abs, volvo);
+    ASSERT_TRUE(std::isfinite(s.stop)) << abs << ": the car did not stop";
+    expect_lane_held(s, abs);
+    EXPECT_LT(s.yaw_max_dps, 10.0) << abs << ": split-friction largest yaw rate above 1 m/s";
+    if (std::string(abs) == "baseline") base = s;
+    if (std::string(abs) == "peak_aware") peak = s;
+  }
+  EXPECT_LE(peak.stop, base.stop);
+  EXPECT_GT(run("oracle", base_keys).lateral, 0.5) << "without the integral the drift should exceed the bound";
+}
+
 // The hand-back ramp (abs_hand_back_ramp), closed form: once the ABS has
 // ended under the brake on split friction (peak-aware: the reference speed
 // below abs_peak_min_speed), no wheel's pressure command rises faster than

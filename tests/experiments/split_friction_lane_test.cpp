@@ -142,14 +142,16 @@ TEST(SplitFrictionLane, VolvoHoldsTheLaneWithThePathFollower) {
 // (pure pursuit plus the yaw-rate loop) lags a ramp with a constant course
 // error, so the car drifted to 0.58-0.62 m. The driver's lane-offset integral
 // (driver_lane_integral_preview_times 2: the Butterworth loop, see
-// DriverModel; off by default, as it raises the largest yaw rate of other
-// runs) bounds that drift. Without it (the default) the oracle's run leaves
-// the 0.5 m, so the check can fail.
+// DriverModel; brake_split.json's driver has it since 2026-12-18) bounds that
+// drift. Without it (the key 0) the oracle's run leaves the 0.5 m, so the
+// check can fail.
 TEST(SplitFrictionLane, VolvoAt120KphHoldsTheLaneWithTheLaneOffsetIntegral) {
   const std::vector<std::string> base_keys = {
       "vehicle=\"" + std::string(GRIPLAB_SOURCE_DIR) + "/data/vehicles/volvo_v40.json\"", "initial.speed_kph=120"};
   std::vector<std::string> volvo = base_keys;
   volvo.push_back("maneuver.driver_lane_integral_preview_times=2");
+  std::vector<std::string> without = base_keys;
+  without.push_back("maneuver.driver_lane_integral_preview_times=0");
   SplitRun base;
   SplitRun peak;
   for (const char* abs : {"baseline", "peak_aware", "oracle"}) {
@@ -161,7 +163,7 @@ TEST(SplitFrictionLane, VolvoAt120KphHoldsTheLaneWithTheLaneOffsetIntegral) {
     if (std::string(abs) == "peak_aware") peak = s;
   }
   EXPECT_LE(peak.stop, base.stop);
-  EXPECT_GT(run("oracle", base_keys).lateral, 0.5) << "without the integral the drift should exceed the bound";
+  EXPECT_GT(run("oracle", without).lateral, 0.5) << "without the integral the drift should exceed the bound";
 }
 
 // The hand-back ramp (abs_hand_back_ramp), closed form: once the ABS has

@@ -235,10 +235,12 @@ const TireForceEstimate& TireForceEstimator::update(const SensorFrame& s) {
     double nu[kEstMeasurements];
     for (int c = 0; c < kEstMeasurements; ++c)
       nu[c] = info.innovation_var(c) > 0.0 ? info.innovation(c) / std::sqrt(info.innovation_var(c)) : 0.0;
+    const bool was_alarm = health_.cusum_alarm();
     health_.after_update(info.used, nu, s.omega, filter_.x()(Model::kVx));
     if ((info.used & (1u << kZAx)) && nu[kZAx] * nu[kZAx] > wheel_gate_) ax_jump_t_ = s.t;
     if (!(health_.cusum_plus() > 0.0) && !(health_.cusum_minus() > 0.0)) cusum_rise_t_ = -1.0;
     else if (cusum_rise_t_ < 0.0) cusum_rise_t_ = s.t;
+    if (health_.cusum_alarm() && !was_alarm) cusum_alarm_t_ = s.t;
     adapt_force_noise(s.t, info.used, nu);
     adapt_x_bias(s.t, info, tb);
   } else if (bias_on()) {
@@ -325,9 +327,15 @@ bool TireForceEstimator::exclude_ax(const SensorFrame& s, std::uint32_t used) {
   if (!params_.ax_rejoin_on_agreement) return alarm;
   // The alarm is ax's when ax itself was over its gate (a step that the
   // forces then took up) from max_reject_time before the wheels began to
-  // disagree (the CUSUM left 0) until now; a wrong brake model or a
-  // wheel-speed delay makes the wheels disagree while ax stays inside its gate.
-  if (alarm && cusum_rise_t_ >= 0.0 && ax_jump_t_ >= cusum_rise_t_ - params_.max_reject_time) ax_suspect_ = true;
+  // disagree (the CUSUM left 0) until the alarm went up: the cause comes
+  // before its effect. A wrong brake model or a wheel-speed delay makes the
+  // wheels disagree while ax stays inside its gate; ax going over its gate
+  // later, while the wheels' alarm holds, is not what raised it (pad friction
+  // x0.8 with the identified noise file: alarm at 0.425 s, ax over its gate
+  // first at 0.755 s as the wrong brake torques pull the forces' sum off;
+  // counted, it left ax out for the rest of the ramp; README, keys4).
+  if (alarm && cusum_rise_t_ >= 0.0 && ax_jump_t_ >= cusum_rise_t_ - params_.max_reject_time && ax_jump_t_ <= cusum_alarm_t_)
+    ax_suspect_ = true;
   if (!ax_suspect_) return false;
   // ax's innovation against the full S = H P H' + R at the prior: what the
   // state predicted from the other channels says of it.

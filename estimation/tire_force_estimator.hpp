@@ -148,6 +148,7 @@ class TireForceEstimator {
   double ax_nu_ = 0.0;       // ax_shadow_innovation()
   double ax_jump_t_ = -1e9;     // last frame on which fused ax was over its one-channel gate
   double cusum_rise_t_ = -1.0;  // frame on which the common-mode CUSUM last left 0 (< 0: at 0)
+  double cusum_alarm_t_ = -1e9;  // frame on which the common-mode CUSUM's alarm last went up
   double wheel_gate_ = 0.0;  // chi2(1, gate_probability): the gate of one wheel-speed channel
   PerWheel<double> wheel_flag_t_{-1e9, -1e9, -1e9, -1e9};  // last time each wheel's speed was over the gate
 };

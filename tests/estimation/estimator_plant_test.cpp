@@ -569,6 +569,39 @@ TEST(EstimatorOnPlant, WrongPadFrictionIsNotTakenAsAnAxFaultWithRejoinOnAgreemen
   }
 }
 
+// The same with the identified noise file (sigma_omega 0.002 rad/s, q_dfx
+// 3e7: the wheels trusted 50 x more, the forces' random walk 300 x slower):
+// the pad error makes the wheels alarm from 0.425 s, and ax's innovation
+// grows with the pressure ramp until it leaves its gate at 0.755 s, long
+// after the alarm went up. That is not ax's step, so ax must stay fused on
+// every frame (counting it left ax out on 95 frames and gave 10.31 % with
+// pad x0.8; fused, 5.07 %, the figure without the keys; README, keys4).
+TEST(EstimatorOnPlant, WrongPadFrictionWithTheNoiseFileIsNotTakenAsAnAxFault) {
+  EstimatorParams base = consistent_params();
+  base.adaptive_force_noise = base.force_noise_speed_bound = base.common_mode_excludes_ax = base.ax_rejoin_on_agreement = true;
+  for (double pad : {1.2, 0.8}) {
+    EstimatorParams p = base;
+    Json j = {{"mass_scale", 1.1}, {"yaw_inertia_scale", 0.9}, {"pad_friction_scale", pad}};
+    JsonObject o(j, "test", "estimator");
+    parse_estimator_keys(o, &p);
+    std::vector<Sample> run = dry_ramp();
+    TireForceEstimator e(p);
+    int alarms = 0, excluded = 0;
+    for (Sample& s : run) {
+      s.est = {e.update(s.sensors)};
+      alarms += e.sensor_health().cusum_alarm();
+      excluded += e.ax_excluded();
+    }
+    const FxStats st = fx_stats(run, 0);
+    char name[96];
+    std::snprintf(name, sizeof name, "wrong model pad x%.1f, noise file, four health keys (%d alarm frames)", pad, alarms);
+    print_fx(name, st, run);
+    EXPECT_GT(alarms, 0) << "pad " << pad;  // the wheels do disagree: the rule is what keeps ax in
+    EXPECT_EQ(excluded, 0) << "pad " << pad;
+    EXPECT_LE(st.worst_ratio(), 0.10) << "pad " << pad;
+  }
+}
+
 TEST(EstimatorOnPlant, CovarianceStaysSymmetricPositiveDefinite) {
   for (const auto* run : {&dry_ramp(), &steer_ramp()})
     for (const Sample& s : *run) {
@@ -1302,3 +1335,4 @@ TEST(EstimatorParams, FreeRollingSettledKeyParses) {
 
 }  // namespace
 }  // namespace griplab
+

@@ -257,15 +257,15 @@ struct EstimatorParams {
   // 10 ms) loosens that wheel's force until its readings are back inside the
   // gate. Frozen while a sensor check holds a fault of the wheel or the common
   // mode (sensor_health.hpp): a faulty reading must be flagged, not absorbed.
-  // Off by default: it removes the fault-free false alarm with the baseline
-  // ABS (unhealthy from 1.8 s, 4 seeds: 9.1 -> 2.4 %) but costs figures
-  // elsewhere (brake_jump_high_low peak-aware stop +1.2 %, its belief within
-  // 0.05 97.0 -> 95.0 %; brake_in_turn peak-aware seed 3 35.3 -> 44.1 m),
-  // which the speed bound removes; with the bound and common_mode_excludes_ax
-  // every sensor-fault target was met on the branch, but only within seed
-  // noise (on main one dropout_zero seed stops in 38.4 m, +16.6 %), and see
-  // there (README, falarm).
-  bool adaptive_force_noise = false;
+  // On by default since keys4, with the three keys below: alone it removes
+  // the fault-free false alarm with the baseline ABS (unhealthy from 1.8 s,
+  // 4 seeds: 9.1 -> 2.4 %) but costs figures elsewhere (brake_jump_high_low
+  // peak-aware stop +1.2 %, its belief within 0.05 97.0 -> 95.0 %;
+  // brake_in_turn peak-aware seed 3 35.3 -> 44.1 m), which the speed bound
+  // removes; the bound's imu_bias_step losses are what common_mode_excludes_ax
+  // with ax_rejoin_on_agreement removes (README, health9, health9b, falarm,
+  // falarm2, dropout2, keys4). false: bitwise the filter without the rule.
+  bool adaptive_force_noise = true;
   double force_noise_gain = 0.5;          // g, per fused reading
   double force_noise_max_scale = 1000.0;  // largest s_w
   // Speed bound on s_w (health9b): the scale is only let grow where the
@@ -281,13 +281,13 @@ struct EstimatorParams {
   // max(1, (v_max,w / v)^6) (and force_noise_max_scale): 1 above v_max,w.
   // Sedan: v_max 14 m/s (front), 11 m/s (rear). force_noise_max_speed > 0
   // sets v_max for every wheel instead (m/s); 0: computed as above.
-  // Off by default (README, health9b, falarm): with it the default suite's
-  // stops and beliefs and brake_in_turn equal the filter without the rule,
-  // and the fault-free baseline false alarm is 2.7 %. Alone it misses two
-  // imu_bias_step targets (baseline vx error after 1.16 m/s, limit 1.0;
-  // peak-aware stop +16.6 %, limit 15 %): the bias leaves vx 0.8 m/s high,
-  // which common_mode_excludes_ax halves.
-  bool force_noise_speed_bound = false;
+  // On by default since keys4 (README, health9b, falarm, keys4): with it the
+  // default suite's stops and beliefs and brake_in_turn equal the filter
+  // without the rule, and the fault-free baseline false alarm is 2.7 %.
+  // Without the ax keys below it misses two imu_bias_step targets (baseline
+  // vx error after 1.16 m/s, limit 1.0; peak-aware stop +16.6 %, limit 15 %):
+  // the bias leaves vx 0.8 m/s high, which common_mode_excludes_ax halves.
+  bool force_noise_speed_bound = true;
   double force_noise_max_speed = 0.0;
   // While the CUSUM on the wheels' common-mode innovation is in alarm
   // (sensor_health.hpp: an ax bias or a wheel-speed delay), ax is left out of
@@ -296,11 +296,12 @@ struct EstimatorParams {
   // braking (every slip is free): after +2 m/s^2 for 0.5 s vx stayed 0.8 m/s
   // high for more than a second; left out, about half of that. The CUSUM
   // never alarms in fault-free runs of the true model, so they are bitwise
-  // unchanged. Off by default: a wrong brake model (pad friction x0.8) also
-  // makes the CUSUM alarm, and leaving ax out then trusts the wrong brake
-  // torques (EstimatorOnPlant.WrongModelMassInertiaAndPadFriction worst Fx
-  // RMSE 7.2 -> 10.9 %, limit 10 %; README, falarm).
-  bool common_mode_excludes_ax = false;
+  // unchanged. Alone (without ax_rejoin_on_agreement) a wrong brake model
+  // (pad friction x0.8) also makes the CUSUM alarm, and leaving ax out then
+  // trusts the wrong brake torques (EstimatorOnPlant.WrongModelMassInertiaAndPadFriction
+  // worst Fx RMSE 7.2 -> 10.9 %, limit 10 %; README, falarm). On by default
+  // since keys4, with ax_rejoin_on_agreement.
+  bool common_mode_excludes_ax = true;
   // With common_mode_excludes_ax (README, falarm2):
   // - the alarm is taken as ax's only when fused ax was itself over its
   //   one-channel gate chi2(1, gate_probability) from max_reject_time before
@@ -313,10 +314,14 @@ struct EstimatorParams {
   //   from the other channels: its normalised innovation against the full
   //   S = H P H' + R at the prior inside the same gate, with the alarm down
   //   (like a stuck wheel that rejoins when its reading changes).
+  // An ax step after the alarm went up does not count (cause before effect):
+  // with the identified noise file (data/estimator) a pad friction x0.8 makes
+  // the wheels alarm at 0.425 s of the dry ramp, and ax's innovation, growing
+  // with the wrong brake torques, leaves its gate only at 0.755 s (README, keys4).
   // Without it ax is left out on exactly the frames on which the alarm holds.
-  // Off by default: with it and the three keys above the dropout_zero
-  // peak-aware target still misses (one seed's stop, not the estimator's health).
-  bool ax_rejoin_on_agreement = false;
+  // On by default since keys4 (with the three keys above every sensor-fault
+  // target is met, and the fault-free baseline false alarm is 3 %).
+  bool ax_rejoin_on_agreement = true;
   // Sensor-level fault checks (estimation/sensor_health.hpp): repeats
   // (stuck, clipped), the gyro range, the wheel-speed rate bound and zero
   // test, and a CUSUM on the wheel speeds' common-mode normalised innovation.
@@ -366,9 +371,9 @@ double nominal_rolling_radius(const MagicFormula& tire, const VehicleParams& v);
 //   sensor_checks (bool) [true], repeat_false_alarm [1e-6], gyro_range_radps [0 = unknown],
 //   wheel_cusum_drift [2], wheel_cusum_threshold [10], health_min_speed_mps [5],
 //   fault_hold_s [0.05], intermittent_window_s [0.1]
-//   adaptive_force_noise (bool) [false], force_noise_gain [0.5], force_noise_max_scale [1000],
-//   force_noise_speed_bound (bool) [false], force_noise_max_speed_mps [0 = from the estimator's parameters],
-//   common_mode_excludes_ax (bool) [false], ax_rejoin_on_agreement (bool) [false]
+//   adaptive_force_noise (bool) [true], force_noise_gain [0.5], force_noise_max_scale [1000],
+//   force_noise_speed_bound (bool) [true], force_noise_max_speed_mps [0 = from the estimator's parameters],
+//   common_mode_excludes_ax (bool) [true], ax_rejoin_on_agreement (bool) [true]
 // Unknown key -> InputError naming it. Calls est.finish().
 void parse_estimator_keys(JsonObject& est, EstimatorParams* p);
 

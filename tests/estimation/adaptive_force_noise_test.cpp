@@ -64,7 +64,9 @@ bool same_estimate(const TireForceEstimate& a, const TireForceEstimate& b) {
 
 TEST(AdaptiveForceNoise, ScaleIsOneWhileConsistentAndFollowsItsRuleWhenAWheelLeavesTheGate) {
   EstimatorParams p = nominal();
-  EXPECT_FALSE(p.adaptive_force_noise);  // off by default (README: what it costs)
+  EXPECT_TRUE(p.adaptive_force_noise);  // on by default since keys4
+  // The rule alone (the ax keys, on by default, never act here: no common-mode alarm).
+  p.common_mode_excludes_ax = p.ax_rejoin_on_agreement = false;
   p.adaptive_force_noise = true;
   p.force_noise_speed_bound = true;
   p.force_noise_max_speed = 1000.0;  // v_max far above 20 m/s: the bound is force_noise_max_scale
@@ -120,8 +122,9 @@ TEST(AdaptiveForceNoise, ScaleIsOneWhileConsistentAndFollowsItsRuleWhenAWheelLea
 
 TEST(AdaptiveForceNoise, SpeedBoundIsWhereTheWheelTireModeOutrunsTheFilterAndHoldsTheScaleAtOneAboveIt) {
   EstimatorParams p = nominal();
-  EXPECT_FALSE(p.force_noise_speed_bound);  // off by default (README, health9b, falarm)
+  EXPECT_TRUE(p.force_noise_speed_bound);  // on by default since keys4 (README, health9b, falarm, keys4)
   EXPECT_EQ(p.force_noise_max_speed, 0.0);  // computed from the estimator's parameters
+  p.common_mode_excludes_ax = p.ax_rejoin_on_agreement = false;
   p.adaptive_force_noise = true;
   p.force_noise_speed_bound = true;
   EstimatorParams off = p;
@@ -157,19 +160,26 @@ TEST(AdaptiveForceNoise, KeysApplyAndBadValuesAreErrors) {
   EstimatorParams p = nominal();
   EXPECT_EQ(p.force_noise_gain, 0.5);
   EXPECT_EQ(p.force_noise_max_scale, 1000.0);
-  EXPECT_FALSE(p.common_mode_excludes_ax);
-  EXPECT_FALSE(p.ax_rejoin_on_agreement);
-  Json j = {{"adaptive_force_noise", true}, {"force_noise_gain", 0.25}, {"force_noise_max_scale", 50.0}, {"force_noise_speed_bound", true},
-            {"force_noise_max_speed_mps", 8.0}, {"common_mode_excludes_ax", true}, {"ax_rejoin_on_agreement", true}};
-  JsonObject o(j, "s.json", "estimator");
-  parse_estimator_keys(o, &p);
+  // The four health keys are on by default (keys4); each can be switched off.
   EXPECT_TRUE(p.adaptive_force_noise);
-  EXPECT_EQ(p.force_noise_gain, 0.25);
-  EXPECT_EQ(p.force_noise_max_scale, 50.0);
   EXPECT_TRUE(p.force_noise_speed_bound);
-  EXPECT_EQ(p.force_noise_max_speed, 8.0);
   EXPECT_TRUE(p.common_mode_excludes_ax);
   EXPECT_TRUE(p.ax_rejoin_on_agreement);
+  Json j = {{"adaptive_force_noise", false}, {"force_noise_gain", 0.25}, {"force_noise_max_scale", 50.0}, {"force_noise_speed_bound", false},
+            {"force_noise_max_speed_mps", 8.0}, {"common_mode_excludes_ax", false}, {"ax_rejoin_on_agreement", false}};
+  JsonObject o(j, "s.json", "estimator");
+  parse_estimator_keys(o, &p);
+  EXPECT_FALSE(p.adaptive_force_noise);
+  EXPECT_EQ(p.force_noise_gain, 0.25);
+  EXPECT_EQ(p.force_noise_max_scale, 50.0);
+  EXPECT_FALSE(p.force_noise_speed_bound);
+  EXPECT_EQ(p.force_noise_max_speed, 8.0);
+  EXPECT_FALSE(p.common_mode_excludes_ax);
+  EXPECT_FALSE(p.ax_rejoin_on_agreement);
+  Json j_on = {{"adaptive_force_noise", true}, {"force_noise_speed_bound", true}, {"common_mode_excludes_ax", true}, {"ax_rejoin_on_agreement", true}};
+  JsonObject o_on(j_on, "s.json", "estimator");
+  parse_estimator_keys(o_on, &p);
+  EXPECT_TRUE(p.adaptive_force_noise && p.force_noise_speed_bound && p.common_mode_excludes_ax && p.ax_rejoin_on_agreement);
   expect_estimator_key_errors(nominal(), {Json{{"force_noise_gain", 0.0}}, Json{{"force_noise_gain", 3.0}}, Json{{"force_noise_max_scale", 0.5}}, Json{{"force_noise_max_speed_mps", -1.0}},
                           Json{{"adaptive_force_noise", 1.0}}, Json{{"adaptive_force_noises", true}}, Json{{"common_mode_excludes_ax", 1.0}}, Json{{"ax_rejoin_on_agreement", 1.0}}});
 }

@@ -86,8 +86,10 @@ BrakeRun run(const EstimatorParams& p, int* fused_at_end = nullptr) {
 }
 
 TEST(CommonModeExcludesAx, AnAxBiasIsLeftOutWhileTheCommonModeAlarmHoldsAndLessOfItIsIntegratedIntoVx) {
+  EXPECT_TRUE(nominal().common_mode_excludes_ax);  // on by default since keys4 (with the rejoin rule)
+  // The plain exclusion (falarm) against the filter without the health keys.
   EstimatorParams off = nominal();
-  EXPECT_FALSE(off.common_mode_excludes_ax);  // off by default (README, falarm: a wrong brake model)
+  off.adaptive_force_noise = off.force_noise_speed_bound = off.common_mode_excludes_ax = off.ax_rejoin_on_agreement = false;
   EstimatorParams on = off;
   on.common_mode_excludes_ax = true;
   const BrakeRun a = run(on), b = run(off);
@@ -123,8 +125,9 @@ TEST(CommonModeExcludesAx, AnAxBiasIsLeftOutWhileTheCommonModeAlarmHoldsAndLessO
 // before it), less of it reaches vx than fused, and ax is fused again once
 // the bias has gone.
 TEST(CommonModeExcludesAx, WithRejoinOnAgreementAStepBiasIsLeftOutUntilAxAgreesAgain) {
+  EXPECT_TRUE(nominal().ax_rejoin_on_agreement);  // on by default since keys4
   EstimatorParams off = nominal();
-  EXPECT_FALSE(off.ax_rejoin_on_agreement);  // off by default (README, falarm2)
+  off.adaptive_force_noise = off.force_noise_speed_bound = off.common_mode_excludes_ax = off.ax_rejoin_on_agreement = false;
   EstimatorParams on = off;
   on.common_mode_excludes_ax = on.ax_rejoin_on_agreement = true;
   int fused_after = 0;

@@ -310,62 +310,59 @@ TEST(SensorFaultClosedLoop, PeakAwareAbs) {
   GRIPLAB_TARGETS_DONE();
 }
 
-// The fault-free false alarm of the baseline ABS (BaselineAbs above, with the
-// default estimator) is a real loss of track below about 6 m/s, in deep ABS
-// cycling: the tire forces move by kilonewtons in 20 ms, faster than the force
-// random walk allows. With the innovation-matched force noise and its speed
-// bound (estimator.adaptive_force_noise, force_noise_speed_bound: off by
-// default, README) the filter keeps track: the same
-// fault-free runs are unhealthy in at most 5 % of the samples from 0.3 s after
-// the window (mean over the seeds; 9.1 % without it), and the speed estimate
-// stays within 1 m/s of the truth from 0.5 s after it.
+// The fault-free false alarm of the baseline ABS (BaselineAbs above) was a
+// real loss of track below about 6 m/s, in deep ABS cycling: the tire forces
+// move by kilonewtons in 20 ms, faster than the force random walk allows.
+// The innovation-matched force noise and its speed bound
+// (estimator.adaptive_force_noise, force_noise_speed_bound; on by default
+// since keys4, README) keep track: the fault-free runs are unhealthy in at
+// most 5 % of the samples from 0.3 s after the window (mean over the seeds),
+// and the speed estimate stays within 1 m/s of the truth from 0.5 s after
+// it. Both keys off explicitly (the rule's off state, bitwise the filter
+// without it), the same runs lose track more often (measured 9.1 % against
+// 2.7 %; 3 % with the ax keys too): asserted as more unhealthy samples.
 TEST(SensorFaultClosedLoop, AdaptiveForceNoiseRemovesTheBaselineFalseAlarm) {
-  std::vector<Override> ov = base_overrides("baseline");
-  ov.push_back({"estimator.adaptive_force_noise", "true"});
-  ov.push_back({"estimator.force_noise_speed_bound", "true"});
-  double sum_after = 0.0, worst_vx = 0.0;
-  for (int seed = 1; seed <= kSeeds; ++seed) {
-    std::vector<Override> o = ov;
-    o.push_back({"seed", std::to_string(seed)});
-    const SimRun r = simulate(kBrakeDry, o, "", kStart, kEnd);
-    ASSERT_TRUE(r.finite) << "seed " << seed;
-    const Outcome out = analyse(r, kStart + phase(seed), kEnd + phase(seed), false);
-    EXPECT_TRUE(out.actuation_finite) << "seed " << seed;
-    EXPECT_EQ(out.unhealthy_in_fault, 0.0) << "seed " << seed;
-    std::printf("seed %d: unhealthy in %.1f %% of the samples from %.4f s on, max vx error %.2f m/s\n", seed, 100.0 * out.unhealthy_after,
-                kEnd + phase(seed) + kSettle, out.vx_error_after);
-    sum_after += out.unhealthy_after;
-    worst_vx = std::max(worst_vx, out.vx_error_after);
-  }
-  EXPECT_LE(sum_after / kSeeds, 0.05);
+  double sum_after[2] = {0.0, 0.0}, worst_vx = 0.0;
+  for (int on = 0; on < 2; ++on)
+    for (int seed = 1; seed <= kSeeds; ++seed) {
+      std::vector<Override> o = base_overrides("baseline");
+      o.push_back({"estimator.adaptive_force_noise", on ? "true" : "false"});
+      o.push_back({"estimator.force_noise_speed_bound", on ? "true" : "false"});
+      o.push_back({"seed", std::to_string(seed)});
+      const SimRun r = simulate(kBrakeDry, o, "", kStart, kEnd);
+      ASSERT_TRUE(r.finite) << "seed " << seed;
+      const Outcome out = analyse(r, kStart + phase(seed), kEnd + phase(seed), false);
+      EXPECT_TRUE(out.actuation_finite) << "seed " << seed;
+      EXPECT_EQ(out.unhealthy_in_fault, 0.0) << "seed " << seed;
+      std::printf("rule %s, seed %d: unhealthy in %.1f %% of the samples from %.4f s on, max vx error %.2f m/s\n", on ? "on" : "off", seed,
+                  100.0 * out.unhealthy_after, kEnd + phase(seed) + kSettle, out.vx_error_after);
+      sum_after[on] += out.unhealthy_after;
+      if (on) worst_vx = std::max(worst_vx, out.vx_error_after);
+    }
+  EXPECT_LE(sum_after[1] / kSeeds, 0.05);
   EXPECT_LE(worst_vx, 1.0);
+  EXPECT_GT(sum_after[0], sum_after[1]);  // off: the loss of track the rule removes
 }
 
-// The same keys with estimator.common_mode_excludes_ax (off by default:
-// README, falarm): ax is left out while the common-mode CUSUM is in alarm, so
-// an ax bias is not integrated into vx. Without the exclusion the speed bound
-// misses two imu_bias_step targets (baseline vx error after 1.16 m/s, limit
-// 1.0; peak-aware stop +16.6 %, limit 15 %). With it every target of
-// BaselineAbs and PeakAwareAbs was met on the branch (falarm); after the
-// estimator's rolling radius moved by 1e-5 m on the sedan (h-radius) one
-// seed of dropout_zero with the peak-aware ABS stops in 38.4 m (mean +16.6 %,
-// limit 15 %): the targets are reported, not asserted, as for the defaults.
-// With estimator.ax_rejoin_on_agreement (falarm2) ax is left out only when it
-// stepped itself before the alarm, and until it agrees again: imu_bias_step
-// peak-aware +1.5 %, baseline vx error after 0.60 m/s. dropout_zero seed 2
-// stopped in 38.4 m (35.1 m with the defaults): the dropped fl, taking fr's
-// command open loop (abs_per_wheel_fallback), locked at fr's 101 bar in the
-// window (slip -0.17 -> -0.68), and the baseline's cycling took it over after
-// it. With controller.abs_follower_lower_bound (on) the follower is held at
-// its belief's lower bound: 24.21 m, and every target of this test is met
-// (README, dropout2: dropout_zero +3.4 %, fault-free baseline false alarm 3 %).
-TEST(SensorFaultClosedLoop, AdaptiveForceNoiseWithAxExclusionAgainstEveryFaultTarget) {
+// The four health keys (estimator.adaptive_force_noise, force_noise_speed_bound,
+// common_mode_excludes_ax, ax_rejoin_on_agreement) are on by default since
+// keys4, so BaselineAbs and PeakAwareAbs above measure them. This test is
+// their off state, set explicitly: the estimator before them, every target of
+// both ABS modes reported (GRIPLAB_TARGET, not asserted: off, the fault-free
+// baseline false alarm is 9.1 %, target 5 %; over 12 seeds the peak-aware
+// imu_bias_step stop +15.8 %, target 15 %; README, falarm, dropout2). What
+// the keys do: ax is left out while the common-mode CUSUM alarm is ax's (ax
+// stepped over its gate from max_reject_time before the CUSUM left 0 until
+// the alarm went up) and until ax agrees again, so an ax bias is not
+// integrated into vx; the force noise follows the wheels it cannot follow
+// below the speed bound (the false alarm).
+TEST(SensorFaultClosedLoop, WithTheFourHealthKeysOffAgainstEveryFaultTarget) {
   for (const char* abs : {"baseline", "peak_aware"}) {
     std::vector<Override> ov = base_overrides(abs);
-    ov.push_back({"estimator.adaptive_force_noise", "true"});
-    ov.push_back({"estimator.force_noise_speed_bound", "true"});
-    ov.push_back({"estimator.common_mode_excludes_ax", "true"});
-    ov.push_back({"estimator.ax_rejoin_on_agreement", "true"});
+    ov.push_back({"estimator.adaptive_force_noise", "false"});
+    ov.push_back({"estimator.force_noise_speed_bound", "false"});
+    ov.push_back({"estimator.common_mode_excludes_ax", "false"});
+    ov.push_back({"estimator.ax_rejoin_on_agreement", "false"});
     print_header();
     check_cases(kBrakeDry, ov, abs, cases(), kStart, kEnd);
   }

@@ -60,7 +60,7 @@ int cmd_campaign(int argc, char** argv) {
   app.add_option("--jobs", jobs, "parallel runs [number of cores]")->check(CLI::PositiveNumber);
   app.add_option("--shard", shard_text, "run only slice K of N (0-based): the samples with index % N == K [0/1]");
   app.add_flag("--resume", resume, "complete the campaign already in DIR (after a kill): keep its runs, run the missing ones");
-  app.parse(argc, argv);
+  parse_args(app, argc, argv);
 
   CampaignOptions opt;
   opt.out = out;

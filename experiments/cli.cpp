@@ -39,6 +39,18 @@ void usage(std::FILE* out) {
 
 }  // namespace
 
+void parse_args(CLI::App& app, int argc, char** argv) {
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::CallForHelp&) {
+    std::fputs(app.help().c_str(), stdout);
+    throw;
+  } catch (const CLI::CallForAllHelp&) {
+    std::fputs(app.help("", CLI::AppFormatMode::All).c_str(), stdout);
+    throw;
+  }
+}
+
 int cli_main(int argc, char** argv) {
   if (argc < 2) {
     usage(stderr);

@@ -3,11 +3,19 @@
 // on stderr and exit code 2; any other failure is internal, exit code 1.
 #pragma once
 
+namespace CLI {
+class App;
+}
+
 namespace griplab {
 
 int cli_main(int argc, char** argv);
 
-// Each command parses its own arguments (argv[0] is the command name).
+// Each command parses its own arguments (argv[0] is the command name) with
+// parse_args: on --help / -h it prints the command's help on stdout and
+// rethrows (cli_main returns 0); any other parse error reaches cli_main.
+void parse_args(CLI::App& app, int argc, char** argv);
+
 int cmd_run(int argc, char** argv);
 int cmd_compare(int argc, char** argv);
 int cmd_campaign(int argc, char** argv);

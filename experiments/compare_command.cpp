@@ -52,7 +52,7 @@ int cmd_compare(int argc, char** argv) {
   app.add_option("--out", out, "output directory [out/compare]");
   app.add_option("--jobs", jobs, "parallel runs [number of cores]")->check(CLI::PositiveNumber);
   app.add_flag("!--no-runs", keep_runs, "do not write each run's directory under DIR/runs");
-  app.parse(argc, argv);
+  parse_args(app, argc, argv);
 
   if (suite_path.empty()) suite_path = scenario_library_dir() + "/default_suite.json";
   Suite suite = load_suite(suite_path);

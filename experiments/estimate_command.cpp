@@ -179,7 +179,7 @@ int cmd_estimate(int argc, char** argv) {
   app.add_option("--set", sets, "estimator.KEY=VALUE (repeatable; after --noise)");
   app.add_flag("--identify-noise", identify, "identify sensor and process noise, write noise.json, filter with it");
   app.add_option("--window", window, "length of the steady segment for --identify-noise, s [1]");
-  app.parse(argc, argv);
+  parse_args(app, argc, argv);
 
   // Everything that can fail on input happens before anything is written.
   VehicleParams veh = load_vehicle_file(vehicle_path);

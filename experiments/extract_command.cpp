@@ -45,7 +45,7 @@ int cmd_extract(int argc, char** argv) {
   bool no_profile = false;
   app.add_flag("--no-profile", no_profile,
                "longitudinal: delta-method interval of the slip of the peak and the old peak-reached rule");
-  app.parse(argc, argv);
+  parse_args(app, argc, argv);
   if (no_profile) opt.profile_slip_at_peak = false;
   namespace fs = std::filesystem;
   if (!fs::is_directory(dir)) throw InputError(dir + ": no such directory");

@@ -18,7 +18,7 @@ int cmd_merge(int argc, char** argv) {
   app.add_option("dirs", dirs, "shard output directories")->required();
   app.add_option("--out", out, "merged output directory")->required();
   app.add_flag("--partial", partial, "merge even if runs are missing (summary.json says complete: false)");
-  app.parse(argc, argv);
+  parse_args(app, argc, argv);
   const CampaignReport rep = merge_campaign_dirs(dirs, out, partial);
   std::printf("merged %zu directories: %d of %d runs (%d failed) written to %s\n", dirs.size(), rep.done, rep.expected, rep.failed, out.c_str());
   return 0;

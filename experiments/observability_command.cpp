@@ -27,7 +27,7 @@ int cmd_observability(int argc, char** argv) {
   app.add_option("--sensors", sensors, "comma list of ax, ay, r, p, omega, omega_fl..omega_rr, vx, vy [compare standard sets]");
   app.add_option("--window", window, "observation window, s [1]");
   app.add_flag("--json", json, "print JSON instead of the table");
-  app.parse(argc, argv);
+  parse_args(app, argc, argv);
 
   VehicleParams veh = load_vehicle_file(vehicle);
   const TirFile tir = load_tir_file(veh.tire_file);

@@ -67,7 +67,7 @@ int cmd_plot(int argc, char** argv) {
   bool recursive = false;
   app.add_option("DIR", dir, "the output directory to plot")->required();
   app.add_flag("--recursive", recursive, "also plot every run found in the subdirectories of DIR");
-  app.parse(argc, argv);
+  parse_args(app, argc, argv);
 
   std::error_code ec;
   if (!fs::exists(dir, ec)) throw InputError(dir + ": no such directory");

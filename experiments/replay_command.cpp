@@ -21,7 +21,7 @@ int cmd_replay(int argc, char** argv) {
   std::string scenario, out;
   app.add_option("scenario", scenario, "scenario file with maneuver.type = replay")->required();
   app.add_option("--out", out, "output directory")->required();
-  app.parse(argc, argv);
+  parse_args(app, argc, argv);
   const ReplayComparison c = run_replay(scenario, out);
   std::printf("%-10s %-7s %8s %10s %12s %12s\n", "channel", "unit", "samples", "RMSE", "meas. RMS", "correlation");
   for (const auto& ch : c.channels)

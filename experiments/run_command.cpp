@@ -16,7 +16,7 @@ int cmd_run(int argc, char** argv) {
   app.add_option("scenario", scenario_path, "scenario file (JSON)")->required();
   app.add_option("--out", out, "output directory [out/<scenario name>]");
   app.add_option("--set", sets, "override a scenario key by its dotted path, KEY=VALUE (repeatable)");
-  app.parse(argc, argv);
+  parse_args(app, argc, argv);
 
   std::vector<Override> overrides;
   for (const auto& a : sets) overrides.push_back(parse_override(a));

@@ -47,7 +47,7 @@ int cmd_tire(int argc, char** argv) {
   o_from->needs(o_sweep);
   o_to->needs(o_sweep);
   o_n->needs(o_sweep);
-  app.parse(argc, argv);
+  parse_args(app, argc, argv);
 
   const bool sweeping = o_sweep->count() > 0;
   if (sweeping) {

@@ -229,3 +229,32 @@ TEST(Runner, SetOnANonObjectScenarioIsAnInputError) {
 
 }  // namespace
 }  // namespace griplab
+
+namespace griplab {
+namespace {
+
+// README: "Every command has --help". It used to exit 0 with nothing
+// printed (CLI11's CallForHelp was caught without printing the help).
+TEST(Runner, EveryCommandsHelpPrintsItsUsageOnStdout) {
+  if (!fs::exists(kBin)) GTEST_SKIP() << "griplab binary not built";
+  const struct {
+    const char* command;
+    const char* option;  // an option of the command the help must name
+  } cases[] = {{"run", "--set"},       {"compare", "--no-runs"}, {"campaign", "--shard"}, {"merge", "--out"},
+               {"estimate", "--vehicle"}, {"extract", "--nominal"}, {"tire", "--sweep"},  {"observability", "--sensors"},
+               {"plot", "DIR"},        {"replay", "--out"}};
+  for (const auto& c : cases)
+    for (const char* flag : {"--help", "-h"}) {
+      const fs::path outf = temp_dir(std::string("help_") + c.command);
+      const std::string cmd = kBin + " " + c.command + " " + flag + " >" + outf.string() + " 2>&1";
+      const int st = std::system(cmd.c_str());
+      const std::string text = slurp(outf);
+      fs::remove(outf);
+      EXPECT_TRUE(WIFEXITED(st) && WEXITSTATUS(st) == 0) << c.command << " " << flag << ": " << text;
+      EXPECT_NE(text.find(std::string("griplab ") + c.command), std::string::npos) << c.command << " " << flag << ": " << text;
+      EXPECT_NE(text.find(c.option), std::string::npos) << c.command << " " << flag << ": " << text;
+    }
+}
+
+}  // namespace
+}  // namespace griplab

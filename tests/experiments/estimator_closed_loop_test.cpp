@@ -192,5 +192,83 @@ TEST(EstimatorClosedLoop, NormalLoadsOnSplitFrictionWithThePitchModel) {
   for (int w : {kRL, kRR}) EXPECT_LT(rmse[1][w], rmse[0][w]) << kWheelNames[w];
 }
 
+// The low-to-high friction jump (issues 6, 7; pjump, 2026-12-18): why the
+// friction belief of the fronts on the high side got worse with the pitch
+// model. The belief reads friction from |Fx| / Fz at the estimated slip. On
+// the high side (from each front's crossing + 0.5 s while the true vx > 5
+// m/s; sedan, seed 1, peak-aware ABS) the wheel equation with the kinematic
+// radius R as the force's lever reads the loaded fronts' |Fx| low against the
+// plant (the road force acts at the loaded radius R0 - Fz / k_t, about 4 %
+// shorter; absfx2). With the static transfer the fronts' Fz was also about
+// 2.5 % low, so |Fx| / Fz came out 0.009-0.012 above the plant's (the two
+// errors cancelled and then some); the pitch model makes Fz right and the
+// |Fx| error shows in the belief (front |Fx| / Fz 0.023-0.026 below the
+// plant's, the belief's mean 0.94-0.96 at mu 1.0 where the slip leaves the
+// posterior wide, 0.62-1.30). With the plant's Fx and Fz fed to the friction
+// layer (a scratch trace) the run's belief is 99.8 % (static transfer) and
+// 100 % (pitch model) within 0.05. Asserted against the plant's truth: with
+// the pitch model the fronts' mean Fz is within 1.5 % and, with the
+// loaded-radius lever, their mean Fx within 1 % of the mean |Fx| and closer
+// than with R. Measured on
+// main 9ffe78a (fl / fr): static transfer + R: Fx +1.48 / +1.43 %, Fz -2.59 /
+// -2.20 %; pitch model + R: Fx +2.04 / +2.07 %, Fz +0.37 / +0.74 %; pitch
+// model + lever: Fx +0.62 / +0.69 %, Fz +0.36 / +0.74 %.
+TEST(EstimatorClosedLoop, FrontForcesAndLoadsOnTheHighSideOfTheLowToHighJump) {
+  struct Config {
+    const char* name;
+    bool pitch, lever;
+  };
+  const Config configs[] = {{"static transfer, lever R", false, false},
+                            {"pitch model, lever R", true, false},
+                            {"pitch model, loaded-radius lever", true, true}};
+  double fx_err[3][2] = {}, fz_err[3][2] = {};
+  for (int k = 0; k < 3; ++k) {
+    const Config& cfg = configs[k];
+    const std::vector<Override> ov = {
+        parse_override("controller.abs=\"peak_aware\""),
+        parse_override(std::string("estimator.pitch_dynamics=") + (cfg.pitch ? "true" : "false")),
+        parse_override(std::string("estimator.loaded_radius_lever=") + (cfg.lever ? "true" : "false"))};
+    const RunResult r = run_scenario(load_scenario(kScenarios + "brake_jump_low_high.json", ov), RunOptions{});
+    ASSERT_TRUE(r.finite);
+    auto c = columns(r);
+    const std::vector<double>& t = c["t"];
+    const std::vector<double>& vx = c["vx_true"];
+    for (int w : {kFL, kFR}) {
+      const std::string n(kWheelNames[w]);
+      const std::vector<double>& mu = c["mu_" + n + "_true"];
+      double t_cross = NAN;
+      for (std::size_t i = 1; i < t.size() && !std::isfinite(t_cross); ++i)
+        if (mu[i] > mu[i - 1] + 0.5) t_cross = t[i];
+      ASSERT_TRUE(std::isfinite(t_cross)) << n;
+      double dfx = 0.0, dfz = 0.0, fx = 0.0, fz = 0.0, dratio = 0.0;
+      int m = 0;
+      for (std::size_t i = 0; i < t.size(); ++i) {
+        if (t[i] < t_cross + 0.5 || !(vx[i] > 5.0)) continue;
+        const double fxt = c["fx_" + n + "_true"][i], fxe = c["fx_" + n + "_est"][i];
+        const double fzt = c["fz_" + n + "_true"][i], fze = c["fz_" + n + "_est"][i];
+        ASSERT_TRUE(std::isfinite(fxe) && std::isfinite(fze));
+        dfx += fxe - fxt;
+        dfz += fze - fzt;
+        fx += std::abs(fxt);
+        fz += fzt;
+        dratio += std::abs(fxe) / fze - std::abs(fxt) / fzt;
+        ++m;
+      }
+      ASSERT_GT(m, 200) << n;  // about 1.5 s at 200 Hz
+      fx_err[k][w] = std::abs(dfx) / fx;
+      fz_err[k][w] = std::abs(dfz) / fz;
+      std::printf("%s, %s: Fx %+.0f N (%+.2f %% of |Fx| %.0f N), Fz %+.0f N (%+.2f %%), |Fx|/Fz %+.4f\n", cfg.name,
+                  n.c_str(), dfx / m, 100.0 * dfx / fx, fx / m, dfz / m, 100.0 * dfz / fz, dratio / m);
+    }
+  }
+  for (int w : {kFL, kFR}) {
+    SCOPED_TRACE(kWheelNames[w]);
+    EXPECT_LE(fz_err[1][w], 0.015);
+    EXPECT_LE(fz_err[2][w], 0.015);
+    EXPECT_LE(fx_err[2][w], 0.01);
+    EXPECT_LT(fx_err[2][w], fx_err[1][w]);
+  }
+}
+
 }  // namespace
 }  // namespace griplab

@@ -220,6 +220,11 @@ struct EstimatorParams {
   // fused as free rolling and pulled vx 0.53 m/s low in two samples, with a
   // reported sd of 0.13 m/s (README, icevx).
   bool free_rolling_settled = false;  // [free_rolling_settled]
+  // The free-rolling slip bound |Fx_w| / (10 Fz) takes the wheel's estimated
+  // load where it is below the static one (a wheel unloaded by pitch and
+  // roll has a proportionally smaller slip stiffness). false: the static
+  // load, as before (README, freeload) [free_rolling_dynamic_load].
+  bool free_rolling_dynamic_load = true;
   // Locked-wheel hold: a wheel whose last speed reading was 0 (below
   // wheel_speed_min) while its brake capacity exceeds the tire's torque R |Fx_w|
   // is held by the brake; its wheel equation then says nothing about Fx_w
@@ -367,7 +372,7 @@ double nominal_rolling_radius(const MagicFormula& tire, const VehicleParams& v);
 //   gating (bool) [true], gate_probability [0.9999], max_reject_time_s [0.05],
 //   reject_inflation [1], downweight_outliers (bool) [false],
 //   free_rolling (bool) [true], free_rolling_torque_Nm [20], free_slip [0.005]
-//   free_rolling_settled (bool) [false]
+//   free_rolling_settled (bool) [false], free_rolling_dynamic_load (bool) [true]
 //   sensor_checks (bool) [true], repeat_false_alarm [1e-6], gyro_range_radps [0 = unknown],
 //   wheel_cusum_drift [2], wheel_cusum_threshold [10], health_min_speed_mps [5],
 //   fault_hold_s [0.05], intermittent_window_s [0.1]

@@ -41,6 +41,7 @@ constexpr double kMaxForceRate = 2.0e6;  // N/s: |dF/dt| at most (a 30 Hz swing 
 constexpr double kMinSlipStiffness = 10.0;  // C_kappa / Fz at least this (typical 15-25)
 constexpr double kFreeSpeedFloor = 0.05;    // m/s added to the free-rolling pseudo-measurement's sd
 constexpr double kFreeSettle = 0.2;         // s a wheel must have been free before it counts as free rolling
+constexpr double kFreeLoadFloor = 0.02;     // smallest load fraction the free-rolling slip bound takes (a lifted wheel: bound 50 x the static one)
 constexpr double kWheelQuiet = 0.1;         // s since a wheel's speed was over the gate before it counts as consistent
 constexpr double kMaxWindow = 0.2;       // s: a wheel-speed window longer than this is taken as this long
 constexpr double kSideslipAccel = 0.5;   // m/s^2: sd of dvy/dt in the kinematic yaw rate a_y / vx (clipped gyro)
@@ -560,7 +561,15 @@ std::uint32_t TireForceEstimator::free_rolling(const SensorFrame& s, std::uint32
     // only in the linear part of the curve, and that wheel is past the peak.
     if (p.free_rolling_settled && p.wheel_radius * std::abs(x(Model::kFx + w)) >= p.free_rolling_torque) continue;
     const double fz_static = 0.5 * p.mass * kGravity * (axle_of(w) == kFront ? p.b : p.a) / L;
-    const double slip = p.free_slip + std::abs(x(Model::kFx + w)) / (kMinSlipStiffness * fz_static);
+    // The slip stiffness scales with the wheel's load: with the last
+    // estimate's load where it is lower than the static one (never higher:
+    // the bound only loosens). The rear inner wheel braking in a turn carries
+    // 150-300 N of its static 3700 N; still spinning up at slip -0.04..-0.06
+    // 0.2 s after its release, it was fused with a slip bound 15 x too tight
+    // and pulled vx 0.15 m/s low in 35 ms (brake_in_turn seed 7; README, freeload).
+    double fz = fz_static;
+    if (p.free_rolling_dynamic_load && std::isfinite(u_.fz[w])) fz = std::clamp(u_.fz[w], kFreeLoadFloor * fz_static, fz_static);
+    const double slip = p.free_slip + std::abs(x(Model::kFx + w)) / (kMinSlipStiffness * fz);
     const double sd = slip * std::max(std::abs(x(Model::kVx)), 1.0) + kFreeSpeedFloor;
     (*r)(kZFreeFL + w) = sd * sd;
     bits |= 1u << (kZFreeFL + w);

@@ -46,6 +46,36 @@ TEST(EstimatorClosedLoop, SpeedFollowsTheTruthThroughAbsCyclingWithoutAGroundSpe
   }
 }
 
+// Braking in a turn (brake_in_turn: 80 km/h, 40 deg of steer, then 150 bar)
+// unloads the rear inner wheel to 150-300 N of its static 3700 N. Released by
+// the ABS it spins up slowly under that small load, and fused as free rolling
+// 0.2 s after its release with the static load's slip bound it pulled vx
+// down (seed 7: 0.15 m/s in 35 ms; vx RMSE 0.32 m/s). With the estimated load
+// in the bound (free_rolling_dynamic_load) issue 5's 0.2 m/s vx bound for ABS
+// braking without a ground-speed sensor holds on every seed of 1-12 (README,
+// freeload). Printed beside it: the static load's figure (not asserted).
+TEST(EstimatorClosedLoop, SpeedFollowsTheTruthBrakingInATurnOnTwelveSeeds) {
+  double worst = 0.0, worst_static = 0.0;
+  for (int seed = 1; seed <= 12; ++seed) {
+    double rmse[2];
+    for (int dyn = 0; dyn < 2; ++dyn) {
+      const std::vector<Override> ov = {parse_override("controller.abs=\"peak_aware\""),
+                                        parse_override("seed=" + std::to_string(seed)),
+                                        parse_override(std::string("estimator.free_rolling_dynamic_load=") + (dyn ? "true" : "false"))};
+      const RunResult r = run_scenario(load_scenario(kScenarios + "brake_in_turn.json", ov), RunOptions{});
+      ASSERT_TRUE(r.finite) << seed;
+      rmse[dyn] = number(r.metrics["estimation"]["vx_rmse_mps"]);
+      ASSERT_TRUE(std::isfinite(rmse[dyn])) << seed;
+    }
+    std::printf("brake_in_turn seed %2d: vx RMSE %.3f m/s (static load in the free-rolling bound %.3f)\n", seed, rmse[1], rmse[0]);
+    EXPECT_LE(rmse[1], 0.2) << "seed " << seed;
+    EXPECT_GT(rmse[1], 0.0) << "seed " << seed;  // an estimate, not the truth
+    worst = std::max(worst, rmse[1]);
+    worst_static = std::max(worst_static, rmse[0]);
+  }
+  std::printf("worst vx RMSE over seeds 1-12: %.3f m/s (static load %.3f)\n", worst, worst_static);
+}
+
 TEST(EstimatorClosedLoop, PeakAwareAbsAgainstBaselineAndOracle) {
   struct Case {
     const char* scenario;

@@ -242,7 +242,9 @@ TEST(EstimatorClosedLoop, NormalLoadsOnSplitFrictionWithThePitchModel) {
 // than with R. Measured on
 // main 9ffe78a (fl / fr): static transfer + R: Fx +1.48 / +1.43 %, Fz -2.59 /
 // -2.20 %; pitch model + R: Fx +2.04 / +2.07 %, Fz +0.37 / +0.74 %; pitch
-// model + lever: Fx +0.62 / +0.69 %, Fz +0.36 / +0.74 %.
+// model + lever: Fx +0.62 / +0.69 %, Fz +0.36 / +0.74 %. After main 89c13d0
+// (free_rolling_dynamic_load on): static + R Fx +1.43 / +1.51 %, Fz -2.60 /
+// -2.21 %; pitch + R Fx +2.04 / +2.06 %; pitch + lever Fx +0.61 / +0.63 %.
 TEST(EstimatorClosedLoop, FrontForcesAndLoadsOnTheHighSideOfTheLowToHighJump) {
   struct Config {
     const char* name;

@@ -115,6 +115,19 @@ std::map<std::string, std::vector<double>> columns(const RunResult& r) {
   return out;
 }
 
+// Adds row i's per-wheel squared Fz error (estimate against the plant) to
+// *se and its largest true load to *fz_max; false if an estimate is not finite.
+bool add_fz_errors(std::map<std::string, std::vector<double>>& c, std::size_t i, PerWheel<double>* se, double* fz_max) {
+  for (int w = 0; w < kNumWheels; ++w) {
+    const double tr = c["fz_" + std::string(kWheelNames[w]) + "_true"][i];
+    const double es = c["fz_" + std::string(kWheelNames[w]) + "_est"][i];
+    if (!std::isfinite(es)) return false;
+    *fz_max = std::max(*fz_max, tr);
+    (*se)[w] += (es - tr) * (es - tr);
+  }
+  return true;
+}
+
 // With the estimator's pitch_dynamics: the normal loads through a hard brake onset (brake_dry from 100 km/h, the
 // oracle ABS: the same plant trajectory whatever the estimator does), on three
 // vehicles: per wheel within the normal-load target (RMSE 5 % of the largest
@@ -145,15 +158,12 @@ TEST(EstimatorClosedLoop, NormalLoadsThroughABrakeOnsetOnThreeVehicles) {
     for (std::size_t i = 0; i < t.size(); ++i) {
       if (t[i] < 0.5 || !(vx[i] > 5.0)) continue;
       ++n;
+      ASSERT_TRUE(add_fz_errors(c, i, &se, &fz_max)) << t[i];
       for (int w = 0; w < kNumWheels; ++w) {
         const double tr = c["fz_" + std::string(kWheelNames[w]) + "_true"][i];
-        const double es = c["fz_" + std::string(kWheelNames[w]) + "_est"][i];
-        ASSERT_TRUE(std::isfinite(es));
-        fz_max = std::max(fz_max, tr);
-        se[w] += (es - tr) * (es - tr);
         if (axle_of(w) == kRear && tr == 0.0) {
           ++airborne;
-          airborne_est = std::max(airborne_est, es);
+          airborne_est = std::max(airborne_est, c["fz_" + std::string(kWheelNames[w]) + "_est"][i]);
         }
       }
     }
@@ -204,13 +214,7 @@ TEST(EstimatorClosedLoop, NormalLoadsOnSplitFrictionWithThePitchModel) {
       braking = braking || pedal[i] > 0.0;
       if (!braking || !(vx[i] > 5.0)) continue;
       ++n;
-      for (int w = 0; w < kNumWheels; ++w) {
-        const double tr = c["fz_" + std::string(kWheelNames[w]) + "_true"][i];
-        const double es = c["fz_" + std::string(kWheelNames[w]) + "_est"][i];
-        ASSERT_TRUE(std::isfinite(es));
-        fz_max = std::max(fz_max, tr);
-        se[w] += (es - tr) * (es - tr);
-      }
+      ASSERT_TRUE(add_fz_errors(c, i, &se, &fz_max)) << t[i];
     }
     ASSERT_GT(n, 500);
     for (int w = 0; w < kNumWheels; ++w) rmse[on][w] = std::sqrt(se[w] / n);

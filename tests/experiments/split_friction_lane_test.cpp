@@ -96,20 +96,28 @@ void expect_lane_held(const SplitRun& s, const char* abs) {
   EXPECT_FALSE(s.right_on_high) << abs << ": a right wheel reached the high-friction side";
 }
 
-TEST(SplitFrictionLane, EveryAbsHoldsTheLaneWithThePathFollower) {
+// Every ABS law on the split with `extra` keys: the car stops, the lane is
+// held, the largest yaw rate above 1 m/s (and, with `yaw_above_3`, above
+// 3 m/s) is below 10 deg/s, and the peak-aware ABS stops no longer than the
+// baseline (issue 7's acceptance).
+void expect_every_abs_holds_the_lane(const std::vector<std::string>& extra, bool yaw_above_3) {
   SplitRun base;
   SplitRun peak;
   for (const char* abs : {"baseline", "peak_aware", "oracle"}) {
-    const SplitRun s = run(abs);
+    const SplitRun s = run(abs, extra);
     ASSERT_TRUE(std::isfinite(s.stop)) << abs << ": the car did not stop";
     expect_lane_held(s, abs);
-    EXPECT_LT(s.yaw_max_dps, 10.0) << abs << ": split-friction largest yaw rate";
+    if (yaw_above_3) {
+      EXPECT_LT(s.yaw_max3_dps, 10.0) << abs << ": split-friction largest yaw rate above 3 m/s";
+    }
+    EXPECT_LT(s.yaw_max_dps, 10.0) << abs << ": split-friction largest yaw rate above 1 m/s";
     if (std::string(abs) == "baseline") base = s;
     if (std::string(abs) == "peak_aware") peak = s;
   }
-  // Acceptance: the peak-aware ABS stops no longer than the baseline.
   EXPECT_LE(peak.stop, base.stop);
 }
+
+TEST(SplitFrictionLane, EveryAbsHoldsTheLaneWithThePathFollower) { expect_every_abs_holds_the_lane({}, false); }
 
 // The same scenario on volvo_v40 (a heavier, front-heavy car on a softer
 // tire: 49.5 N m of yaw moment per bar of front pressure difference against
@@ -123,18 +131,7 @@ TEST(SplitFrictionLane, EveryAbsHoldsTheLaneWithThePathFollower) {
 TEST(SplitFrictionLane, VolvoHoldsTheLaneWithThePathFollower) {
   const std::vector<std::string> volvo = {"vehicle=\"" + std::string(GRIPLAB_SOURCE_DIR) +
                                           "/data/vehicles/volvo_v40.json\""};
-  SplitRun base;
-  SplitRun peak;
-  for (const char* abs : {"baseline", "peak_aware", "oracle"}) {
-    const SplitRun s = run(abs, volvo);
-    ASSERT_TRUE(std::isfinite(s.stop)) << abs << ": the car did not stop";
-    expect_lane_held(s, abs);
-    EXPECT_LT(s.yaw_max3_dps, 10.0) << abs << ": split-friction largest yaw rate above 3 m/s";
-    EXPECT_LT(s.yaw_max_dps, 10.0) << abs << ": split-friction largest yaw rate above 1 m/s";
-    if (std::string(abs) == "baseline") base = s;
-    if (std::string(abs) == "peak_aware") peak = s;
-  }
-  EXPECT_LE(peak.stop, base.stop);
+  expect_every_abs_holds_the_lane(volvo, true);
 }
 
 // volvo_v40 at 120 km/h. The build-up delay's yaw moment ramps for about
@@ -152,17 +149,7 @@ TEST(SplitFrictionLane, VolvoAt120KphHoldsTheLaneWithTheLaneOffsetIntegral) {
   volvo.push_back("maneuver.driver_lane_integral_preview_times=2");
   std::vector<std::string> without = base_keys;
   without.push_back("maneuver.driver_lane_integral_preview_times=0");
-  SplitRun base;
-  SplitRun peak;
-  for (const char* abs : {"baseline", "peak_aware", "oracle"}) {
-    const SplitRun s = run(abs, volvo);
-    ASSERT_TRUE(std::isfinite(s.stop)) << abs << ": the car did not stop";
-    expect_lane_held(s, abs);
-    EXPECT_LT(s.yaw_max_dps, 10.0) << abs << ": split-friction largest yaw rate above 1 m/s";
-    if (std::string(abs) == "baseline") base = s;
-    if (std::string(abs) == "peak_aware") peak = s;
-  }
-  EXPECT_LE(peak.stop, base.stop);
+  expect_every_abs_holds_the_lane(volvo, false);
   EXPECT_GT(run("oracle", without).lateral, 0.5) << "without the integral the drift should exceed the bound";
 }
 

@@ -533,7 +533,14 @@ ExtractResult run_extract(const ExtractSeries& s, const TirFile& nominal, const 
   std::vector<double> mus;
   for (const auto& w : s.wheel) mus.insert(mus.end(), w.mu_true.begin(), w.mu_true.end());
   const double mu_med = median(mus);
-  r.road_mu = std::isfinite(mu_med) && mu_med > 0.0 ? mu_med : 1.0;
+  if (opt.rig_road_mu > 0.0) {
+    r.road_mu = opt.rig_road_mu;
+  } else if (std::isfinite(mu_med) && mu_med > 0.0) {
+    r.road_mu = mu_med;
+  } else {
+    r.road_mu = 1.0;
+    r.road_mu_assumed = true;
+  }
   const RoadScale rig_road = road_for_mu(r.road_mu);
 
   r.lateral = select_samples(s, MfDirection::lateral, opt, mirror);
@@ -666,6 +673,7 @@ void write_extract(const std::string& out, const ExtractResult& r, const std::st
   Json rig;
   rig["use_truth"] = opt.use_truth;
   rig["road_mu"] = r.road_mu;
+  rig["road_mu_assumed"] = r.road_mu_assumed;
   auto fit_json = [](const ExtractEntry& e) {
     Json j;
     j["samples"] = e.samples;

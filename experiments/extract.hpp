@@ -32,6 +32,10 @@ struct ExtractOptions {
   double excited_mu = 0.3;             // |F|/Fz at least this: an excited sample
   int min_excited_samples = 20;        // fewer excited samples: no fit (null entry)
   int max_samples = 1500;              // per fit, evenly thinned beyond this (fit time)
+  // The road friction of the rig sweep the fits are compared with. 0: the
+  // median of the series' mu_W_true (a run's signals.csv), else 1 (an
+  // offline estimate has no truth: give the road's friction, --road-mu).
+  double rig_road_mu = 0.0;
   // Wheel lock (longitudinal): a wheel with |kappa| >= lock_kappa is locked
   // or locking; its Fx is not observable there (no wheel acceleration to
   // read it from). Samples of that wheel within +-lock_guard_s of a locked
@@ -178,7 +182,8 @@ struct ExtractResult {
   std::array<ExtractEntry, 2> axle;   // lateral, f r
   std::array<ExtractEntry, 4> wheel;  // longitudinal, fl fr rl rr
   std::array<AligningMomentCheck, 2> mz;
-  double road_mu = 1.0;  // the road friction the rig uses (median mu_W_true, else 1)
+  double road_mu = 1.0;  // the road friction the rig uses (rig_road_mu, else median mu_W_true, else 1)
+  bool road_mu_assumed = false;  // neither given nor in the series: 1 assumed
   TirFile fitted;        // nominal with the pooled fits' keys replaced
   std::vector<std::pair<std::string, double>> fitted_values;
 };

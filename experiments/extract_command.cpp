@@ -39,6 +39,9 @@ int cmd_extract(int argc, char** argv) {
   app.add_option("--max-alpha-rate", opt.max_alpha_rate_radps, "max |d alpha/dt|, rad/s [0.05]");
   app.add_option("--max-kappa-rate", opt.max_kappa_rate_per_s, "max |d kappa/dt|, 1/s [0.3]");
   app.add_option("--min-excited", opt.min_excited_samples, "min excited samples for a fit [20]");
+  app.add_option("--road-mu", opt.rig_road_mu,
+                 "road friction of the rig sweep the fits are compared with [the run's median mu_W_true; 1 when the "
+                 "series has none, e.g. an offline estimate]");
   app.add_flag("--profile-lateral", opt.profile_slip_at_peak_lateral,
                "also the lateral fits: profile-likelihood interval of the slip of the peak and the peak-reached rule "
                "on it (as longitudinal) [off]");
@@ -47,6 +50,8 @@ int cmd_extract(int argc, char** argv) {
                "longitudinal: delta-method interval of the slip of the peak and the old peak-reached rule");
   parse_args(app, argc, argv);
   if (no_profile) opt.profile_slip_at_peak = false;
+  if (!(opt.rig_road_mu >= 0.0 && opt.rig_road_mu <= 2.0))
+    throw InputError("--road-mu: expected a road friction in (0, 2], got " + std::to_string(opt.rig_road_mu));
   namespace fs = std::filesystem;
   if (!fs::is_directory(dir)) throw InputError(dir + ": no such directory");
   if (out.empty()) out = dir;
@@ -99,6 +104,10 @@ int cmd_extract(int argc, char** argv) {
     else
       std::printf("%s %s: no fit (%s)\n", kind, e.name.c_str(), e.why_not.c_str());
   };
+  std::printf("rig: the plant tire's sweep on road friction %.3f (%s)\n", r.road_mu,
+              opt.rig_road_mu > 0.0 ? "--road-mu"
+              : r.road_mu_assumed ? "assumed: the series has no mu_W_true; give --road-mu"
+                                  : "the run's median mu_W_true");
   for (const auto& e : r.axle) line("lateral", e);
   for (const auto& e : r.wheel) line("longitudinal", e);
   for (const auto& c : r.mz) {

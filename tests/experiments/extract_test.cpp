@@ -101,6 +101,34 @@ TEST(Extract, SlowRampGivesTheTirePeakAndNoLongitudinalFit) {
   EXPECT_FALSE(r.mz[0].available);
 }
 
+// The rig's road friction: the series' median mu_W_true, else the
+// --road-mu option (rig_road_mu), else 1, flagged as assumed (an offline
+// estimate has no truth). The Magic Formula's peak is D, which the road scales
+// (LMUX/LMUY = mu): the rig's peak on mu 0.5 is half that on 1.0.
+TEST(Extract, RigRoadFrictionFromTheSeriesTheOptionOrAssumed) {
+  const TirFile tir = load_tir_file(kTire);
+  ExtractSeries s = synthetic(tir, 10.0, slow_ramp);
+  const ExtractResult from_series = run_extract(s, tir, ExtractOptions{});
+  EXPECT_DOUBLE_EQ(from_series.road_mu, 1.0);
+  EXPECT_FALSE(from_series.road_mu_assumed);
+  for (auto& w : s.wheel)
+    for (auto& m : w.mu_true) m = std::nan("");
+  const ExtractResult none = run_extract(s, tir, ExtractOptions{});
+  EXPECT_DOUBLE_EQ(none.road_mu, 1.0);
+  EXPECT_TRUE(none.road_mu_assumed);
+  ExtractOptions half;
+  half.rig_road_mu = 0.5;
+  const ExtractResult given = run_extract(s, tir, half);
+  EXPECT_DOUBLE_EQ(given.road_mu, 0.5);
+  EXPECT_FALSE(given.road_mu_assumed);
+  ASSERT_TRUE(given.axle[0].fitted);
+  EXPECT_NEAR(given.axle[0].rig[1].mu_peak_true, 0.5 * none.axle[0].rig[1].mu_peak_true,
+              1e-3 * none.axle[0].rig[1].mu_peak_true);
+  // The fit is the same; only the comparison moves: +100 % against the half rig.
+  EXPECT_DOUBLE_EQ(given.axle[0].peak.mu, none.axle[0].peak.mu);
+  EXPECT_NEAR(given.axle[0].rig[1].mu_peak_error_percent, 100.0, 0.5);
+}
+
 // A ramp that stops in the linear range (0 .. 0.06 rad, the peak at about
 // 0.17): the peak is not reached, and the reported lower bound is below the
 // tire's peak (not a false number).

@@ -8,6 +8,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
 #include <filesystem>
 #include <string>
 #include <vector>
@@ -269,6 +270,34 @@ TEST(SlipSweepManeuver, UpDownPlantSlipFollowsBothPassesAndTruthReachesThePeak) 
     EXPECT_FALSE(e.slip_profile.lo_open || e.slip_profile.hi_open) << e.name;
   }
   std::filesystem::remove_all(dir);
+}
+
+// Issue 8's rig targets on the estimates (not the truth) of the default
+// sedan's up-and-down sweep, each axle swept in its own run: every swept
+// wheel reaches its peak, the peak friction within 5 %, the slip of the peak
+// within 10 % and the curve's RMSE at most 5 % of the peak over the excited
+// range, against the plant tire's rig at the fit's load.
+TEST(SlipSweepManeuver, UpDownEstimatesMeetTheRigTargetsOnBothAxles) {
+  for (const char* axle : {"front", "rear"}) {
+    const std::vector<Override> ov{Override{"maneuver.axle", std::string("\"") + axle + "\""}};
+    const Scenario s = load_scenario(kUpDown, ov);
+    const std::string dir = run_to_dir(std::string("updown_est_") + axle, ov, kUpDown);
+    const ExtractResult r = extract_with_the_plant_tire(s, read_extract_series(dir, false));
+    std::filesystem::remove_all(dir);
+    const int w0 = std::string(axle) == "front" ? 0 : 2;
+    for (int w = w0; w < w0 + 2; ++w) {
+      const ExtractEntry& e = r.wheel[w];
+      ASSERT_TRUE(e.fitted) << e.name << ": " << e.why_not;
+      EXPECT_TRUE(e.peak_reached) << e.name;
+      ASSERT_GE(e.rig.size(), 2u);
+      const RigComparison& rig = e.rig[1];
+      std::printf("[ %s ] peak %+.2f %%, slip of peak %+.2f %%, RMSE %.2f %% of peak\n", e.name.c_str(),
+                  rig.mu_peak_error_percent, rig.slip_at_peak_error_percent, rig.rmse_percent_of_peak);
+      EXPECT_LE(std::abs(rig.mu_peak_error_percent), 5.0) << e.name;
+      EXPECT_LE(std::abs(rig.slip_at_peak_error_percent), 10.0) << e.name;
+      EXPECT_LE(rig.rmse_percent_of_peak, 5.0) << e.name;
+    }
+  }
 }
 
 TEST(SlipSweepManeuver, KeysAreValidatedByName) {

@@ -39,7 +39,7 @@ int cmd_extract(int argc, char** argv) {
   app.add_option("--max-alpha-rate", opt.max_alpha_rate_radps, "max |d alpha/dt|, rad/s [0.05]");
   app.add_option("--max-kappa-rate", opt.max_kappa_rate_per_s, "max |d kappa/dt|, 1/s [0.3]");
   app.add_option("--min-excited", opt.min_excited_samples, "min excited samples for a fit [20]");
-  app.add_option("--road-mu", opt.rig_road_mu,
+  CLI::Option* road_mu = app.add_option("--road-mu", opt.rig_road_mu,
                  "road friction of the rig sweep the fits are compared with [the run's median mu_W_true; 1 when the "
                  "series has none, e.g. an offline estimate]");
   app.add_flag("--profile-lateral", opt.profile_slip_at_peak_lateral,
@@ -50,7 +50,7 @@ int cmd_extract(int argc, char** argv) {
                "longitudinal: delta-method interval of the slip of the peak and the old peak-reached rule");
   parse_args(app, argc, argv);
   if (no_profile) opt.profile_slip_at_peak = false;
-  if (!(opt.rig_road_mu >= 0.0 && opt.rig_road_mu <= 2.0))
+  if (road_mu->count() > 0 && !(opt.rig_road_mu > 0.0 && opt.rig_road_mu <= 2.0))
     throw InputError("--road-mu: expected a road friction in (0, 2], got " + std::to_string(opt.rig_road_mu));
   namespace fs = std::filesystem;
   if (!fs::is_directory(dir)) throw InputError(dir + ": no such directory");

@@ -2,6 +2,7 @@
 // written, metrics recomputed independently from signals.csv agree, --set
 // changes only what it names, a seeded run is byte-identical, bad scenario
 // files give SPEC's one-line error with exit code 2 and no output.
+#include <algorithm>
 #include <gtest/gtest.h>
 
 #include <sys/wait.h>
@@ -254,6 +255,36 @@ TEST(Runner, EveryCommandsHelpPrintsItsUsageOnStdout) {
       EXPECT_NE(text.find(std::string("griplab ") + c.command), std::string::npos) << c.command << " " << flag << ": " << text;
       EXPECT_NE(text.find(c.option), std::string::npos) << c.command << " " << flag << ": " << text;
     }
+}
+
+}  // namespace
+}  // namespace griplab
+
+namespace griplab {
+namespace {
+
+// griplab extract --road-mu: a value outside (0, 2] (0 included: it is not
+// "unset" when given) is a one-line error naming the option, exit code 2,
+// before anything is read or written.
+TEST(Runner, ExtractRoadMuOutsideItsRangeIsAnInputError) {
+  if (!fs::exists(kBin)) GTEST_SKIP() << "griplab binary not built";
+  const fs::path dir = temp_dir("extract_road_mu");
+  fs::create_directories(dir);
+  for (const char* v : {"0", "-0.5", "2.5", "nan"}) {
+    const fs::path outf = temp_dir("extract_road_mu_out");
+    const fs::path out = dir / "out";
+    const std::string cmd = kBin + " extract " + dir.string() + " --tire " + std::string(GRIPLAB_SOURCE_DIR) +
+                            "/data/tires/Chrono_Sedan_Pac02Tire.tir --road-mu " + v + " --out " + out.string() + " >" +
+                            outf.string() + " 2>&1";
+    const int st = std::system(cmd.c_str());
+    const std::string text = slurp(outf);
+    fs::remove(outf);
+    EXPECT_TRUE(WIFEXITED(st) && WEXITSTATUS(st) == 2) << v << ": " << text;
+    EXPECT_NE(text.find("--road-mu"), std::string::npos) << v << ": " << text;
+    EXPECT_EQ(std::count(text.begin(), text.end(), '\n'), 1) << v << ": " << text;
+    EXPECT_FALSE(fs::exists(out)) << v;
+  }
+  fs::remove_all(dir);
 }
 
 }  // namespace

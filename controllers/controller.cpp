@@ -258,6 +258,7 @@ struct ControlStack::Impl {
   PerWheel<double> rolling_radius{};  // calibrated effective rolling radius, m (0: not yet)
   PerWheel<double> hb_level{};   // hand-back ramp: the recent largest applied pressure (decaying), then the ramp's level, Pa
   bool hb_ramp = false;          // a hand-back ramp is under way
+  bool handed_back = false;      // the peak-aware ABS has handed back under this brake application (until the brake is released)
   double t_abs = 0.0;            // time in this stop with some wheel below its demand, above the hand-back, s
   double t_front_split = 0.0;    // ... of it with the build-up delay's split test holding, s
   bool abs_was_active = false;   // some wheel was below its demand in the last step
@@ -620,7 +621,17 @@ Actuation ControlStack::step(const ControlInputs& in) {
     // hands back to the driver, as production ABS does at a few m/s: the
     // estimated slip is no longer resolvable, and a wheel that locks now
     // stops within a few metres.
-    const bool hand_back = peak_mode && !oracle && v_ref < p.abs_peak_min_speed;
+    // The hand-back holds until the brake is released. Under the brake the
+    // car only slows down: a reference back above abs_peak_min_speed is a
+    // wheel spinning up after the law's last dump (the reference follows it
+    // at up to ref_accel_max), not the car. Resuming the law for that step
+    // dumped the wheels, and the next step below jumped them back to the
+    // hand-back's level past its ramp (measured: volvo_v40 brake_split with
+    // the lower-bound take-over, the reference at 3.00 / 2.99 m/s, 12 -> 54
+    // bar within one 5 ms step).
+    if (!braking) m.handed_back = false;
+    if (peak_mode && !oracle && braking && v_ref < p.abs_peak_min_speed) m.handed_back = true;
+    const bool hand_back = peak_mode && !oracle && m.handed_back;
     const double min_speed = p.abs_min_speed;
     PerWheel<bool> limited{};
     PerWheel<double> limit{};
@@ -769,7 +780,7 @@ Actuation ControlStack::step(const ControlInputs& in) {
     // yaw moment grow no faster than the build-up delay's (every wheel
     // rising at q, the low side's wheels saturated: dM/dt <= q (m_f + m_r)).
     if (p.abs_hand_back_ramp) {
-      const bool ended = v_ref < (peak_mode && !oracle ? p.abs_peak_min_speed : p.abs_min_speed);
+      const bool ended = peak_mode && !oracle ? hand_back : v_ref < p.abs_min_speed;
       const double m_f = front_yaw_moment_per_pa(v);
       const double m_r = axle_yaw_moment_per_pa(v, kRear);
       const double m_dot = m.axle.build_up_rate(v_ref) * m_f;  // N m/s (Pa/s of front difference x N m/Pa)

@@ -170,11 +170,12 @@ struct HandBackTrace {
   bool handed_back = false;
 };
 
-HandBackTrace hand_back_trace(bool ramp) {
+HandBackTrace hand_back_trace(bool ramp, const std::vector<std::string>& extra = {}) {
   std::vector<Override> ov = {
       parse_override("controller.abs=\"peak_aware\""),
       parse_override("vehicle=\"" + std::string(GRIPLAB_SOURCE_DIR) + "/data/vehicles/volvo_v40.json\""),
       parse_override(std::string("controller.abs_hand_back_ramp=") + (ramp ? "true" : "false"))};
+  for (const std::string& e : extra) ov.push_back(parse_override(e));
   const Scenario sc = load_scenario(kSplit, ov);
   RunOptions opt;
   opt.log_signals = true;
@@ -238,6 +239,21 @@ TEST(SplitFrictionLane, TheHandBackRampsThePressureAtTheBuildUpRate) {
     }
     EXPECT_EQ(stop[0], stop[1]) << abs << ": the ramp acted on a uniform road";
   }
+}
+
+// The same closed-form ramp when the reference speed comes back above the
+// hand-back speed under the brake. With the lower-bound take-over on, the
+// volvo_v40's reference at the end of the split stop reads 2.99, 3.00, 2.99
+// m/s in three steps (a wheel spinning up after a dump). Before the
+// hand-back was held until the brake is released, the law resumed for the
+// step at 3.00 m/s and dumped the wheels, and the next step jumped them back
+// to the hand-back's level: 8220 bar/s against q = 18.9 bar/s.
+TEST(SplitFrictionLane, TheHandBackHoldsWhenTheReferenceComesBackAboveItsSpeed) {
+  const HandBackTrace on = hand_back_trace(true, {"controller.abs_lower_bound_ratio=0.5"});
+  ASSERT_TRUE(on.handed_back);
+  EXPECT_GT(on.q, 0.0);
+  EXPECT_LE(on.max_rise, on.q * (1.0 + 1e-9)) << "q " << on.q / 1e5 << " bar/s, max rise " << on.max_rise / 1e5 << " bar/s";
+  EXPECT_LE(on.max_cmd, 150e5 * (1.0 + 1e-12));
 }
 
 }  // namespace

@@ -238,6 +238,12 @@ struct ControllerParams {
   // -> 35.90 m (was 40.23 without it), but the turn with the gyro saturated
   // 39.75 -> 41.04 m, dropout +3 -> +8 %, delayed wheel speeds +25 -> +42 %
   // and volvo_v40 snow 140.05 -> 148.56 m: still off by default.
+  // Re-measured on 2026-12-18 after main's delay compensation and health keys
+  // (README, takeover; faults and the turn over 12 seeds): the fault costs
+  // are gone (dropout +5.0 -> +1.8 %, delayed +4.9 -> +4.6 %), but dry seed
+  // 1 stays +3.1 % over the oracle (35.86 m), 2 of 12 fault-free turn seeds
+  // stop only after the 8 s (51.4 / 49.7 m against 44.5 / 42.7 off), and
+  // spikes lose 5-7 m on 2 of 12 seeds: still off.
   double abs_lower_bound_ratio = 0.0;     // [abs_lower_bound_ratio] (0.5 measured)
   // Combined slip on mu_lo's curve (the take-over only). A tire that carries
   // lateral force has less longitudinal force left than its pure-braking

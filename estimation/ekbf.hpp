@@ -853,6 +853,178 @@ class Ekbf {
       for (int i = j < j0 ? j0 : 0; i < N; ++i) o[j + N * i] = a[i + N * j];
   }
 
+#if GRIPLAB_EKBF_AVX2
+  // The columns of Y = X F' from X given by its columns (as mul_xft_cols:
+  // the dense ones formed in *Y, a chain column X's column at its source).
+  GRIPLAB_TARGET_AVX2 static Cols mul_xft_cols_of_avx2(const SparseRows& F, const Cols& x, StateMat* Y) {
+    Cols c;
+    for (int r = 0; r < D; ++r) {
+      const int e0 = F.start[r], e1 = F.start[r + 1];
+      double* y = Y->col(r).data();
+      c[r] = y;
+      if (e0 == e1) {
+        Y->col(r).setZero();
+        continue;
+      }
+      const int* col = F.col.data() + e0;
+      comb_avx2<N, false>(y, nullptr, [&x, col](int e) { return x[col[e]]; }, F.val.data() + e0, e1 - e0);
+    }
+    for (int i = D; i < N; ++i) {
+      const int src = Model::chain_source(i);
+      c[i] = src >= 0 ? x[src] : kZero.data();
+    }
+    return c;
+  }
+  // The 4 x 4 block given by its columns b[0..3] (4 rows each), transposed:
+  // t[k] is row k of the block.
+  GRIPLAB_TARGET_AVX2 static inline void transpose4(const __m256d* b, __m256d* t) {
+    const __m256d t0 = _mm256_unpacklo_pd(b[0], b[1]), t1 = _mm256_unpackhi_pd(b[0], b[1]);
+    const __m256d t2 = _mm256_unpacklo_pd(b[2], b[3]), t3 = _mm256_unpackhi_pd(b[2], b[3]);
+    t[0] = _mm256_permute2f128_pd(t0, t2, 0x20);
+    t[1] = _mm256_permute2f128_pd(t1, t3, 0x20);
+    t[2] = _mm256_permute2f128_pd(t0, t2, 0x31);
+    t[3] = _mm256_permute2f128_pd(t1, t3, 0x31);
+  }
+  // The terms of the continuous-discrete step's last pass (cd_covariance_avx2).
+  struct CdTerms {
+    const double* zt;
+    const double* const* u2;
+    const double* const* v2;
+    const double* const* uq;
+    const double* q;
+    __m256d h, h2, c2, c3;
+  };
+  // The A block of cd_covariance_avx2 at rows i.., columns j.. (a[k]:
+  // column j + k), with s[k] the block of Zq + Zq' there.
+  GRIPLAB_TARGET_AVX2 static inline void cd_a_block(const CdTerms& t, int i, int j, const __m256d* s, __m256d* a) {
+    for (int k = 0; k < 4; ++k)
+      a[k] = _mm256_add_pd(_mm256_add_pd(_mm256_loadu_pd(t.zt + i + N * (j + k)), _mm256_mul_pd(t.h, _mm256_loadu_pd(t.u2[j + k] + i))),
+                           _mm256_mul_pd(t.h2, _mm256_loadu_pd(t.v2[j + k] + i)));
+    if (i == j) {  // + h q_i on the diagonal only
+      const __m256d hq = _mm256_mul_pd(t.h, _mm256_loadu_pd(t.q + i));
+      a[0] = _mm256_blend_pd(a[0], _mm256_add_pd(a[0], hq), 1);
+      a[1] = _mm256_blend_pd(a[1], _mm256_add_pd(a[1], hq), 2);
+      a[2] = _mm256_blend_pd(a[2], _mm256_add_pd(a[2], hq), 4);
+      a[3] = _mm256_blend_pd(a[3], _mm256_add_pd(a[3], hq), 8);
+    }
+    for (int k = 0; k < 4; ++k) {
+      a[k] = _mm256_add_pd(a[k], _mm256_mul_pd(t.c2, s[k]));
+      a[k] = _mm256_add_pd(a[k], _mm256_mul_pd(t.c3, _mm256_loadu_pd(t.uq[j + k] + i)));
+    }
+  }
+  // The continuous-discrete covariance step with AVX2, fused: the same
+  // floating-point operations, per element and in the same order, as the
+  // Eigen expressions of the SSE2 form in substep (bitwise its results):
+  //   U = P F', V = U F' (columns, no chain copies),
+  //   Zt = (P + h U + h^2/2 V)' in one pass (4 x 4 blocks transposed on
+  //   the way; P exactly symmetric),
+  //   U2 = Zt F', V2 = U2 F', Zq = F Q (Q diagonal), Uq = Zq F',
+  //   then one pass over the lower triangle's blocks forming, for (i, j) and
+  //   (j, i), A = Zt + h U2 + h^2/2 V2 (+ h q_i on the diagonal)
+  //   + h^2/2 (Zq + Zq') + h^3/3 Uq and P = (A + A') / 2, stored twice.
+  GRIPLAB_TARGET_AVX2 void cd_covariance_avx2(const SparseRows& Fs, double h) {
+    constexpr int E = N & ~3;
+    const double h2 = 0.5 * h * h;
+    const double c2 = 0.5 * h * h;
+    const double c3 = h * h * h / 3.0;
+    StateMat Ub, Vb, Zt, Zq, Uqb;
+    const double* p = P_.data();
+    const Cols u = mul_xft_cols_t<true>(Fs, P_, &Ub);
+    const Cols v = mul_xft_cols_of_avx2(Fs, u, &Vb);
+    // Zt(c, r) = Z(r, c) = (P(r, c) + h U(r, c)) + h2 V(r, c).
+    double* zt = Zt.data();
+    {
+      const __m256d hv = _mm256_set1_pd(h), h2v = _mm256_set1_pd(h2);
+      for (int c = 0; c < E; c += 4)
+        for (int r = 0; r < E; r += 4) {
+          __m256d z[4], t[4];
+          for (int k = 0; k < 4; ++k)
+            z[k] = _mm256_add_pd(_mm256_add_pd(_mm256_loadu_pd(p + r + N * (c + k)), _mm256_mul_pd(hv, _mm256_loadu_pd(u[c + k] + r))),
+                                 _mm256_mul_pd(h2v, _mm256_loadu_pd(v[c + k] + r)));
+          transpose4(z, t);
+          for (int k = 0; k < 4; ++k) _mm256_storeu_pd(zt + c + N * (r + k), t[k]);
+        }
+      for (int c = 0; c < N; ++c)
+        for (int r = c < E ? E : 0; r < N; ++r) zt[c + N * r] = (p[r + N * c] + h * u[c][r]) + h2 * v[c][r];
+    }
+    const Cols zc = columns(Zt);
+    const Cols u2 = mul_xft_cols_of_avx2(Fs, zc, &Ub);
+    const Cols v2 = mul_xft_cols_of_avx2(Fs, u2, &Vb);
+    // Zq = F Q: column k of F times q_k.
+    const double* f = F_.data();
+    const double* q = c_.q.data();
+    double* zq = Zq.data();
+    for (int k = 0; k < N; ++k) {
+      const __m256d qk = _mm256_set1_pd(q[k]);
+      int i = 0;
+      for (; i < E; i += 4) _mm256_storeu_pd(zq + i + N * k, _mm256_mul_pd(_mm256_loadu_pd(f + i + N * k), qk));
+      for (; i < N; ++i) zq[i + N * k] = f[i + N * k] * q[k];
+    }
+    const Cols uq = mul_xft_cols_of_avx2(Fs, columns(Zq), &Uqb);
+    // A(i, j), one element.
+    auto a_at = [&](int i, int j) {
+      double a = (zt[i + N * j] + h * u2[j][i]) + h2 * v2[j][i];
+      if (i == j) a = a + h * q[i];
+      a = a + c2 * (zq[i + N * j] + zq[j + N * i]);
+      return a + c3 * uq[j][i];
+    };
+    double* o = P_.data();
+    const __m256d hv = _mm256_set1_pd(h), h2v = _mm256_set1_pd(h2), c2v = _mm256_set1_pd(c2), c3v = _mm256_set1_pd(c3);
+    const __m256d half = _mm256_set1_pd(0.5);
+    const CdTerms ct{zt, u2.data(), v2.data(), uq.data(), q, hv, h2v, c2v, c3v};
+    for (int j = 0; j < E; j += 4)
+      for (int i = j; i < E; i += 4) {
+        __m256d b[4], t[4], s[4], st[4], a[4], at[4], w[4];
+        for (int k = 0; k < 4; ++k) b[k] = _mm256_loadu_pd(zq + j + N * (i + k));
+        transpose4(b, t);  // Zq(j + k, i..)
+        for (int k = 0; k < 4; ++k) s[k] = _mm256_add_pd(_mm256_loadu_pd(zq + i + N * (j + k)), t[k]);
+        cd_a_block(ct, i, j, s, a);
+        if (i == j) {
+          transpose4(a, at);
+        } else {
+          transpose4(s, st);  // Zq + Zq' at rows j.., columns i..
+          cd_a_block(ct, j, i, st, w);
+          transpose4(w, at);
+        }
+        for (int k = 0; k < 4; ++k) a[k] = _mm256_mul_pd(half, _mm256_add_pd(a[k], at[k]));
+        for (int k = 0; k < 4; ++k) _mm256_storeu_pd(o + i + N * (j + k), a[k]);
+        if (i != j) {
+          transpose4(a, t);
+          for (int k = 0; k < 4; ++k) _mm256_storeu_pd(o + j + N * (i + k), t[k]);
+        }
+      }
+    for (int j = 0; j < N; ++j)
+      for (int i = std::max(j, E); i < N; ++i) {
+        const double s = 0.5 * (a_at(i, j) + a_at(j, i));
+        o[i + N * j] = s;
+        o[j + N * i] = s;
+      }
+    p_symmetric_ = true;
+  }
+#endif
+
+  // The continuous-discrete covariance step (the SSE2 form, Eigen
+  // expressions over the full matrices).
+  void cd_covariance(const SparseRows& Fs, double h) {
+    const double h2 = 0.5 * h * h;
+    StateMat U, V, Z;
+    mul_xft_any(Fs, P_, &U);
+    mul_xft_any(Fs, U, &V);
+    Z = P_ + h * U + h2 * V;
+    transpose(Z, &P_);
+    mul_xft_any(Fs, P_, &U);
+    mul_xft_any(Fs, U, &V);
+    P_ = P_ + h * U + h2 * V;
+    // Q_d = Q h + (F Q + Q F') h^2/2 + F Q F' h^3/3 (Van Loan, to O(h^3)),
+    // F Q F' = (F Q) F' again over F's nonzeros.
+    Z = F_ * c_.q.asDiagonal();
+    mul_xft_any(Fs, Z, &U);
+    P_.diagonal() += h * c_.q;
+    P_ += (0.5 * h * h) * (Z + Z.transpose());
+    P_ += (h * h * h / 3.0) * U;
+    symmetrise();
+  }
+
   void substep(double h, const Input& u) {
     StateVec k1, k2, k3, k4;
     propagation_jacobian(u, &k1);
@@ -900,23 +1072,12 @@ class Ekbf {
       if (!p_symmetric_) symmetrise();
       SparseRows Fs;
       sparse_rows(F_, &Fs);
-      const double h2 = 0.5 * h * h;
-      StateMat U, V, Z;
-      mul_xft_any(Fs, P_, &U);
-      mul_xft_any(Fs, U, &V);
-      Z = P_ + h * U + h2 * V;
-      transpose(Z, &P_);
-      mul_xft_any(Fs, P_, &U);
-      mul_xft_any(Fs, U, &V);
-      P_ = P_ + h * U + h2 * V;
-      // Q_d = Q h + (F Q + Q F') h^2/2 + F Q F' h^3/3 (Van Loan, to O(h^3)),
-      // F Q F' = (F Q) F' again over F's nonzeros.
-      Z = F_ * c_.q.asDiagonal();
-      mul_xft_any(Fs, Z, &U);
-      P_.diagonal() += h * c_.q;
-      P_ += (0.5 * h * h) * (Z + Z.transpose());
-      P_ += (h * h * h / 3.0) * U;
-      symmetrise();
+#if GRIPLAB_EKBF_AVX2
+      if (avx2_)
+        cd_covariance_avx2(Fs, h);
+      else
+#endif
+        cd_covariance(Fs, h);
     }
     StateVec xt;
     xt = x_ + 0.5 * h * k1;

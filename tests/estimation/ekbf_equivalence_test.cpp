@@ -11,6 +11,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstring>
 #include <random>
 #include <string>
 #include <vector>
@@ -322,6 +323,11 @@ TEST(EkbfEquivalence, AutoDiffFallbackMatchesTheReference) {
   check({FilterForm::kContinuousDiscrete, 0.005}, false);
 }
 
+// Bit for bit (memcmp: also the signs of zeros, which == does not see).
+template <class A>
+bool same_bits(const A& a, const A& b) {
+  return std::memcmp(&a, &b, sizeof(A)) == 0;
+}
 // The AVX2 kernels (Config::avx2, chosen at run time) do the SSE2 kernels'
 // operations in the same order (no FMA): the two filters agree bit for bit
 // on every sample (x, P, NIS, flags) through ABS cycling, locked wheels, the
@@ -353,7 +359,8 @@ void check_avx2_bits(FilterForm form, double dt) {
     }
     const auto& ia = a.update(s.z, s.valid, s.u, s.r);
     const auto& ib = b.update(s.z, s.valid, s.u, s.r);
-    const bool same = a.x() == b.x() && a.P() == b.P() && ia.nis == ib.nis && ia.used == ib.used && ia.rejected == ib.rejected;
+    const bool same = same_bits(a.x(), b.x()) && same_bits(a.P(), b.P()) && same_bits(ia.nis, ib.nis) && ia.used == ib.used &&
+                      ia.rejected == ib.rejected;
     differing += same ? 0 : 1;
     rejected += ia.rejected ? 1 : 0;
   }

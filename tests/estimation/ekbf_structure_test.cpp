@@ -8,6 +8,7 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <cstring>
 #include <random>
 
 #include "estimation/ekbf.hpp"
@@ -140,6 +141,11 @@ TEST(EkbfStructure, SizeFiveWithAnOddTailMatchesTheReference) {
   check_against_reference<ChainModel<5>>(FilterForm::kContinuousDiscrete);
 }
 
+// Bit for bit (memcmp: also the signs of zeros, which == does not see).
+template <class A>
+bool same_bits(const A& a, const A& b) {
+  return std::memcmp(&a, &b, sizeof(A)) == 0;
+}
 // The AVX2 kernels (Config::avx2) against the SSE2 ones: bitwise the same x
 // and P after every predict and update, both forms, for sizes that end in
 // every way (4-vectors only, a pair, a single, both) and for 45..47 states,
@@ -175,12 +181,12 @@ void check_avx2_bits(FilterForm form) {
     const double t = 0.005 * k;
     a.predict(t, {});
     b.predict(t, {});
-    differing += a.P() == b.P() && a.x() == b.x() ? 0 : 1;
+    differing += same_bits(a.P(), b.P()) && same_bits(a.x(), b.x()) ? 0 : 1;
     const Eigen::Vector3d z(std::sin(t), std::cos(3.0 * t), 0.5 * u(rng));
     const std::uint32_t valid = k % 7 == 0 ? 0b001u : 0b111u;
     a.update(z, valid, {});
     b.update(z, valid, {});
-    differing += a.P() == b.P() && a.x() == b.x() && a.last_update().nis == b.last_update().nis ? 0 : 1;
+    differing += same_bits(a.P(), b.P()) && same_bits(a.x(), b.x()) && same_bits(a.last_update().nis, b.last_update().nis) ? 0 : 1;
   }
   EXPECT_EQ(differing, 0) << "N " << N;
   EXPECT_GT(a.P().norm(), 0.0);

@@ -1069,6 +1069,8 @@ class Ekbf {
       // nonzeros only: Z = P Phi' = P + h U + h^2/2 U F' (U = P F'), then
       // Phi P Phi' = (Z' Phi')' with Z' Phi' = Z' + h V + h^2/2 V F' (V = Z' F').
       // (The same operations as Phi (Phi P)' formed row-wise, transposed.)
+      // With AVX2 the whole step is cd_covariance_avx2 (three fused passes
+      // instead of the Eigen expressions of cd_covariance; bitwise the same).
       if (!p_symmetric_) symmetrise();
       SparseRows Fs;
       sparse_rows(F_, &Fs);

@@ -332,7 +332,10 @@ bool same_bits(const A& a, const A& b) {
 // operations in the same order (no FMA): the two filters agree bit for bit
 // on every sample (x, P, NIS, flags) through ABS cycling, locked wheels, the
 // friction drop, the outlier with down-weighting and inflation, in both
-// forms at 1 kHz and 200 Hz (sub-steps). Skipped without AVX2.
+// forms at 1 kHz and 200 Hz (sub-steps). In the continuous-discrete form the
+// AVX2 side is the fused covariance step (cd_covariance_avx2) and the SSE2
+// side the Eigen expressions it replaced, so this checks the fused passes
+// against the old ones. Bit for bit: memcmp. Skipped without AVX2.
 void check_avx2_bits(FilterForm form, double dt) {
   if (!Filter::cpu_has_avx2()) GTEST_SKIP() << "no AVX2 on this processor";
   EstimatorParams p = sedan_params();

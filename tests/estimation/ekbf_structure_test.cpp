@@ -150,7 +150,9 @@ bool same_bits(const A& a, const A& b) {
 // and P after every predict and update, both forms, for sizes that end in
 // every way (4-vectors only, a pair, a single, both) and for 45..47 states,
 // longer than one block of 10 AVX2 4-vectors (the second block 1 4-vector
-// and the rest). Skipped without AVX2.
+// and the rest); the continuous-discrete form's fused AVX2 covariance step
+// against the SSE2 form's Eigen expressions, for sizes with no, 1, 2 and 3
+// rows beyond the last 4 x 4 block. Bit for bit: memcmp. Skipped without AVX2.
 template <class Model>
 void check_avx2_bits(FilterForm form) {
   using Filter = Ekbf<Model>;

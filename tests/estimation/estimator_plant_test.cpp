@@ -546,14 +546,16 @@ TEST(EstimatorOnPlant, KalmanBucyAndContinuousDiscreteAgreeAt1kHz) {
   EXPECT_GT(dmax, 0.0);  // two different computations
 }
 
+PlantRun cycling_brake();
+
 // The sub-steps of the 200 Hz Kalman-Bucy form (5 ms split into sub-steps of
 // at most max_substep; F re-evaluated and the Riccati equation stepped by RK4
 // in each): 3 (the default, 2 ms), 2 and 1 against 10 sub-steps (0.5 ms, the
 // discretisation error), and each estimate's Fx RMSE against the truth
-// beside the 1 kHz form's (README, cdspeed). The default must stay within
-// the 1 % of peak force of the fine sub-steps.
-TEST(EstimatorOnPlant, KalmanBucy200HzSubStepsAgainstFineSubSteps) {
-  PlantRun r = ramp_brake(1.0, 80.0);
+// beside the 1 kHz form's (README, cdspeed), on the ramp to the peak and on
+// the 4 Hz pressure cycling. The default must stay within the 1 % of
+// peak force of the fine sub-steps.
+void check_200hz_substeps(const char* name, PlantRun r) {
   const double substeps[] = {0.0005, 0.002, 0.0025, 0.005};
   r.estimators.clear();
   for (double h : substeps) {
@@ -576,19 +578,23 @@ TEST(EstimatorOnPlant, KalmanBucy200HzSubStepsAgainstFineSubSteps) {
         dmax = std::max(dmax, std::abs(s.est[0].fx[w] - s.est[k].fx[w]));
       }
     const FxStats st = fx_stats(run, k);
-    std::printf("200 Hz KB, max_substep %.4f s (%d sub-steps): max |Fx - Fx_10| %.2f N = %.4f %% of peak %.0f N, %s; worst RMSE %.2f %%\n",
-                substeps[k], static_cast<int>(std::ceil(0.005 / substeps[k] - 1e-9)), dmax, 100.0 * dmax / peak, peak,
+    std::printf("%s, 200 Hz KB, max_substep %.4f s (%d sub-steps): max |Fx - Fx_10| %.2f N = %.4f %% of peak %.0f N, %s; worst RMSE %.2f %%\n",
+                name, substeps[k], static_cast<int>(std::ceil(0.005 / substeps[k] - 1e-9)), dmax, 100.0 * dmax / peak, peak,
                 finite ? "finite" : "NOT FINITE", 100.0 * st.worst_ratio());
     if (k == 1) d_default = dmax;
   }
-  std::printf("200 Hz KB, 10 sub-steps: worst RMSE %.2f %%\n", 100.0 * fx_stats(run, 0).worst_ratio());
+  std::printf("%s, 200 Hz KB, 10 sub-steps: worst RMSE %.2f %%\n", name, 100.0 * fx_stats(run, 0).worst_ratio());
   PlantRun fast = r;
   fast.sensors.imu.rate_hz = fast.sensors.wheel_speed.rate_hz = fast.sensors.steer.rate_hz = fast.sensors.pressure.rate_hz =
       fast.sensors.drive_torque.rate_hz = 1000.0;
   fast.estimators = {nominal()};
-  std::printf("1 kHz KB: worst RMSE %.2f %%\n", 100.0 * fx_stats(simulate(fast), 0).worst_ratio());
-  EXPECT_LE(d_default, 0.01 * peak);
-  EXPECT_GT(d_default, 0.0);  // two different computations
+  std::printf("%s, 1 kHz KB: worst RMSE %.2f %%\n", name, 100.0 * fx_stats(simulate(fast), 0).worst_ratio());
+  EXPECT_LE(d_default, 0.01 * peak) << name;
+  EXPECT_GT(d_default, 0.0) << name;  // two different computations
+}
+TEST(EstimatorOnPlant, KalmanBucy200HzSubStepsAgainstFineSubSteps) {
+  check_200hz_substeps("ramp", ramp_brake(1.0, 80.0));
+  check_200hz_substeps("cycling", cycling_brake());
 }
 
 TEST(EstimatorOnPlant, WrongModelMassInertiaAndPadFriction) {

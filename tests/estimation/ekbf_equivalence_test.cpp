@@ -381,5 +381,68 @@ TEST(EkbfAvx2, ContinuousDiscreteKernelsGiveTheSse2Bits) {
   check_avx2_bits(FilterForm::kContinuousDiscrete, 0.005);
 }
 
+// The 200 Hz Kalman-Bucy form's sub-steps (3 = the default 2 ms, 2 and 1)
+// against 10 sub-steps (0.5 ms) on the 20 s truth run, which has what the
+// plant runs of EstimatorOnPlant.KalmanBucy200HzSubStepsAgainstFineSubSteps
+// do not: locked wheels and their release, the friction drop, the outlier
+// (README, cdspeed). Printed: max and RMS |Fx - Fx_10| in % of the run's peak
+// |Fx_true|, with the gate off and on. Measured: the largest differences are
+// at the release of the locked rears (t = 17 s), 23 % of peak for the
+// default itself with the gate off, so no sub-step count meets a 1 % bound
+// there and none is asserted; RMS with the gate off 0.69 / 0.83 / 1.60 % for
+// 3 / 2 / 1 sub-steps. Asserted: every estimate stays finite (one RK4 step of
+// 5 ms on the Riccati equation does not diverge on this run).
+void check_substeps_on_truth_run(bool gating) {
+  EstimatorParams p = sedan_params();
+  p.form = FilterForm::kKalmanBucy;
+  const std::vector<Sample> samples = truth_run(p, 0.005, 20.0);
+  const double hs[] = {0.0005, 0.002, 0.0025, 0.005};
+  std::vector<Filter> f;
+  for (double h : hs) {
+    Filter::Config c = config_of<Filter::Config>(p, true);
+    c.max_substep = h;
+    c.gating = gating;
+    f.emplace_back(Model(p), c);
+  }
+  Filter::StateVec x0 = Filter::StateVec::Zero();
+  x0(Model::kVx) = 35.0;
+  for (int w = 0; w < kNumWheels; ++w) x0(Model::kOmega + w) = samples.front().z(kZOmegaFL + w);
+  const Filter::StateMat P0 = Filter::StateVec::Constant(1.0).asDiagonal();
+  for (Filter& g : f) g.reset(samples.front().t, x0, P0);
+  double peak = 0.0, vmin = 1e9;
+  std::array<double, 4> dmax{}, tmax{}, sq{};
+  std::array<bool, 4> finite{true, true, true, true};
+  long n = 0;
+  for (std::size_t k = 0; k < samples.size(); ++k) {
+    const Sample& s = samples[k];
+    for (Filter& g : f) {
+      if (k > 0) g.predict(s.t, samples[k - 1].u);
+      g.update(s.z, s.valid, s.u, s.r);
+    }
+    vmin = std::min(vmin, s.truth(Model::kVx));
+    n += kNumWheels;
+    for (int w = 0; w < kNumWheels; ++w) {
+      peak = std::max(peak, std::abs(s.truth(Model::kFx + w)));
+      for (int i = 1; i < 4; ++i) {
+        const double fx = f[i].x()(Model::kFx + w);
+        if (!std::isfinite(fx)) finite[i] = false;
+        const double d = std::abs(fx - f[0].x()(Model::kFx + w));
+        sq[i] += d * d;
+        if (d > dmax[i]) dmax[i] = d, tmax[i] = s.t;
+      }
+    }
+  }
+  for (int i = 1; i < 4; ++i)
+    std::printf("truth run, gating %s, 200 Hz KB, max_substep %.4f s: max |Fx - Fx_10| %.3g N = %.4f %% of peak %.0f N at t %.3f s, RMS %.3g N = %.4f %%, %s (min vx %.2f m/s)\n",
+                gating ? "on" : "off", hs[i], dmax[i], 100.0 * dmax[i] / peak, peak, tmax[i], std::sqrt(sq[i] / n),
+                100.0 * std::sqrt(sq[i] / n) / peak, finite[i] ? "finite" : "NOT FINITE", vmin);
+  for (int i = 1; i < 4; ++i) EXPECT_TRUE(finite[i]) << "max_substep " << hs[i];
+  EXPECT_GT(dmax[1], 0.0);  // two different computations
+}
+TEST(EkbfSubSteps, KalmanBucy200HzAgainstTenSubStepsOnTheTruthRun) {
+  check_substeps_on_truth_run(false);
+  check_substeps_on_truth_run(true);
+}
+
 }  // namespace
 }  // namespace griplab

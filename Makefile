@@ -49,9 +49,11 @@ SAN_BUILD ?= build-asan
 # identification searches (hundreds of filter passes, 4 min under ASan) and
 # the closed-loop physics runs (estimator, friction, ABS, split lane, ESC/TCS,
 # sensor faults: about
-# 2 min under ASan; they exercise the same step code as the Release runs).
+# 2 min under ASan; they exercise the same step code as the Release runs),
+# and the characterisation targets' runs with their fits (about 110 s under
+# ASan; the extraction's own tests stay in).
 SAN_TESTS ?= griplab_common_tests griplab_tire_tests griplab_experiments_tests
-SAN_EXCLUDE ?= _NOT_BUILT$$|^PlotCommand\.|^EstimateCommand\.IdentifiesSensorNoise|^EstimatorClosedLoop\.|^FrictionClosedLoop\.|^SensorFaultClosedLoop\.|^BaselineAbsPlant\.|^PeakAwareAbsClosedLoop\.|^SplitFrictionLane\.|^EscTcsClosedLoop\.
+SAN_EXCLUDE ?= _NOT_BUILT$$|^PlotCommand\.|^EstimateCommand\.IdentifiesSensorNoise|^EstimatorClosedLoop\.|^FrictionClosedLoop\.|^SensorFaultClosedLoop\.|^BaselineAbsPlant\.|^PeakAwareAbsClosedLoop\.|^SplitFrictionLane\.|^EscTcsClosedLoop\.|^CharacteriseLateral\.FrontAxle|^SlipSweepManeuver\.UpDownEstimates
 SAN_FLAGS := -O1 -gline-tables-only -fno-omit-frame-pointer -fsanitize=address,undefined -fno-sanitize-recover=all -fsanitize=fuzzer-no-link
 SAN_ENV := ASAN_OPTIONS=detect_leaks=1:abort_on_error=0:strict_string_checks=1 UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1
 FUZZ_SECONDS ?= 20

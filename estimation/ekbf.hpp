@@ -892,7 +892,7 @@ class Ekbf {
     const double* const* v2;
     const double* const* uq;
     const double* q;
-    __m256d h, h2, c2, c3;
+    __m256d h, h2, c3;  // h, h^2/2 (the V and the Q_d terms share it), h^3/3
   };
   // The A block of cd_covariance_avx2 at rows i.., columns j.. (a[k]:
   // column j + k), with s[k] the block of Zq + Zq' there.
@@ -908,7 +908,7 @@ class Ekbf {
       a[3] = _mm256_blend_pd(a[3], _mm256_add_pd(a[3], hq), 8);
     }
     for (int k = 0; k < 4; ++k) {
-      a[k] = _mm256_add_pd(a[k], _mm256_mul_pd(t.c2, s[k]));
+      a[k] = _mm256_add_pd(a[k], _mm256_mul_pd(t.h2, s[k]));
       a[k] = _mm256_add_pd(a[k], _mm256_mul_pd(t.c3, _mm256_loadu_pd(t.uq[j + k] + i)));
     }
   }
@@ -925,7 +925,6 @@ class Ekbf {
   GRIPLAB_TARGET_AVX2 void cd_covariance_avx2(const SparseRows& Fs, double h) {
     constexpr int E = N & ~3;
     const double h2 = 0.5 * h * h;
-    const double c2 = 0.5 * h * h;
     const double c3 = h * h * h / 3.0;
     StateMat Ub, Vb, Zt, Zq, Uqb;
     const double* p = P_.data();
@@ -965,13 +964,13 @@ class Ekbf {
     auto a_at = [&](int i, int j) {
       double a = (zt[i + N * j] + h * u2[j][i]) + h2 * v2[j][i];
       if (i == j) a = a + h * q[i];
-      a = a + c2 * (zq[i + N * j] + zq[j + N * i]);
+      a = a + h2 * (zq[i + N * j] + zq[j + N * i]);
       return a + c3 * uq[j][i];
     };
     double* o = P_.data();
-    const __m256d hv = _mm256_set1_pd(h), h2v = _mm256_set1_pd(h2), c2v = _mm256_set1_pd(c2), c3v = _mm256_set1_pd(c3);
+    const __m256d hv = _mm256_set1_pd(h), h2v = _mm256_set1_pd(h2), c3v = _mm256_set1_pd(c3);
     const __m256d half = _mm256_set1_pd(0.5);
-    const CdTerms ct{zt, u2.data(), v2.data(), uq.data(), q, hv, h2v, c2v, c3v};
+    const CdTerms ct{zt, u2.data(), v2.data(), uq.data(), q, hv, h2v, c3v};
     for (int j = 0; j < E; j += 4)
       for (int i = j; i < E; i += 4) {
         __m256d b[4], t[4], s[4], st[4], a[4], at[4], w[4];

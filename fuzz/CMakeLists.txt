@@ -1,4 +1,4 @@
-# libFuzzer targets (clang only; fuzz/README in docs: how to run them).
+# libFuzzer targets (clang only; README, "Robustness: bad input, fuzzing, sanitizers": how to run them).
 # Configure a build of its own with the sanitizers and coverage on every
 # object, for example (the Makefile's `fuzz` target does this):
 #   CC=clang CXX=clang++ cmake -S . -B build-fuzz -DGRIPLAB_BUILD_FUZZ=ON \

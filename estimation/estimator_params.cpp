@@ -176,6 +176,8 @@ void parse_estimator_keys(JsonObject& est, EstimatorParams* p) {
   p->free_slip = est.number_or("free_slip", p->free_slip);
   if (!(p->free_slip > 0.0 && p->free_slip < 1.0)) est.fail("free_slip", "expected a slip between 0 and 1 (exclusive)");
   p->free_rolling_settled = est.boolean_or("free_rolling_settled", p->free_rolling_settled);
+  p->free_rolling_settle = est.number_or("free_rolling_settle_s", p->free_rolling_settle);
+  if (!(p->free_rolling_settle >= 0.0 && p->free_rolling_settle <= 10.0)) est.fail("free_rolling_settle_s", "expected a time from 0 to 10 s");
   p->free_rolling_dynamic_load = est.boolean_or("free_rolling_dynamic_load", p->free_rolling_dynamic_load);
   p->locked_hold = est.boolean_or("locked_hold", p->locked_hold);
   p->missing_reading_bound = est.boolean_or("missing_reading_bound", p->missing_reading_bound);

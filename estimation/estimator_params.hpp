@@ -219,12 +219,21 @@ struct EstimatorParams {
   double free_rolling_torque = 20.0;  // N m: brake capacity and |drive torque| below this count as free
   double free_slip = 0.005;           // slip of a free-rolling wheel (rolling resistance, noise)
   // A free wheel is also required to be settled: the road's torque on it,
-  // R |Fx_w| of the estimate, below free_rolling_torque too (each sample).
-  // Without it a wheel released from deep slip on ice, still spinning up
-  // under its small tire force 0.2 s after the release (slip -0.074), was
-  // fused as free rolling and pulled vx 0.53 m/s low in two samples, with a
-  // reported sd of 0.13 m/s (README, icevx).
-  bool free_rolling_settled = false;  // [free_rolling_settled]
+  // R |Fx_w| of the estimate, below free_rolling_torque too. Without it a
+  // wheel released from deep slip on ice, still spinning up under its small
+  // tire force 0.2 s after the release (slip -0.074), was fused as free
+  // rolling and pulled vx 0.53 m/s low in two samples, with a reported sd of
+  // 0.13 m/s (README, icevx). Off by default: with it the gyro saturation
+  // in a turn misses its target (README, "`free_rolling_settled` with a
+  // settling hold") [free_rolling_settled].
+  bool free_rolling_settled = false;
+  // ... and for at least this long (s): a wheel spinning up after a release
+  // overshoots, and its estimated force crosses zero on the way, below the
+  // bound for one sample while the tire carries 500 N (double lane change
+  // on mu 0.3: vx 0.34 m/s high in one update, a 45 ms false alarm). One
+  // 200 Hz sample interval: the force must be below the bound at two
+  // consecutive samples [free_rolling_settle_s].
+  double free_rolling_settle = 0.005;
   // The free-rolling slip bound |Fx_w| / (10 Fz) takes the wheel's estimated
   // load where it is below the static one (a wheel unloaded by pitch and
   // roll has a proportionally smaller slip stiffness). false: the static
@@ -377,7 +386,7 @@ double nominal_rolling_radius(const MagicFormula& tire, const VehicleParams& v);
 //   gating (bool) [true], gate_probability [0.9999], max_reject_time_s [0.05],
 //   reject_inflation [1], downweight_outliers (bool) [false],
 //   free_rolling (bool) [true], free_rolling_torque_Nm [20], free_slip [0.005]
-//   free_rolling_settled (bool) [false], free_rolling_dynamic_load (bool) [true]
+//   free_rolling_settled (bool) [false], free_rolling_settle_s [0.005], free_rolling_dynamic_load (bool) [true]
 //   sensor_checks (bool) [true], repeat_false_alarm [1e-6], gyro_range_radps [0 = unknown],
 //   wheel_cusum_drift [2], wheel_cusum_threshold [10], health_min_speed_mps [5],
 //   fault_hold_s [0.05], intermittent_window_s [0.1]

@@ -547,9 +547,13 @@ std::uint32_t TireForceEstimator::free_rolling(const SensorFrame& s, std::uint32
     // tire's relaxation have settled.
     if (u_.brake_torque[w] >= p.free_rolling_torque || std::abs(u_.drive_torque[w]) >= p.free_rolling_torque) {
       free_since_[w] = -1.0;
+      settled_since_[w] = -1.0;
       continue;
     }
     if (free_since_[w] < 0.0) free_since_[w] = s.t;
+    const bool settled_now = p.wheel_radius * std::abs(x(Model::kFx + w)) < p.free_rolling_torque;
+    if (!settled_now) settled_since_[w] = -1.0;
+    else if (settled_since_[w] < 0.0) settled_since_[w] = s.t;
     if (s.t - free_since_[w] < kFreeSettle) continue;
     if (!(wheels & (1u << (kZOmegaFL + w))) || !(s.omega[w] > p.wheel_speed_min)) continue;
     // Settled (EstimatorParams::free_rolling_settled): the road no longer
@@ -559,7 +563,7 @@ std::uint32_t TireForceEstimator::free_rolling(const SensorFrame& s, std::uint32
     // kFreeSettle (sedan, ice: still at slip -0.074 0.2 s after the release,
     // R Fx = 85 N m); the pseudo-measurement's slip bound |Fx| / (10 Fz) holds
     // only in the linear part of the curve, and that wheel is past the peak.
-    if (p.free_rolling_settled && p.wheel_radius * std::abs(x(Model::kFx + w)) >= p.free_rolling_torque) continue;
+    if (p.free_rolling_settled && (!settled_now || s.t - settled_since_[w] < p.free_rolling_settle)) continue;
     const double fz_static = 0.5 * p.mass * kGravity * (axle_of(w) == kFront ? p.b : p.a) / L;
     // The slip stiffness scales with the wheel's load: with the last
     // estimate's load where it is lower than the static one (never higher:

@@ -127,6 +127,7 @@ class TireForceEstimator {
   std::uint32_t stale_ = 0;
   double wheel_interval_ = 1e9;
   PerWheel<double> free_since_{-1.0, -1.0, -1.0, -1.0};
+  PerWheel<double> settled_since_{-1.0, -1.0, -1.0, -1.0};  // since when R |Fx_w| < free_rolling_torque (free_rolling_settled)
   PerWheel<bool> reads_zero_{};  // each wheel's last reading was 0 (below wheel_speed_min)
   PerWheel<double> last_reading_{};  // each wheel's last reading the sensor checks let through, rad/s
   PerWheel<double> force_noise_scale_{1.0, 1.0, 1.0, 1.0};  // s_w of the adaptive force noise

@@ -1219,6 +1219,62 @@ TEST(EstimatorOnPlant, ReleasedWheelOnIceIsNotTakenAsFreeRolling) {
   EXPECT_LT(coast[1], 0.1);
 }
 
+// A released wheel overshoots (free_rolling_settled's hold, README "settled
+// for a time"): after a lock the wheel spins up under its tire's force, runs
+// past the car's speed and is pulled back, so its force crosses zero on the
+// way, and for that one sample the road's torque R |Fx_w| is below
+// free_rolling_torque while the tire still carries hundreds of newtons (the
+// double lane change on mu 0.3, ESC on: the front-right released at 2.72 s,
+// Fx_true +532 N at the crossing, fused as free, vx 0.34 m/s high in one
+// update, a 45 ms false alarm). Here no other wheel is free: the rears are
+// driven at a constant speed, the front-left is braked lightly, and the
+// front-right is locked for 0.3 s and released, on mu 0.3 at 13 m/s.
+// Asserted with the key and its default hold: vx within 0.15 m/s and 3 of its
+// own sd from the release on. With no hold (free_rolling_settle_s 0) the
+// figures are printed.
+TEST(EstimatorOnPlant, AnOvershootingReleasedWheelIsNotTakenAsFreeRolling) {
+  PlantRun run;
+  run.mu = 0.3;
+  run.v0 = 13.0;
+  run.duration = 2.5;
+  run.driver = [](const TruthFrame& t) {
+    Actuation a;
+    a.drive_torque_cmd = std::max(0.0, 300.0 + 3000.0 * (13.0 - t.vx));
+    a.pressure_cmd[kFL] = t.t >= 0.5 ? bar_to_pa(10.0) : 0.0;
+    a.pressure_cmd[kFR] = t.t >= 1.0 && t.t < 1.3 ? bar_to_pa(80.0) : 0.0;
+    return a;
+  };
+  EstimatorParams hold = nominal();
+  hold.free_rolling_settled = true;
+  EstimatorParams no_hold = hold;
+  no_hold.free_rolling_settle = 0.0;
+  ASSERT_GT(hold.free_rolling_settle, 0.0);
+  run.estimators = {no_hold, hold};
+  const std::vector<Sample> out = simulate(run);
+  double worst[2] = {0.0, 0.0}, worst_z[2] = {0.0, 0.0}, deepest = 0.0, overshoot = 0.0;
+  for (const Sample& s : out) {
+    if (s.truth.t < 1.3) {
+      deepest = std::min(deepest, s.truth.kappa[kFR]);
+      continue;
+    }
+    overshoot = std::max(overshoot, s.truth.kappa[kFR]);
+    for (int k = 0; k < 2; ++k) {
+      const TireForceEstimate& e = s.est[k];
+      if (!e.valid) continue;
+      const double err = std::abs(e.vx - s.truth.vx);
+      worst[k] = std::max(worst[k], err);
+      worst_z[k] = std::max(worst_z[k], err / std::sqrt(e.vx_var));
+    }
+  }
+  std::printf("overshooting released wheel (slip %.3f at the lock, %+.3f after the release): max |vx error| %.3f m/s (%.1f sd) "
+              "with no hold, %.3f m/s (%.1f sd) with the %.3f s hold\n",
+              deepest, overshoot, worst[0], worst_z[0], worst[1], worst_z[1], hold.free_rolling_settle);
+  ASSERT_LT(deepest, -0.5);   // locked
+  ASSERT_GT(overshoot, 0.01);  // and past the car's speed after the release
+  EXPECT_LT(worst[1], 0.15);
+  EXPECT_LT(worst_z[1], 3.0);
+}
+
 // The quasi-static pitch of the ax channel (EstimatorParams::pitch_gain:
 // theta = -m_s h a_x / K_theta, springs only; the model without
 // pitch_dynamics) against the plant's body pitch in steady braking (50 bar,
@@ -1374,14 +1430,17 @@ TEST(EstimatorOnPlant, AStartBeforeTheFirstToothPeriodTakesTheWheelsAtTheCarsSpe
   }
 }
 
-TEST(EstimatorParams, FreeRollingSettledKeyParses) {
+TEST(EstimatorParams, FreeRollingSettledKeysParse) {
   EXPECT_FALSE(EstimatorParams{}.free_rolling_settled);
-  Json j = {{"free_rolling_settled", true}};
+  EXPECT_EQ(EstimatorParams{}.free_rolling_settle, 0.005);
+  Json j = {{"free_rolling_settled", true}, {"free_rolling_settle_s", 0.02}};
   JsonObject on(j, "s.json", "estimator");
   EstimatorParams p = nominal();
   parse_estimator_keys(on, &p);
   EXPECT_TRUE(p.free_rolling_settled);
-  expect_estimator_key_errors(nominal(), {Json{{"free_rolling_settled", 1.0}}});
+  EXPECT_EQ(p.free_rolling_settle, 0.02);
+  expect_estimator_key_errors(nominal(), {Json{{"free_rolling_settled", 1.0}}, Json{{"free_rolling_settle_s", -0.1}},
+                                          Json{{"free_rolling_settle_s", 11.0}}, Json{{"free_rolling_settle_s", "x"}}});
 }
 
 }  // namespace

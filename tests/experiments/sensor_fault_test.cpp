@@ -424,30 +424,59 @@ TEST(SensorFaultClosedLoop, GyroSaturationInATurn) {
 // speed, surface and controller) keep the health flag up on every estimate
 // sample while the car moves (vx >= kSlowSpeed): neither the filter's gate
 // nor a sensor check (sensor_health.hpp) holds a fault.
+struct HealthCount {
+  int n = 0, bad = 0;  // estimate samples while moving, and how many of them unhealthy
+  double first_bad = NAN;
+};
+
+HealthCount count_unhealthy(const std::string& name, const std::vector<Override>& ov) {
+  const Scenario s = load_scenario(kSrc + "/experiments/scenarios/" + name + ".json", ov);
+  RunOptions opt;
+  opt.cache = &cache();
+  const RunResult r = run_scenario(s, opt);
+  const CsvTable sig = parse_csv(r.signals.text(), "signals.csv");
+  const auto& t = sig.col("t");
+  const auto& healthy = sig.col("est_healthy");
+  const auto& vx = sig.col("vx_true");
+  HealthCount c;
+  for (std::size_t i = 0; i < sig.rows(); ++i) {
+    if (std::isnan(healthy[i]) || vx[i] < kSlowSpeed) continue;
+    ++c.n;
+    if (healthy[i] == 0.0 && c.bad++ == 0) c.first_bad = t[i];
+  }
+  return c;
+}
+
 TEST(SensorFaultClosedLoop, NoFalseAlarmWithoutFaults) {
   for (const char* name : {"brake_dry", "brake_ice", "brake_split", "sine_with_dwell", "double_lane_change"}) {
     SCOPED_TRACE(name);
-    const Scenario s = load_scenario(kSrc + "/experiments/scenarios/" + name + ".json", {});
-    RunOptions opt;
-    opt.cache = &cache();
-    const RunResult r = run_scenario(s, opt);
-    const CsvTable sig = parse_csv(r.signals.text(), "signals.csv");
-    const auto& t = sig.col("t");
-    const auto& healthy = sig.col("est_healthy");
-    const auto& vx = sig.col("vx_true");
-    int n = 0, bad = 0;
-    double first_bad = NAN;
-    for (std::size_t i = 0; i < sig.rows(); ++i) {
-      if (std::isnan(healthy[i]) || vx[i] < kSlowSpeed) continue;
-      ++n;
-      if (healthy[i] == 0.0) {
-        if (bad++ == 0) first_bad = t[i];
-      }
-    }
-    std::printf("%s: %d estimate samples while moving, %d unhealthy (first at %.3f s)\n", name, n, bad, first_bad);
-    EXPECT_GT(n, 100);
-    EXPECT_EQ(bad, 0) << "first at " << first_bad << " s";
+    const HealthCount c = count_unhealthy(name, {});
+    std::printf("%s: %d estimate samples while moving, %d unhealthy (first at %.3f s)\n", name, c.n, c.bad, c.first_bad);
+    EXPECT_GT(c.n, 100);
+    EXPECT_EQ(c.bad, 0) << "first at " << c.first_bad << " s";
   }
+}
+
+// The same with estimator.free_rolling_settled on (off by default), where the
+// double lane change on mu 0.3 had a 45 ms false alarm: the ESC-released
+// front-right overshoots, its estimated force crosses zero, and for that one
+// sample it was fused as free rolling (vx 0.34 m/s high in one update). The
+// settling hold (free_rolling_settle_s, 5 ms) keeps it out. Without the hold
+// the count is printed.
+TEST(SensorFaultClosedLoop, NoFalseAlarmWithFreeRollingSettled) {
+  const std::vector<Override> on{{"estimator.free_rolling_settled", "true"}};
+  for (const char* name : {"brake_dry", "brake_ice", "brake_split", "sine_with_dwell", "double_lane_change"}) {
+    SCOPED_TRACE(name);
+    const HealthCount c = count_unhealthy(name, on);
+    std::printf("%s, free_rolling_settled: %d estimate samples while moving, %d unhealthy (first at %.3f s)\n", name, c.n, c.bad,
+                c.first_bad);
+    EXPECT_GT(c.n, 100);
+    EXPECT_EQ(c.bad, 0) << "first at " << c.first_bad << " s";
+  }
+  std::vector<Override> no_hold = on;
+  no_hold.push_back({"estimator.free_rolling_settle_s", "0"});
+  const HealthCount c = count_unhealthy("double_lane_change", no_hold);
+  std::printf("double_lane_change, free_rolling_settled without the hold: %d unhealthy (first at %.3f s)\n", c.bad, c.first_bad);
 }
 
 TEST(SensorFaultClosedLoop, FaultRunIsBitwiseRepeatable) {

@@ -1172,6 +1172,17 @@ TEST(EstimatorOnPlant, FreeRollingSlipAndSpeedUnbiasedOnThreeVehicles) {
 namespace griplab {
 namespace {
 
+// The largest |vx error| of an estimate against the truth, and the largest
+// in units of the estimate's own sd, over the samples added.
+struct VxErrorMax {
+  double abs = 0.0, sd = 0.0;
+  void add(const TireForceEstimate& e, double vx_true) {
+    const double err = std::abs(e.vx - vx_true);
+    abs = std::max(abs, err);
+    sd = std::max(sd, err / std::sqrt(e.vx_var));
+  }
+};
+
 // Released wheels on ice (icevx): a wheel dumped from deep slip recovers
 // under its tire's force alone, which on mu 0.1 is a few hundred newtons, so
 // 0.2 s after its release (kFreeSettle) it can still be far from free
@@ -1197,30 +1208,27 @@ TEST(EstimatorOnPlant, ReleasedWheelOnIceIsNotTakenAsFreeRolling) {
   settled.free_rolling_settled = true;
   run.estimators = {nominal(), settled};
   const std::vector<Sample> out = simulate(run);
-  double worst[2] = {0.0, 0.0}, worst_z[2] = {0.0, 0.0}, coast[2] = {0.0, 0.0}, deepest = 0.0;
+  VxErrorMax worst[2], coast[2];
+  double deepest = 0.0;
   for (const Sample& s : out) {
     for (int w = 0; w < kNumWheels; ++w) deepest = std::min(deepest, s.truth.kappa[w]);
     for (int k = 0; k < 2; ++k) {
-      const TireForceEstimate& e = s.est[k];
-      if (!e.valid) continue;
-      const double err = std::abs(e.vx - s.truth.vx);
-      if (s.truth.t < 0.8) coast[k] = std::max(coast[k], err);
-      if (s.truth.t < 1.0) continue;
-      worst[k] = std::max(worst[k], err);
-      worst_z[k] = std::max(worst_z[k], err / std::sqrt(e.vx_var));
+      if (!s.est[k].valid) continue;
+      if (s.truth.t < 0.8) coast[k].add(s.est[k], s.truth.vx);
+      if (s.truth.t >= 1.0) worst[k].add(s.est[k], s.truth.vx);
     }
   }
   std::printf("released wheels on ice (deepest slip %.3f): max |vx error| %.3f m/s (%.1f sd) without, %.3f m/s (%.1f sd) with "
               "free_rolling_settled; coasting %.3f / %.3f m/s\n",
-              deepest, worst[0], worst_z[0], worst[1], worst_z[1], coast[0], coast[1]);
+              deepest, worst[0].abs, worst[0].sd, worst[1].abs, worst[1].sd, coast[0].abs, coast[1].abs);
   ASSERT_LT(deepest, -0.1);  // the pulses take the wheels past the peak
-  EXPECT_LT(worst[1], 0.15);
-  EXPECT_LT(worst_z[1], 3.0);
-  EXPECT_LT(coast[1], 0.1);
+  EXPECT_LT(worst[1].abs, 0.15);
+  EXPECT_LT(worst[1].sd, 3.0);
+  EXPECT_LT(coast[1].abs, 0.1);
 }
 
-// A released wheel overshoots (free_rolling_settled's hold, README "settled
-// for a time"): after a lock the wheel spins up under its tire's force, runs
+// A released wheel overshoots (free_rolling_settle_s; docs/estimation-journal.md,
+// "free_rolling_settled with a settling hold"): after a lock the wheel spins up under its tire's force, runs
 // past the car's speed and is pulled back, so its force crosses zero on the
 // way, and for that one sample the road's torque R |Fx_w| is below
 // free_rolling_torque while the tire still carries hundreds of newtons (the
@@ -1251,28 +1259,24 @@ TEST(EstimatorOnPlant, AnOvershootingReleasedWheelIsNotTakenAsFreeRolling) {
   ASSERT_GT(hold.free_rolling_settle, 0.0);
   run.estimators = {no_hold, hold};
   const std::vector<Sample> out = simulate(run);
-  double worst[2] = {0.0, 0.0}, worst_z[2] = {0.0, 0.0}, deepest = 0.0, overshoot = 0.0;
+  VxErrorMax worst[2];
+  double deepest = 0.0, overshoot = 0.0;
   for (const Sample& s : out) {
     if (s.truth.t < 1.3) {
       deepest = std::min(deepest, s.truth.kappa[kFR]);
       continue;
     }
     overshoot = std::max(overshoot, s.truth.kappa[kFR]);
-    for (int k = 0; k < 2; ++k) {
-      const TireForceEstimate& e = s.est[k];
-      if (!e.valid) continue;
-      const double err = std::abs(e.vx - s.truth.vx);
-      worst[k] = std::max(worst[k], err);
-      worst_z[k] = std::max(worst_z[k], err / std::sqrt(e.vx_var));
-    }
+    for (int k = 0; k < 2; ++k)
+      if (s.est[k].valid) worst[k].add(s.est[k], s.truth.vx);
   }
   std::printf("overshooting released wheel (slip %.3f at the lock, %+.3f after the release): max |vx error| %.3f m/s (%.1f sd) "
               "with no hold, %.3f m/s (%.1f sd) with the %.3f s hold\n",
-              deepest, overshoot, worst[0], worst_z[0], worst[1], worst_z[1], hold.free_rolling_settle);
+              deepest, overshoot, worst[0].abs, worst[0].sd, worst[1].abs, worst[1].sd, hold.free_rolling_settle);
   ASSERT_LT(deepest, -0.5);   // locked
   ASSERT_GT(overshoot, 0.01);  // and past the car's speed after the release
-  EXPECT_LT(worst[1], 0.15);
-  EXPECT_LT(worst_z[1], 3.0);
+  EXPECT_LT(worst[1].abs, 0.15);
+  EXPECT_LT(worst[1].sd, 3.0);
 }
 
 // The quasi-static pitch of the ax channel (EstimatorParams::pitch_gain:

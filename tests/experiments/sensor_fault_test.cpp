@@ -420,10 +420,11 @@ TEST(SensorFaultClosedLoop, GyroSaturationInATurn) {
   GRIPLAB_TARGETS_DONE();
 }
 
-// No false alarm: fault-free runs of the scenario library (each with its own
-// speed, surface and controller) keep the health flag up on every estimate
-// sample while the car moves (vx >= kSlowSpeed): neither the filter's gate
-// nor a sensor check (sensor_health.hpp) holds a fault.
+// The fault-free scenarios the false-alarm tests run (each with its own speed,
+// surface and controller), and one run's count of estimate samples while the
+// car moves (vx >= kSlowSpeed) and of those not healthy.
+const char* const kFaultFreeScenarios[] = {"brake_dry", "brake_ice", "brake_split", "sine_with_dwell", "double_lane_change"};
+
 struct HealthCount {
   int n = 0, bad = 0;  // estimate samples while moving, and how many of them unhealthy
   double first_bad = NAN;
@@ -447,8 +448,12 @@ HealthCount count_unhealthy(const std::string& name, const std::vector<Override>
   return c;
 }
 
+// No false alarm: fault-free runs of the scenario library (each with its own
+// speed, surface and controller) keep the health flag up on every estimate
+// sample while the car moves (vx >= kSlowSpeed): neither the filter's gate
+// nor a sensor check (sensor_health.hpp) holds a fault.
 TEST(SensorFaultClosedLoop, NoFalseAlarmWithoutFaults) {
-  for (const char* name : {"brake_dry", "brake_ice", "brake_split", "sine_with_dwell", "double_lane_change"}) {
+  for (const char* name : kFaultFreeScenarios) {
     SCOPED_TRACE(name);
     const HealthCount c = count_unhealthy(name, {});
     std::printf("%s: %d estimate samples while moving, %d unhealthy (first at %.3f s)\n", name, c.n, c.bad, c.first_bad);
@@ -465,7 +470,7 @@ TEST(SensorFaultClosedLoop, NoFalseAlarmWithoutFaults) {
 // the count is printed.
 TEST(SensorFaultClosedLoop, NoFalseAlarmWithFreeRollingSettled) {
   const std::vector<Override> on{{"estimator.free_rolling_settled", "true"}};
-  for (const char* name : {"brake_dry", "brake_ice", "brake_split", "sine_with_dwell", "double_lane_change"}) {
+  for (const char* name : kFaultFreeScenarios) {
     SCOPED_TRACE(name);
     const HealthCount c = count_unhealthy(name, on);
     std::printf("%s, free_rolling_settled: %d estimate samples while moving, %d unhealthy (first at %.3f s)\n", name, c.n, c.bad,

@@ -130,6 +130,7 @@ void parse_friction_keys(JsonObject& j, FrictionParams* p) {
   p->use_longitudinal = j.boolean_or("use_longitudinal", p->use_longitudinal);
   p->use_lateral = j.boolean_or("use_lateral", p->use_lateral);
   p->pool_locked_wheels = j.boolean_or("pool_locked_wheels", p->pool_locked_wheels);
+  p->slip_sign_gate = j.boolean_or("slip_sign_gate", p->slip_sign_gate);
   p->confident_width = j.positive_or("confident_width", p->confident_width);
   p->min_excitation = j.nonnegative_or("min_excitation", p->min_excitation);
   p->lower_bound_loss = j.nonnegative_or("lower_bound_loss", p->lower_bound_loss);
@@ -940,6 +941,17 @@ bool FrictionEstimator::likelihood(int w, const TireForceEstimate& est, bool evi
     // axle Fy pair (measured: +2 kN per front wheel, sd 0.3 kN, on a
     // straight stop with all four locked).
     use_y = params_.use_lateral && std::isfinite(est.fy[w]) && !pooled_[w];
+  }
+  if (params_.slip_sign_gate) {
+    // FrictionParams::slip_sign_gate: the force's sign against the slip's
+    // (Fx with kappa, Fy against alpha), each significant at 3 sd.
+    const double off = params_.offset_error_rel * fz, sf = params_.force_sigma_floor_n;
+    auto contradicts = [&](double slip, double slip_var, double f, double f_var) {
+      return slip * f < 0.0 && slip * slip > 9.0 * std::max(finite_or(slip_var, 0.0), 0.0) &&
+             f * f > 9.0 * (std::max(finite_or(f_var, 0.0), 0.0) + sf * sf + off * off);
+    };
+    if (use_x && contradicts(kappa, est.kappa_var[w], fx, fx_var)) use_x = false;
+    if (use_y && contradicts(-alpha, est.alpha_var[w], est.fy[w], est.fy_var[w])) use_y = false;
   }
   if (!use_x && !use_y) {
     std::fill_n(ll, n, 0.0f);

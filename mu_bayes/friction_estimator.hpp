@@ -88,6 +88,18 @@ struct FrictionParams {
   // share of that sum by the nominal sliding forces of one road (the
   // locked wheels taken to be on one road). false: on the EKBF's own Fx.
   bool pool_locked_wheels = true;
+  // Slip-sign gate: a direction whose force and slip have opposite signs,
+  // each beyond three of its standard deviations (the force's with the
+  // floor and the zero-slip offset of the likelihood), gives no evidence.
+  // No hypothesis explains a braking force at a positive slip (Fx and kappa
+  // have one sign on every Magic Formula curve; Fy is against alpha), yet
+  // the normalised likelihood moves the posterior on it, to wherever the
+  // likelihood's variances make the residual least unlikely. It happens where the
+  // kinematic slip is not the contact patch's: a wheel spinning up after an
+  // ABS dump turns at +0.14..+0.18 kinematic slip while its carcass still
+  // brakes at -4 kN (brake_in_turn on dry: the belief fell to a confident
+  // 0.18 in 5 ms; README, "The slip-sign gate") [slip_sign_gate].
+  bool slip_sign_gate = false;
   // Output.
   double confident_width = 0.15;     // 90 % interval narrower than this ...
   double min_excitation = 3.0;       // ... and recent evidence (nats) above this -> confident

@@ -45,10 +45,13 @@ double sum_posterior(const FrictionEstimator& e, int w) {
 TEST(FrictionParams, ParsesKeysAndRejectsUnknownOnes) {
   FrictionParams p;
   EXPECT_TRUE(p.pool_locked_wheels);
-  Json j = parse_json_text(R"({"mu_step": 0.02, "memory_s": 2.0, "use_lateral": false, "pool_locked_wheels": false})", "s.json");
+  EXPECT_FALSE(p.slip_sign_gate);
+  Json j = parse_json_text(R"({"mu_step": 0.02, "memory_s": 2.0, "use_lateral": false, "pool_locked_wheels": false, "slip_sign_gate": true})",
+                           "s.json");
   JsonObject o(j, "s.json", "friction");
   parse_friction_keys(o, &p);
   EXPECT_FALSE(p.pool_locked_wheels);
+  EXPECT_TRUE(p.slip_sign_gate);
   EXPECT_DOUBLE_EQ(p.mu_step, 0.02);
   EXPECT_DOUBLE_EQ(p.memory_s, 2.0);
   EXPECT_FALSE(p.use_lateral);
@@ -1156,6 +1159,48 @@ namespace {
 // before the lock) the one-road share is refused and the locked wheels give
 // no evidence: their own posteriors follow pure forgetting, exactly those of
 // an estimator given no evidence at all.
+// The slip-sign gate (FrictionParams::slip_sign_gate): a braking force at a
+// positive kinematic slip (a wheel spinning up after a dump while its carcass
+// still brakes: brake_in_turn, kappa +0.18 at Fx -4 kN) is explained by no
+// hypothesis of the Magic Formula bank, but without the gate the normalised
+// likelihood still sharpens the posterior on it; with the gate the sample
+// gives no evidence (the posterior stays the uniform prior, exactly), while
+// the same force at a negative slip still does.
+TEST_F(SyntheticTire, ABrakingForceAtAPositiveSlipGivesNoEvidenceWithTheSlipSignGate) {
+  FrictionParams p;
+  p.memory_s = 0.0;
+  p.transition_rate_hz = 0.0;
+  p.use_lateral = false;
+  p.track_mismatch_prob = 1.0;  // each wheel on its own evidence
+  FrictionParams gated = p;
+  gated.slip_sign_gate = true;
+  FrictionEstimator off(*bank_, p), on(*bank_, gated), on_consistent(*bank_, gated);
+  TireForceEstimate e = base_estimate();
+  for (int w = 0; w < kNumWheels; ++w) {
+    e.fx[w] = -4000.0;
+    e.fx_var[w] = 150.0 * 150.0;
+    e.kappa[w] = 0.18;
+    e.kappa_var[w] = 1e-5;
+  }
+  TireForceEstimate c = e;
+  for (int w = 0; w < kNumWheels; ++w) c.kappa[w] = -0.18;
+  for (int i = 0; i < 20; ++i) {
+    off.update(e, kDt);
+    on.update(e, kDt);
+    on_consistent.update(c, kDt);
+  }
+  const int n = on.bank().size();
+  for (int h = 0; h < n; ++h) EXPECT_NEAR(on.posterior(kFL)[h], 1.0 / n, 1e-12);
+  EXPECT_EQ(on.excitation(kFL), 0.0);
+  // Without the gate the same samples sharpen the posterior (here upwards:
+  // the model-error variance grows with the predicted force, so the large
+  // residual is least unlikely under the largest forces).
+  const WheelFriction& b = off.belief().wheel[kFL];
+  EXPECT_LT(b.mu_hi - b.mu_lo, 0.3);
+  EXPECT_GT(on_consistent.belief().wheel[kFL].mu_mean, 0.8);  // -4 kN at -0.18 on 4 kN: about mu 1
+  EXPECT_LT(on_consistent.belief().wheel[kFL].mu_hi - on_consistent.belief().wheel[kFL].mu_lo, 0.3);
+}
+
 TEST_F(SyntheticTire, LockedWheelsAreScoredOnTheirShareOfTheObservableSum) {
   const HypothesisBank& bank = **bank_;
   const PerWheel<double> fz = {4000.0, 4000.0, 1500.0, 1500.0};

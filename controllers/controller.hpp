@@ -62,7 +62,7 @@ inline bool is_oracle(TcsMode m) { return m == TcsMode::kOracle; }
 inline bool is_oracle(EscMode m) { return m == EscMode::kOracle; }
 
 // Every threshold and gain, with its default. JSON key in brackets (the
-// scenario's "controller" object); docs/controllers.md says where each comes
+// scenario's "controller" object); README.md ("Controllers") says where each comes
 // from.
 struct ControllerParams {
   AbsMode abs = AbsMode::kOff;  // [abs]

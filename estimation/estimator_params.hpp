@@ -103,7 +103,7 @@ struct EstimatorParams {
   // static m a_x h / L and the quasi-static pitch. Off by default: the loads
   // are right at the brake onset with it, but the closed loop downstream
   // (friction belief, peak-aware ABS) gets worse under sensor faults and
-  // braking in a turn (README, /tmp/docs/dry.md). With it on, use
+  // braking in a turn (docs/estimation-journal.md, "The pitch model on split friction, re-measured"). With it on, use
   // loaded_radius_lever too: the static transfer's front loads were about
   // 2.5 % low and cancelled the kinematic lever's low front |Fx| in |Fx| / Fz;
   // with the model's right loads only the lever removes that error (the

@@ -8,7 +8,7 @@
 // sigma^2 for white noise; linear trends and a constant bias cancel), robustly
 // sigma = 1.4826 MAD(d) / sqrt(6). Quantisation adds q^2/12 (not removed).
 // Wheel speeds: noise proportional to speed in a tooth-wheel sensor, so the
-// value is for the segment's speed (documented in docs/estimate.md).
+// value is for the segment's speed (README.md, "Noise identification").
 //
 // Process noise: innovation-based maximum likelihood. With the identified R
 // (or, with sensor_noise = false, the R of `base`: the sensor specification),

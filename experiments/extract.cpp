@@ -1,4 +1,4 @@
-// Force-slip extraction and Magic Formula fit (see extract.hpp, docs/extract.md).
+// Force-slip extraction and Magic Formula fit (see extract.hpp, README.md ("Tire characterisation from estimates")).
 #include "experiments/extract.hpp"
 
 #include <algorithm>

@@ -6,7 +6,7 @@
 // the plant's tire, the front wheels' aligning-moment estimate against truth.
 //
 // Units: SI (N, N m, rad, slip ratio, s). Forces in each wheel's frame, ISO-W
-// signs (Fy < 0 for alpha > 0). See docs/extract.md for every threshold.
+// signs (Fy < 0 for alpha > 0). See README.md ("Tire characterisation from estimates") for every threshold.
 #pragma once
 
 #include <array>

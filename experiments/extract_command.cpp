@@ -5,7 +5,7 @@
 // (signals.csv) or an offline estimate's (estimates.csv) output; writes
 // extract.json, fitted.tir, samples.csv, rig.json into --out (default DIR).
 // The nominal tire: --tire, else the vehicle's (--vehicle, else the vehicle
-// named by DIR/scenario.json). See docs/extract.md.
+// named by DIR/scenario.json). See README.md ("Tire characterisation from estimates").
 #include <CLI/CLI.hpp>
 
 #include <cstdio>

@@ -1,5 +1,5 @@
 // griplab plot DIR [--recursive]: PNG plots of a run, comparison, campaign or
-// extract directory (docs/plot.md).
+// extract directory (README.md, "griplab plot").
 //
 // The plotting is done by experiments/plot/griplab_plot.py (matplotlib, Agg
 // backend) run with /usr/bin/python3, Debian's interpreter, so that Debian's

@@ -4,7 +4,7 @@
 // brake pressure and speed) from the log's initial speed, writes the run as
 // griplab run does, and replay.csv / replay.json: measured against simulated
 // yaw rate, lateral acceleration, speed and wheel speeds (RMSE, correlation).
-// See experiments/replay.hpp and docs/extract.md.
+// See experiments/replay.hpp and README.md ("Tire characterisation from estimates").
 #include <CLI/CLI.hpp>
 
 #include <cmath>

@@ -23,7 +23,7 @@
 // bounds the confidence a persistent model error can build and lets the
 // posterior follow a change of surface. Where all hypotheses predict the same
 // force within s2 (linear region, coasting) the l_h are equal and the
-// posterior does not sharpen. docs/mu_bayes.md gives the derivation, every
+// posterior does not sharpen. README.md ("Bayesian road-friction identification") gives the derivation, every
 // key and its default, and measured figures.
 //
 // Units: N, rad, s; mu is the road friction factor (SPEC: 1.0 = the road the
@@ -142,7 +142,7 @@ struct FrictionParams {
 // Front-wheel posteriors kept for the same-track delay (samples of update()).
 inline constexpr int kTrackHistory = 256;
 
-// Reads the scenario's "friction" object (keys as in docs/mu_bayes.md, e.g.
+// Reads the scenario's "friction" object (keys as in README.md ("Bayesian road-friction identification"), e.g.
 // "mu_step", "memory_s"); keys not given keep their defaults; an unknown key
 // or an inconsistent value is an InputError naming the key.
 void parse_friction_keys(JsonObject& j, FrictionParams* p);

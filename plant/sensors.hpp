@@ -93,7 +93,7 @@ struct SensorConfig {
   std::vector<SensorFault> faults;  // injected faults, in the order they apply
 };
 
-// Parses the scenario's "sensors" object (keys in docs/plant.md); unknown
+// Parses the scenario's "sensors" object (keys in README.md ("The truth plant")); unknown
 // keys and bad values are InputErrors naming the key.
 SensorConfig parse_sensor_config(JsonObject& sensors);
 

@@ -17,7 +17,7 @@
 // deflection (relaxation-length) states, the normal load from the tire's
 // vertical stiffness and damping (>= 0), and Magic Formula forces and moments
 // at the contact point with the road friction under that wheel.
-// Equations: docs/plant.md. Units SI; frames as in common/frames.hpp.
+// Equations: README.md ("The truth plant"). Units SI; frames as in common/frames.hpp.
 #pragma once
 
 #include <memory>

@@ -3,7 +3,7 @@
 // MF 6.1 / 6.2 .tir files). Pure and combined slip Fx, Fy, Mz; Mx, My where
 // the file has their coefficients; load, camber and (6.1/6.2) pressure
 // dependence. No turn slip (phi = 0), no low-speed blending (the plant's
-// transient slip model handles standstill). See docs/tire.md.
+// transient slip model handles standstill). See README.md, "Tire model".
 //
 // Units: N, N m, m, rad, m/s, Pa. Frame: ISO-W of the .tir convention
 // (Fy < 0 for alpha > 0). kappa = -(Vx - omega Re)/|Vx|; alpha = atan(Vsy/|Vx|).
@@ -33,7 +33,7 @@ struct RoadScale {
 // The road family shared by the plant (truth) and mu_bayes (nominal model):
 // a road of friction factor mu also scales the slip stiffness by
 // stiffness_for_mu(mu) = sqrt(mu) (mu > 0; 0 for mu <= 0), so the slip of
-// peak force falls on snow and ice roughly as sqrt(mu) (docs/tire.md).
+// peak force falls on snow and ice roughly as sqrt(mu) (README.md, "Tire model").
 double stiffness_for_mu(double mu);
 inline RoadScale road_for_mu(double mu) { return RoadScale{mu, stiffness_for_mu(mu)}; }
 

@@ -38,7 +38,7 @@
 // prior allows.
 //
 // Units: N, rad, slip ratio; forces in the ISO-W frame of the .tir (Fy < 0
-// for alpha > 0 on a tire not mirrored). See docs/extract.md.
+// for alpha > 0 on a tire not mirrored). See README.md, "Tire characterisation from estimates".
 #pragma once
 
 #include <string>

@@ -274,7 +274,7 @@ TirFile parse_tir_text(const std::string& text, const std::string& origin) {
   positive("UNLOADED_RADIUS");
   positive("LONGVL");
 
-  // Defaults of keys the file does not give (docs/tire.md).
+  // Defaults of keys the file does not give (README.md, "Tire model").
   for (const auto& k : tir_model_keys()) {
     if (t.has(k)) continue;
     if (is_scaling_key(k)) t.set(k, k == "LMUV" ? 0.0 : 1.0);

@@ -6,7 +6,7 @@
 // skipped). A malformed line is an InputError "file:line: what". A key the
 // model does not use is listed once in unused_keys, not fatal; a coefficient
 // the file does not give is 0, as MF tools do, except the scaling factors L*
-// (1; LMUV 0) and Q_RE0 (1) (docs/tire.md).
+// (1; LMUV 0) and Q_RE0 (1) (README.md, "Tire model").
 #pragma once
 
 #include <string>

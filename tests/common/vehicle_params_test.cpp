@@ -1,5 +1,5 @@
 // VehicleParams: the default vehicle loads; every derived default equals the
-// formula documented in common/vehicle_params.hpp and docs/common.md; static
+// formula documented in common/vehicle_params.hpp and README.md ("Conventions, files and the vehicle file"); static
 // loads balance the weight and the pitch moment; bad files give the exact
 // one-line messages.
 #include "common/vehicle_params.hpp"

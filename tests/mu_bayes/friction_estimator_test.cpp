@@ -690,7 +690,7 @@ void braking_case(const MagicFormula& nominal, const MagicFormula& truth,
         }
       }
       // At least 95 % of the samples within tol (the worst case is printed:
-      // docs/mu_bayes.md reports it; it exceeds tol in some seeds).
+      // README.md ("Bayesian road-friction identification") reports it; it exceeds tol in some seeds).
       EXPECT_GE(double(within) / n_after, 0.95) << name << " mu " << mu << " seed " << seed;
       EXPECT_LE(worst, 2.5 * tol) << name << " mu " << mu << " seed " << seed;
       EXPECT_TRUE(out.back().wf[kFL].confident) << name << " mu " << mu;

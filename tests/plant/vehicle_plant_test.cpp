@@ -414,7 +414,7 @@ bool all_finite(const TruthFrame& t) {
   return ok;
 }
 
-// Property: 2000 short random runs inside the documented ranges (docs/plant.md:
+// Property: 2000 short random runs inside the documented ranges (README.md, "The truth plant":
 // dt 0.5, 1 or 2 ms, mu 0.05..1.2 with random patches, speed 0..50 m/s, mass 0.8..1.4 x, steering
 // wheel +-8 rad, pressures 0..max, drive torque -0.3..1 x max, held for random
 // 20..80 ms) never produce NaN, Inf or a negative normal load.

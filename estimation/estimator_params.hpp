@@ -223,9 +223,9 @@ struct EstimatorParams {
   // wheel released from deep slip on ice, still spinning up under its small
   // tire force 0.2 s after the release (slip -0.074), was fused as free
   // rolling and pulled vx 0.53 m/s low in two samples, with a reported sd of
-  // 0.13 m/s (README, icevx). Off by default: with it the gyro saturation
-  // in a turn misses its target (README, "`free_rolling_settled` with a
-  // settling hold") [free_rolling_settled].
+  // 0.13 m/s (docs/estimation-journal.md, icevx). Off by default: with it
+  // the gyro saturation in a turn misses its target (docs/estimation-journal.md,
+  // "free_rolling_settled with a settling hold") [free_rolling_settled].
   bool free_rolling_settled = false;
   // ... and for at least this long (s): a wheel spinning up after a release
   // overshoots, and its estimated force crosses zero on the way, below the

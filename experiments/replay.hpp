@@ -9,7 +9,7 @@
 // degrees): the mapping's max_step marks them absent (log_io), the profile
 // bridges the gaps linearly, samples beyond two turns (720 deg) are dropped, then a 21-sample (0.2 s at 100 Hz) running median removes what is
 // left. Units: SI; the maneuver keys as SPEC (log and mapping paths relative
-// to the scenario file). See README.md ("Tire characterisation from estimates") "Replay".
+// to the scenario file). See README.md, "Replay" (under "Tire characterisation from estimates").
 #pragma once
 
 #include <string>

@@ -1,6 +1,6 @@
 // Bayesian road-friction identification (Ray, ACC 1995; Automatica 33(10)
-// 1997). See friction_estimator.hpp for the equations and README.md ("Bayesian road-friction identification")
-// for the reasoning behind each term.
+// 1997). See friction_estimator.hpp for the equations and README.md,
+// "Bayesian road-friction identification", for the reasoning behind each term.
 #include "mu_bayes/friction_estimator.hpp"
 
 #include <algorithm>

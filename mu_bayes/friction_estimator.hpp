@@ -23,8 +23,9 @@
 // bounds the confidence a persistent model error can build and lets the
 // posterior follow a change of surface. Where all hypotheses predict the same
 // force within s2 (linear region, coasting) the l_h are equal and the
-// posterior does not sharpen. README.md ("Bayesian road-friction identification") gives the derivation, every
-// key and its default, and measured figures.
+// posterior does not sharpen. README.md, "Bayesian road-friction
+// identification", gives the derivation, every key and its default, and
+// measured figures.
 //
 // Units: N, rad, s; mu is the road friction factor (SPEC: 1.0 = the road the
 // tire file was measured on). Lateral: per wheel with the EKBF's normal-load
@@ -94,11 +95,12 @@ struct FrictionParams {
   // No hypothesis explains a braking force at a positive slip (Fx and kappa
   // have one sign on every Magic Formula curve; Fy is against alpha), yet
   // the normalised likelihood moves the posterior on it, to wherever the
-  // likelihood's variances make the residual least unlikely. It happens where the
-  // kinematic slip is not the contact patch's: a wheel spinning up after an
-  // ABS dump turns at +0.14..+0.18 kinematic slip while its carcass still
-  // brakes at -4 kN (brake_in_turn on dry: the belief fell to a confident
-  // 0.18 in 5 ms; README, "The slip-sign gate") [slip_sign_gate].
+  // likelihood's variances make the residual least unlikely. It happens
+  // where the kinematic slip is not the contact patch's: a wheel spinning up
+  // after an ABS dump turns at +0.14..+0.18 kinematic slip while its carcass
+  // still brakes at -4 kN (brake_in_turn on dry: the belief fell 1.26 ->
+  // 0.18 in 10 ms; docs/friction-journal.md, "The slip-sign gate")
+  // [slip_sign_gate].
   bool slip_sign_gate = false;
   // Output.
   double confident_width = 0.15;     // 90 % interval narrower than this ...
@@ -142,8 +144,8 @@ struct FrictionParams {
 // Front-wheel posteriors kept for the same-track delay (samples of update()).
 inline constexpr int kTrackHistory = 256;
 
-// Reads the scenario's "friction" object (keys as in README.md ("Bayesian road-friction identification"), e.g.
-// "mu_step", "memory_s"); keys not given keep their defaults; an unknown key
+// Reads the scenario's "friction" object (keys as in README.md, "Bayesian
+// road-friction identification", e.g. "mu_step", "memory_s"); keys not given keep their defaults; an unknown key
 // or an inconsistent value is an InputError naming the key.
 void parse_friction_keys(JsonObject& j, FrictionParams* p);
 // Checks a FrictionParams (grid size within kMaxFrictionHypotheses, positive

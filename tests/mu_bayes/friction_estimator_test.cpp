@@ -690,7 +690,8 @@ void braking_case(const MagicFormula& nominal, const MagicFormula& truth,
         }
       }
       // At least 95 % of the samples within tol (the worst case is printed:
-      // README.md ("Bayesian road-friction identification") reports it; it exceeds tol in some seeds).
+      // README.md, "Bayesian road-friction identification", reports it; it
+      // exceeds tol in some seeds).
       EXPECT_GE(double(within) / n_after, 0.95) << name << " mu " << mu << " seed " << seed;
       EXPECT_LE(worst, 2.5 * tol) << name << " mu " << mu << " seed " << seed;
       EXPECT_TRUE(out.back().wf[kFL].confident) << name << " mu " << mu;
@@ -1148,17 +1149,6 @@ TEST(FrictionEstimator, Avx2LoopsGiveTheSameBitsAsTheGenericOnes) {
 namespace griplab {
 namespace {
 
-// Locked wheels (TireForceEstimate::locked): their own fx and fy are not
-// observable (here set to the kind of values the EKBF drifts to: +9 kN on a
-// braked wheel, an axle Fy pair of 2 kN, with collapsed variances), only
-// the sum of their Fx is. Each is scored on its share of that sum by the
-// nominal sliding forces: on one road of mu 0.4 every wheel's belief goes to
-// 0.4 (the shares are the bank's own curves, so the fixed point is exact up
-// to the grid). Without pooling the drifted forces drive the belief away
-// (the test can fail). On split friction (beliefs confident at 0.9 and 0.2
-// before the lock) the one-road share is refused and the locked wheels give
-// no evidence: their own posteriors follow pure forgetting, exactly those of
-// an estimator given no evidence at all.
 // The slip-sign gate (FrictionParams::slip_sign_gate): a braking force at a
 // positive kinematic slip (a wheel spinning up after a dump while its carcass
 // still brakes: brake_in_turn, kappa +0.18 at Fx -4 kN) is explained by no
@@ -1201,6 +1191,17 @@ TEST_F(SyntheticTire, ABrakingForceAtAPositiveSlipGivesNoEvidenceWithTheSlipSign
   EXPECT_LT(on_consistent.belief().wheel[kFL].mu_hi - on_consistent.belief().wheel[kFL].mu_lo, 0.3);
 }
 
+// Locked wheels (TireForceEstimate::locked): their own fx and fy are not
+// observable (here set to the kind of values the EKBF drifts to: +9 kN on a
+// braked wheel, an axle Fy pair of 2 kN, with collapsed variances), only
+// the sum of their Fx is. Each is scored on its share of that sum by the
+// nominal sliding forces: on one road of mu 0.4 every wheel's belief goes to
+// 0.4 (the shares are the bank's own curves, so the fixed point is exact up
+// to the grid). Without pooling the drifted forces drive the belief away
+// (the test can fail). On split friction (beliefs confident at 0.9 and 0.2
+// before the lock) the one-road share is refused and the locked wheels give
+// no evidence: their own posteriors follow pure forgetting, exactly those of
+// an estimator given no evidence at all.
 TEST_F(SyntheticTire, LockedWheelsAreScoredOnTheirShareOfTheObservableSum) {
   const HypothesisBank& bank = **bank_;
   const PerWheel<double> fz = {4000.0, 4000.0, 1500.0, 1500.0};

@@ -161,6 +161,7 @@ void parse_controller_keys(JsonObject& j, ControllerParams* p) {
   read(j, "abs_radius_max_throttle", &p->abs_radius_max_throttle, 1.0, R::kFraction);
   read(j, "abs_plausibility_offset_mps", &p->abs_plausibility_offset, 1.0, R::kPositive);
   read(j, "abs_plausibility_fraction", &p->abs_plausibility_fraction, 1.0, R::kNonnegative);
+  p->abs_reference_estimate_cap = j.boolean_or("abs_reference_estimate_cap", p->abs_reference_estimate_cap);
   read(j, "abs_peak_min_speed_mps", &p->abs_peak_min_speed, 1.0, R::kNonnegative);
   read(j, "abs_belief_margin", &p->abs_belief_margin, 1.0, R::kFraction);
   read(j, "abs_accel_hold_decay_mps3", &p->abs_accel_hold_decay, 1.0, R::kNonnegative);
@@ -549,16 +550,6 @@ Actuation ControlStack::step(const ControlInputs& in) {
     PerWheel<int> follows{-1, -1, -1, -1};
     for (int w = 0; w < kNumWheels; ++w)
       if (faulty[w] && !faulty[w ^ 1]) follows[w] = w ^ 1;  // fl<->fr, rl<->rr
-    BaselineAbs::Input bi;
-    bi.v_wheel = v_wheel;
-    bi.accel = m.kin_st.accel;
-    bi.v_ref = v_ref;
-    bi.demand = demand;
-    bi.p_actual = p_actual;
-    bi.dt = dt;
-    bi.follow = m.kin_st.follow;
-    m.base.step(bi, &m.base_st);
-
     const bool oracle = abs_oracle;
     const TireForceEstimate* e = abs_e;
     const FrictionBelief* b = oracle && in.oracle_belief ? in.oracle_belief : in.belief;
@@ -577,6 +568,34 @@ Actuation ControlStack::step(const ControlInputs& in) {
     if (per_wheel && estimate_finite(e) && !e->healthy && !local_fault) m.t_car_bad = m.clock;
     const bool est_ok = est_plausible && (e->healthy || local_fault) &&
                         !(per_wheel && m.clock - m.t_car_bad < p.abs_fault_return);
+    // The baseline law's reference (abs_reference_estimate_cap): no higher
+    // than the fastest wheel's heading speed from the estimate (not for the
+    // oracle, whose figures stay the yardstick: with the true speed as its
+    // cap its yaw rate on volvo_v40 split went to 11.9 deg/s, over the
+    // lane tests' 10 deg/s).
+    double v_ref_law = v_ref;
+    if (peak_mode && !oracle && est_ok && p.abs_reference_estimate_cap) {
+      double v_est = 0.0;
+      for (int w = 0; w < kNumWheels; ++w) {
+        // In the wheel speeds' units (omega times the nominal radius): the
+        // heading speed over the wheel's calibrated rolling radius.
+        const double re = m.rolling_radius[w];
+        const double scale = re > 0.0 ? v.wheel_radius / re : 1.0;
+        v_est = std::max(v_est, scale * wheel_heading_speed(v, w, e->vx, e->vy, e->r, delta));
+      }
+      v_ref_law = std::min(v_ref, v_est);
+    }
+    status_.abs_v_ref_law = v_ref_law;
+    BaselineAbs::Input bi;
+    bi.v_wheel = v_wheel;
+    bi.accel = m.kin_st.accel;
+    bi.v_ref = v_ref_law;
+    bi.demand = demand;
+    bi.p_actual = p_actual;
+    bi.dt = dt;
+    bi.follow = m.kin_st.follow;
+    m.base.step(bi, &m.base_st);
+
     // Rolling-radius calibration while the wheels roll freely: no brake, no
     // drive torque to speak of, a speed where slip noise is small.
     if (est_ok && driver_p <= 0.0 && throttle < p.abs_radius_max_throttle && dt > 0.0) {

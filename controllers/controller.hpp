@@ -175,6 +175,25 @@ struct ControllerParams {
   // cross-check their speed sources).
   double abs_plausibility_offset = 3.0;   // m/s [abs_plausibility_offset_mps]
   double abs_plausibility_fraction = 0.15;// [abs_plausibility_fraction]
+  // The baseline law inside the peak-aware ABS (the wheels whose belief is
+  // not confident) takes its slip against a reference no higher than the
+  // estimate's speed: min(v_ref, max_w v_wx R / R_e,w), v_wx the wheels'
+  // heading speeds from (vx, vy, r) of the estimate, R_e,w their calibrated
+  // rolling radii (the wheel speeds' units: on volvo_v40 omega R reads 2.4 %
+  // over the car rolling free), while the estimate is usable for the law
+  // (plausible, healthy; not the oracle). When a released front overshoots the
+  // car (its wheel-tire oscillation, omega R / v up to 1.16) the wheel-speed
+  // reference follows it up and its extrapolation holds it 0.4-1.2 m/s above
+  // the car; the baseline then dumps against a slip that is not there (the
+  // long mode of braking in a turn). The reference is not raised where it
+  // runs low (dry, every wheel slipping: the baseline's thresholds work
+  // with that reference). The baseline ABS mode, which sees no estimate, is
+  // unchanged. Off by default: braking in a turn gains 2.8 m over 12 seeds
+  // (its long mode is gone), but on volvo_v40 split the yaw rate reaches
+  // 10.6-13.4 deg/s on 2 of 8 seeds (target 10) and the gyro saturation in
+  // a turn, seed 1, misses its 15 % by 0.1 m (docs/controllers-journal.md,
+  // "The baseline law's reference capped at the estimate's speed").
+  bool abs_reference_estimate_cap = false;  // [abs_reference_estimate_cap]
   // Safety of the peak-aware law (not the oracle, whose slip and belief are
   // true). Below abs_peak_min_speed the estimated slip cannot place the wheel
   // on its curve (a speed error dv is a slip error dv / v: 0.2 m/s at 3 m/s
@@ -443,6 +462,7 @@ struct ControlStatus {
   bool abs_belief_contradicted = false;  // the belief's peaks do not explain the measured acceleration (too low or, under ABS, too high)
   PerWheel<int> abs_phase{};        // baseline phase (AbsPhase in abs_baseline.hpp)
   double v_ref = 0.0;               // baseline reference speed, m/s
+  double abs_v_ref_law = 0.0;       // reference of the baseline law inside the ABS (v_ref, or the estimate's speed below it: abs_reference_estimate_cap), m/s
   PerWheel<double> wheel_accel{};   // filtered R domega/dt, m/s^2
   bool tcs_active = false;
   bool esc_active = false;

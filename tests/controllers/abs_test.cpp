@@ -4,6 +4,7 @@
 #include <gtest/gtest.h>
 
 #include <algorithm>
+#include <cstdio>
 #include <cmath>
 #include <random>
 #include <string>
@@ -324,6 +325,9 @@ TEST(PeakAwareAbs, FasterWheelGetsMoreBrakeSlowerWheelLess) {
 TEST(PeakAwareAbs, FallsBackToTheBaselineWhileTheBeliefIsNotConfident) {
   PeakCase c;
   for (int w = 0; w < kNumWheels; ++w) c.bel.wheel[w].confident = false;
+  // With the wheel-speed reference the fallback is the baseline, bitwise
+  // (the estimate's cap on the reference is the next test's).
+  c.p.abs_reference_estimate_cap = false;
   ControlStack peak(c.v, c.p, AbsMode::kPeakAware, TcsMode::kOff, EscMode::kOff);
   ControlStack base(c.v, c.p, AbsMode::kBaseline, TcsMode::kOff, EscMode::kOff);
   std::mt19937 rng(3);
@@ -416,6 +420,81 @@ TEST(ControlStack, IsDeterministic) {
 
 namespace griplab {
 namespace {
+
+// abs_reference_estimate_cap: the baseline law inside the peak-aware ABS
+// takes its slip against min(v_ref, the estimate's fastest heading speed).
+// Three wheels read 21.5 -> 21.2 m/s (overshooting a car the estimate puts at
+// 20 m/s) and fl falls 3.5 m/s below them at 30 m/s^2: against the
+// wheel-speed reference (21.2) its slip, 3.5 m/s, is past lambda_1 v_ref +
+// dv0 (3.04) and the baseline dumps; against the capped one (20) it is
+// 2.3 m/s (threshold 2.9), a hold. The oracle and an implausible estimate
+// keep the wheel-speed reference.
+TEST(PeakAwareAbs, TheFallbackReferenceIsCappedAtTheEstimatesSpeed) {
+  PeakCase c;
+  for (int w = 0; w < kNumWheels; ++w) c.bel.wheel[w].confident = false;
+  struct Run {
+    double p_min_fl = 1e12;    // smallest fl pressure command after the fl deceleration, Pa
+    double v_ref = 0.0, v_ref_law = 0.0;  // at the end
+    std::vector<double> p;     // every command (for the bitwise checks)
+  };
+  auto run = [&](AbsMode mode, bool cap, double est_vx) {
+    ControllerParams p = c.p;
+    p.abs_reference_estimate_cap = cap;
+    TireForceEstimate est = c.est;
+    est.vx = est_vx;
+    ControlStack stack(c.v, p, mode, TcsMode::kOff, EscMode::kOff);
+    Run r;
+    double drop = 0.0;
+    for (int k = 0; k < 300; ++k) {
+      const double t = 1e-3 * k;
+      if (k >= 100) drop = std::min(3.5, drop + 30.0 * 1e-3);
+      // Every reading changes (a constant one is a silent sensor to the
+      // wheel kinematics): all wheels slow at 1 m/s^2.
+      PerWheel<double> vw = all(21.5 - 1.0 * t);
+      vw[kFL] -= drop;
+      SensorFrame s = frame(c.v, t, vw, -9.0);
+      ControlInputs in = inputs(&s, t, 1e-3, bar_to_pa(150.0));
+      in.estimate = &est;
+      in.oracle_estimate = &est;
+      in.belief = &c.bel;
+      in.oracle_belief = &c.bel;
+      const Actuation a = stack.step(in);
+      if (k >= 100) r.p_min_fl = std::min(r.p_min_fl, a.pressure_cmd[kFL]);
+      for (int w = 0; w < kNumWheels; ++w) r.p.push_back(a.pressure_cmd[w]);
+      r.v_ref = stack.status().v_ref;
+      r.v_ref_law = stack.status().abs_v_ref_law;
+    }
+    return r;
+  };
+  const Run off = run(AbsMode::kPeakAware, false, 20.0);
+  const Run on = run(AbsMode::kPeakAware, true, 20.0);
+  EXPECT_NEAR(off.v_ref, 21.5 - 0.299, 1e-9);
+  EXPECT_NEAR(off.v_ref_law, off.v_ref, 1e-12);
+  EXPECT_NEAR(on.v_ref, 21.5 - 0.299, 1e-9);
+  EXPECT_NEAR(on.v_ref_law, 20.0, 1e-9);  // straight, r = vy = 0: the heading speed is vx
+  std::printf("fl smallest command: %.1f bar with the wheel-speed reference, %.1f bar capped\n", off.p_min_fl / 1e5, on.p_min_fl / 1e5);
+  // The wheel-speed reference dumps fl well below the demand; the cap holds it.
+  EXPECT_LT(off.p_min_fl, bar_to_pa(100.0));
+  EXPECT_GT(on.p_min_fl, off.p_min_fl + bar_to_pa(30.0));
+  // An estimate far from the wheels (|10 - 21.5| > 3 + 0.15 x 21.5) is not
+  // used: the reference is the wheels', the commands those without the cap.
+  const Run far_off = run(AbsMode::kPeakAware, false, 10.0);
+  const Run far_on = run(AbsMode::kPeakAware, true, 10.0);
+  EXPECT_NEAR(far_on.v_ref_law, far_on.v_ref, 1e-12);
+  EXPECT_EQ(far_on.p, far_off.p);
+  // The oracle keeps the wheel-speed reference (its figures are the yardstick).
+  const Run oracle_off = run(AbsMode::kOracle, false, 20.0);
+  const Run oracle_on = run(AbsMode::kOracle, true, 20.0);
+  EXPECT_EQ(oracle_on.p, oracle_off.p);
+  EXPECT_NEAR(oracle_on.v_ref_law, oracle_on.v_ref, 1e-12);
+  // The key: off by default, a boolean.
+  ControllerParams q;
+  EXPECT_FALSE(q.abs_reference_estimate_cap);
+  EXPECT_EQ(test::parse_controller(R"({"abs_reference_estimate_cap": true})", &q), "");
+  EXPECT_TRUE(q.abs_reference_estimate_cap);
+  EXPECT_NE(test::parse_controller(R"({"abs_reference_estimate_cap": 1})", &q).find("abs_reference_estimate_cap"),
+            std::string::npos);
+}
 
 // A diverged estimator speed (far from what the wheels say) must not drive
 // the peak-aware law: it falls back to the baseline; a plausible one does not.

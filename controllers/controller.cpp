@@ -583,7 +583,12 @@ Actuation ControlStack::step(const ControlInputs& in) {
         const double scale = re > 0.0 ? v.wheel_radius / re : 1.0;
         v_est = std::max(v_est, scale * wheel_heading_speed(v, w, e->vx, e->vy, e->r, delta));
       }
-      v_ref_law = std::min(v_ref, v_est);
+      // Not below the peak-aware hand-back speed while v_ref is above it:
+      // the hand-back (and its ramp on split friction) is decided on v_ref,
+      // and a capped reference under abs_min_speed would switch the
+      // baseline off before it (measured: volvo_v40 split, seed 8, every
+      // wheel released to the demand at 2 m/s, 13.4 deg/s of yaw).
+      v_ref_law = std::max(std::min(v_ref, v_est), std::min(v_ref, p.abs_peak_min_speed));
     }
     status_.abs_v_ref_law = v_ref_law;
     BaselineAbs::Input bi;

@@ -188,10 +188,10 @@ struct ControllerParams {
   // long mode of braking in a turn). The reference is not raised where it
   // runs low (dry, every wheel slipping: the baseline's thresholds work
   // with that reference). The baseline ABS mode, which sees no estimate, is
-  // unchanged. Off by default: braking in a turn gains 2.8 m over 12 seeds
+  // unchanged. Off by default: braking in a turn gains 2.7 m over 12 seeds
   // (its long mode is gone), but on volvo_v40 split the yaw rate reaches
-  // 10.6-13.4 deg/s on 2 of 8 seeds (target 10) and the gyro saturation in
-  // a turn, seed 1, misses its 15 % by 0.1 m (docs/controllers-journal.md,
+  // 10.6 deg/s on seed 1 of 8 (target 10) and the gyro saturation in a
+  // turn, seed 1, misses its 15 % by 0.1 m (docs/controllers-journal.md,
   // "The baseline law's reference capped at the estimate's speed").
   bool abs_reference_estimate_cap = false;  // [abs_reference_estimate_cap]
   // Safety of the peak-aware law (not the oracle, whose slip and belief are

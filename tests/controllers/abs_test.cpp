@@ -428,7 +428,7 @@ namespace {
 // wheel-speed reference (21.2) its slip, 3.5 m/s, is past lambda_1 v_ref +
 // dv0 (3.04) and the baseline dumps; against the capped one (20) it is
 // 2.3 m/s (threshold 2.9), a hold. The oracle and an implausible estimate
-// keep the wheel-speed reference.
+// keep the wheel-speed reference; the capped one stops at abs_peak_min_speed.
 TEST(PeakAwareAbs, TheFallbackReferenceIsCappedAtTheEstimatesSpeed) {
   PeakCase c;
   for (int w = 0; w < kNumWheels; ++w) c.bel.wheel[w].confident = false;
@@ -487,6 +487,26 @@ TEST(PeakAwareAbs, TheFallbackReferenceIsCappedAtTheEstimatesSpeed) {
   const Run oracle_on = run(AbsMode::kOracle, true, 20.0);
   EXPECT_EQ(oracle_on.p, oracle_off.p);
   EXPECT_NEAR(oracle_on.v_ref_law, oracle_on.v_ref, 1e-12);
+  // Not below abs_peak_min_speed while v_ref is above it (the hand-back is
+  // decided on v_ref; a capped reference under abs_min_speed would switch the
+  // baseline off first): wheels at 3.5 m/s, the estimate at 2 m/s.
+  {
+    ControllerParams p = c.p;
+    p.abs_reference_estimate_cap = true;
+    TireForceEstimate est = c.est;
+    est.vx = 2.0;
+    ControlStack stack(c.v, p, AbsMode::kPeakAware, TcsMode::kOff, EscMode::kOff);
+    for (int k = 0; k < 50; ++k) {
+      const double t = 1e-3 * k;
+      SensorFrame s = frame(c.v, t, all(3.5 - 1.0 * t), -1.0);
+      ControlInputs in = inputs(&s, t, 1e-3, bar_to_pa(150.0));
+      in.estimate = &est;
+      in.belief = &c.bel;
+      stack.step(in);
+    }
+    EXPECT_GT(stack.status().v_ref, 3.4);
+    EXPECT_DOUBLE_EQ(stack.status().abs_v_ref_law, p.abs_peak_min_speed);
+  }
   // The key: off by default, a boolean.
   ControllerParams q;
   EXPECT_FALSE(q.abs_reference_estimate_cap);

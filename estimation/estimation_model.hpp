@@ -84,6 +84,9 @@ struct EstInput {
   // ax measurement. A known input (TireForceEstimator's two-stage bias
   // filter, EstimatorParams::x_bias_time), so no state and no Jacobian column.
   double x_bias = 0.0;
+  // Rolling radius of each wheel in its free-rolling pseudo-measurement, m
+  // (EstimatorParams::free_rolling_loaded_radius); 0: wheel_radius.
+  PerWheel<double> free_radius{};
 };
 
 class EstimationModel {
@@ -215,9 +218,10 @@ class EstimationModel {
       const double ul = x(kVx) - r * yw, ut = x(kVy) + r * xw;
       const double vwx = ul * cw + ut * sw;
       const int ch = kZFreeFL + w;
-      y(ch) = x(kOmega + w) * p_.wheel_radius - vwx;
+      const double rw = u.free_radius[w] > 0.0 ? u.free_radius[w] : p_.wheel_radius;
+      y(ch) = x(kOmega + w) * rw - vwx;
       const double dv_ddelta = -ul * sw + ut * cw;  // d vwx / d delta_w
-      J(ch, kOmega + w) = p_.wheel_radius;
+      J(ch, kOmega + w) = rw;
       J(ch, kVx) = -cw;
       J(ch, kVy) = -sw;
       J(ch, kR) = yw * cw - xw * sw;
@@ -355,7 +359,7 @@ class EstimationModel {
       const double xw = a == kFront ? p_.a : -p_.b;
       const double yw = side_sign(w) * 0.5 * p_.track[a];
       const S vwx = (x(kVx) - r * yw) * cos(delta[w]) + (x(kVy) + r * xw) * sin(delta[w]);
-      y(kZFreeFL + w) = x(kOmega + w) * p_.wheel_radius - vwx;
+      y(kZFreeFL + w) = x(kOmega + w) * (u.free_radius[w] > 0.0 ? u.free_radius[w] : p_.wheel_radius) - vwx;
     }
   }
 

@@ -10,16 +10,16 @@
 
 namespace griplab {
 
-double nominal_rolling_radius(const MagicFormula& tire, const VehicleParams& v) {
+double rolling_radius_at(const MagicFormula& tire, double fz) {
   // Omega depends weakly on R_e: two passes, as the plant's initial state.
   const double v_ref = tire.longvl() > 0.0 ? tire.longvl() : 16.7;  // LONGVL, the .tir default 16.7 m/s when absent
+  const double re = tire.effective_rolling_radius(fz, v_ref / tire.unloaded_radius());
+  return tire.effective_rolling_radius(fz, v_ref / re);
+}
+
+double nominal_rolling_radius(const MagicFormula& tire, const VehicleParams& v) {
   double sum = 0.0;
-  for (int a = 0; a < kNumAxles; ++a) {
-    const double fz = v.static_fz(a);
-    double re = tire.effective_rolling_radius(fz, v_ref / tire.unloaded_radius());
-    re = tire.effective_rolling_radius(fz, v_ref / re);
-    sum += re;
-  }
+  for (int a = 0; a < kNumAxles; ++a) sum += rolling_radius_at(tire, v.static_fz(a));
   return sum / kNumAxles;
 }
 
@@ -35,6 +35,11 @@ EstimatorParams estimator_params_from_vehicle(const VehicleParams& v) {
     const MagicFormula tire(load_tir_file(v.tire_file));
     p.wheel_radius = nominal_rolling_radius(tire, v);
     p.unloaded_radius = tire.unloaded_radius();
+    // dR_e/dFz by a central difference of +-20 % about the mean static load.
+    const double fz0 = 0.5 * (v.static_fz(kFront) + v.static_fz(kRear));
+    p.rolling_radius_static_fz = fz0;
+    p.rolling_radius_load_slope =
+        (rolling_radius_at(tire, 1.2 * fz0) - rolling_radius_at(tire, 0.8 * fz0)) / (0.4 * fz0);
   }
   p.mass = v.mass;
   p.sprung_mass = v.sprung_mass();
@@ -179,6 +184,7 @@ void parse_estimator_keys(JsonObject& est, EstimatorParams* p) {
   p->free_rolling_settle = est.number_or("free_rolling_settle_s", p->free_rolling_settle);
   if (!(p->free_rolling_settle >= 0.0 && p->free_rolling_settle <= 10.0)) est.fail("free_rolling_settle_s", "expected a time from 0 to 10 s");
   p->free_rolling_dynamic_load = est.boolean_or("free_rolling_dynamic_load", p->free_rolling_dynamic_load);
+  p->free_rolling_loaded_radius = est.boolean_or("free_rolling_loaded_radius", p->free_rolling_loaded_radius);
   p->locked_hold = est.boolean_or("locked_hold", p->locked_hold);
   p->missing_reading_bound = est.boolean_or("missing_reading_bound", p->missing_reading_bound);
   p->locked_force_rate = est.number_or("locked_force_rate_per_s", p->locked_force_rate);

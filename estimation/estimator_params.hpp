@@ -239,6 +239,16 @@ struct EstimatorParams {
   // roll has a proportionally smaller slip stiffness). false: the static
   // load, as before (README, freeload) [free_rolling_dynamic_load].
   bool free_rolling_dynamic_load = true;
+  // The free-rolling pseudo-measurement on each wheel's loaded rolling
+  // radius, R_e(Fz_w) = wheel_radius + rolling_radius_load_slope (Fz_w -
+  // rolling_radius_static_fz), at the last estimate's load, in place of the
+  // one wheel_radius (the mean of the axles' static R_e). The tire's R_e
+  // falls with its load, and a turn's load transfer is large. false: the one
+  // radius (docs/estimation-journal.md, "The EKBF's lateral speed drift
+  // under steering") [free_rolling_loaded_radius].
+  bool free_rolling_loaded_radius = false;
+  double rolling_radius_load_slope = 0.0;  // dR_e/dFz at rolling_radius_static_fz, m/N (from the tire file; 0 without)
+  double rolling_radius_static_fz = 0.0;   // the load where R_e = wheel_radius: the mean of the axles' static loads, N
   // Locked-wheel hold: a wheel whose last speed reading was 0 (below
   // wheel_speed_min) while its brake capacity exceeds the tire's torque R |Fx_w|
   // is held by the brake; its wheel equation then says nothing about Fx_w
@@ -369,6 +379,10 @@ EstimatorParams estimator_params_from_vehicle(const VehicleParams& v);
 // 5e-4, volvo_v40 1.1e-3), and the radius grows with speed (Q_V1).
 double nominal_rolling_radius(const MagicFormula& tire, const VehicleParams& v);
 
+// The tire's effective rolling radius at load fz and the reference speed
+// LONGVL (two passes in omega), m.
+double rolling_radius_at(const MagicFormula& tire, double fz);
+
 // Applies the scenario's "estimator" object to *p. Keys (all optional):
 //   form: "kalman_bucy" | "continuous_discrete"            ["kalman_bucy"]
 //   mass_scale, yaw_inertia_scale, roll_inertia_scale, pad_friction_scale  [1]
@@ -386,7 +400,8 @@ double nominal_rolling_radius(const MagicFormula& tire, const VehicleParams& v);
 //   gating (bool) [true], gate_probability [0.9999], max_reject_time_s [0.05],
 //   reject_inflation [1], downweight_outliers (bool) [false],
 //   free_rolling (bool) [true], free_rolling_torque_Nm [20], free_slip [0.005]
-//   free_rolling_settled (bool) [false], free_rolling_settle_s [0.005], free_rolling_dynamic_load (bool) [true]
+//   free_rolling_settled (bool) [false], free_rolling_settle_s [0.005], free_rolling_dynamic_load (bool) [true],
+//   free_rolling_loaded_radius (bool) [false]
 //   sensor_checks (bool) [true], repeat_false_alarm [1e-6], gyro_range_radps [0 = unknown],
 //   wheel_cusum_drift [2], wheel_cusum_threshold [10], health_min_speed_mps [5],
 //   fault_hold_s [0.05], intermittent_window_s [0.1]

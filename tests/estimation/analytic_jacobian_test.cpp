@@ -173,9 +173,42 @@ TEST(AnalyticJacobian, EqualsAutoDiffAtRandomStatesAndParameters) {
     p.compliance_steer = {3e-6 * U(rng), 3e-6 * U(rng)};
     p.pitch_gain = 0.01 * U(rng);
     p.loaded_radius_lever = k % 2 == 0;  // the tire force's lever at the input load (half the points)
-    expect_analytic_equals_autodiff(Model(p), ops[k], &worst);
+    Point op = ops[k];
+    // The free-rolling rows on per-wheel radii (free_rolling_loaded_radius),
+    // one wheel left on wheel_radius (0), at a third of the points.
+    if (k % 3 == 0) op.u.free_radius = {0.30 + 0.01 * U(rng), 0.31 + 0.01 * U(rng), 0.0, 0.32 + 0.01 * U(rng)};
+    expect_analytic_equals_autodiff(Model(p), op, &worst);
   }
   std::printf("analytic vs AutoDiff at 300 random points, worst |difference| / row max: %.3g\n", worst);
+}
+
+// The free-rolling pseudo-measurement on a given per-wheel radius R_w
+// (EstInput::free_radius): omega_w R_w - v_wx, so against wheel_radius R it
+// moves by omega_w (R_w - R), and its omega column is R_w; 0 keeps R.
+TEST(AnalyticJacobian, FreeRollingRowsUseTheInputRadius) {
+  const EstimatorParams p = offset_params();
+  const Model model(p);
+  Filter::Config cfg;
+  const Filter filter(model, cfg);
+  for (Point op : points()) {
+    Filter::StateVec f;
+    Filter::MeasVec z0, z1;
+    Filter::StateMat F;
+    Filter::MeasJac H;
+    model.evaluate(op.x, op.u, &f, &z0);
+    const PerWheel<double> radius{p.wheel_radius * 0.99, p.wheel_radius * 1.004, 0.0, p.wheel_radius * 1.01};
+    op.u.free_radius = radius;
+    model.evaluate(op.x, op.u, &f, &z1);
+    filter.jacobians(op.x, op.u, &F, &H, nullptr, nullptr);
+    for (int w = 0; w < kNumWheels; ++w) {
+      const double rw = radius[w] > 0.0 ? radius[w] : p.wheel_radius;
+      const int ch = kZFreeFL + w;
+      EXPECT_NEAR(z1(ch) - z0(ch), op.x(Model::kOmega + w) * (rw - p.wheel_radius), 1e-12 * (1.0 + std::abs(z0(ch))))
+          << op.name << " wheel " << w;
+      EXPECT_EQ(H(ch, Model::kOmega + w), rw) << op.name << " wheel " << w;
+    }
+    for (int c = 0; c < kZFreeFL; ++c) EXPECT_EQ(z1(c), z0(c)) << op.name << " channel " << c;  // only the free rows move
+  }
 }
 
 // Analytic (and AutoDiff) against central differences of evaluate<double>.

@@ -1447,6 +1447,39 @@ TEST(EstimatorParams, FreeRollingSettledKeysParse) {
                                           Json{{"free_rolling_settle_s", 11.0}}, Json{{"free_rolling_settle_s", "x"}}});
 }
 
+// free_rolling_loaded_radius: the slope dR_e/dFz comes from the tire file by
+// a central difference about the mean static load (+-20 %); it agrees with
+// the secant between the axles' static loads, and the linear radius with the
+// tire's R_e at each axle's load. The key parses; a non-boolean is an error.
+TEST(EstimatorParams, FreeRollingLoadedRadiusFromTheTireFile) {
+  const VehicleParams v = vehicle_with_tire(kSedan);
+  const EstimatorParams p = estimator_params_from_vehicle(v);
+  const MagicFormula tire(load_tir_file(v.tire_file));
+  const double fz0 = 0.5 * (v.static_fz(kFront) + v.static_fz(kRear));
+  EXPECT_DOUBLE_EQ(p.rolling_radius_static_fz, fz0);
+  EXPECT_LT(p.rolling_radius_load_slope, 0.0);  // a loaded tire rolls on a smaller radius
+  // The axles' secant (their R_e at 2958 and 2404 N differ by 0.34 mm)
+  // within 5 % of the slope, and the linear radius at each axle's load
+  // within 1e-5 m (3 % of that difference; wheel_radius is the mean of the
+  // axles' R_e, not R_e at the mean load: 2.7e-6 m of curvature).
+  const double rf = rolling_radius_at(tire, v.static_fz(kFront)), rr = rolling_radius_at(tire, v.static_fz(kRear));
+  const double secant = (rf - rr) / (v.static_fz(kFront) - v.static_fz(kRear));
+  EXPECT_NEAR(p.rolling_radius_load_slope, secant, 0.05 * std::abs(secant));
+  for (int a = 0; a < kNumAxles; ++a) {
+    const double linear = p.wheel_radius + p.rolling_radius_load_slope * (v.static_fz(a) - fz0);
+    EXPECT_NEAR(linear, rolling_radius_at(tire, v.static_fz(a)), 1e-5) << "axle " << a;
+  }
+  std::printf("sedan tire: dR_e/dFz %.3g m/N, R_e %.5f / %.5f m (front / rear static)\n", p.rolling_radius_load_slope,
+              rolling_radius_at(tire, v.static_fz(kFront)), rolling_radius_at(tire, v.static_fz(kRear)));
+  EXPECT_FALSE(EstimatorParams{}.free_rolling_loaded_radius);
+  Json j = {{"free_rolling_loaded_radius", true}};
+  JsonObject on(j, "s.json", "estimator");
+  EstimatorParams q = nominal();
+  parse_estimator_keys(on, &q);
+  EXPECT_TRUE(q.free_rolling_loaded_radius);
+  expect_estimator_key_errors(nominal(), {Json{{"free_rolling_loaded_radius", 1.0}}});
+}
+
 }  // namespace
 }  // namespace griplab
 

@@ -113,12 +113,15 @@ EstInput TireForceEstimator::input_from(const SensorFrame& s) const {
     for (int w = 0; w < kNumWheels; ++w) u.fz[w] = 0.5 * params_.mass * kGravity * (axle_of(w) == kFront ? params_.b : params_.a) / L;
   }
   // The free-rolling pseudo-measurement's loaded radius, linear in the load
-  // about the mean static load (free_rolling_loaded_radius).
-  if (params_.free_rolling_loaded_radius && params_.rolling_radius_static_fz > 0.0)
+  // about the mean static load (free_rolling_loaded_radius), the load taken
+  // within [0, 3 Fz_0] (the line is not extrapolated further).
+  if (params_.free_rolling_loaded_radius && params_.rolling_radius_static_fz > 0.0) {
+    const double fz0 = params_.rolling_radius_static_fz;
     for (int w = 0; w < kNumWheels; ++w)
       u.free_radius[w] = std::isfinite(u.fz[w]) ? params_.wheel_radius + params_.rolling_radius_load_slope *
-                                                                            (u.fz[w] - params_.rolling_radius_static_fz)
+                                                                            (std::clamp(u.fz[w], 0.0, 3.0 * fz0) - fz0)
                                                 : 0.0;
+  }
   return u;
 }
 

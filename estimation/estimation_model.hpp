@@ -87,6 +87,12 @@ struct EstInput {
   // Rolling radius of each wheel in its free-rolling pseudo-measurement, m
   // (EstimatorParams::free_rolling_loaded_radius); 0: wheel_radius.
   PerWheel<double> free_radius{};
+  // The yaw acceleration of the ay channel's IMU lever term r-dot x_imu,
+  // rad/s^2, when given (EstimatorParams::ay_lever_gyro_rdot: the measured
+  // yaw rate's filtered derivative, a known input, no Jacobian column);
+  // otherwise the model's r-dot from the force states.
+  bool rdot_lever_given = false;
+  double rdot_lever = 0.0;
 };
 
 class EstimationModel {
@@ -179,7 +185,8 @@ class EstimationModel {
     const double theta = p_.pitch_gain * c.ax_cg + u.pitch_offset;
     const double sin_theta = sin(theta), cos_theta = cos(theta);
     y(kZAx) = c.ax_cg - c.rdot * p_.imu_y - r * r * p_.imu_x + r * pr * p_.imu_z - kGravity * sin_theta;
-    const double A = c.ay_cg + c.rdot * p_.imu_x - c.pdot * p_.imu_z - (r * r + pr * pr) * p_.imu_y;
+    const double rdot_lever = u.rdot_lever_given ? u.rdot_lever : c.rdot;
+    const double A = c.ay_cg + rdot_lever * p_.imu_x - c.pdot * p_.imu_z - (r * r + pr * pr) * p_.imu_y;
     const double cos_phi = cos(phi), sin_phi = sin(phi);
     y(kZAy) = A * cos_phi + kGravity * sin_phi;
     // d ax_meas = d ax_cg (1 - g cos(theta) pitch_gain) - imu_y d rdot + lever-arm terms in r, p.
@@ -187,7 +194,7 @@ class EstimationModel {
     for (int k = 0; k < kG; ++k) {
       const int j = g_state(k);
       J(kZAx, j) = c.ax_g[k] * ax_scale - p_.imu_y * c.rdot_g[k];
-      J(kZAy, j) = (c.ay_g[k] + p_.imu_x * c.rdot_g[k] - p_.imu_z * c.pdot_g[k]) * cos_phi;
+      J(kZAy, j) = (c.ay_g[k] + (u.rdot_lever_given ? 0.0 : p_.imu_x * c.rdot_g[k]) - p_.imu_z * c.pdot_g[k]) * cos_phi;
     }
     J(kZAy, kPhi) += -A * sin_phi + kGravity * cos_phi;
     J(kZAx, kR) = -2.0 * r * p_.imu_x + pr * p_.imu_z;
@@ -345,7 +352,7 @@ class EstimationModel {
     const S r = x(kR), pr = x(kP);
     const S theta = p_.pitch_gain * ax_cg + u.pitch_offset;
     y(kZAx) = ax_cg - rdot * p_.imu_y - r * r * p_.imu_x + r * pr * p_.imu_z - kGravity * sin(theta);
-    y(kZAy) = (ay_cg + rdot * p_.imu_x - pdot * p_.imu_z - (r * r + pr * pr) * p_.imu_y) * cos(x(kPhi)) +
+    y(kZAy) = (ay_cg + (u.rdot_lever_given ? S(u.rdot_lever) : rdot) * p_.imu_x - pdot * p_.imu_z - (r * r + pr * pr) * p_.imu_y) * cos(x(kPhi)) +
               kGravity * sin(x(kPhi));
     y(kZR) = r;
     y(kZP) = pr;

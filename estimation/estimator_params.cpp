@@ -185,6 +185,9 @@ void parse_estimator_keys(JsonObject& est, EstimatorParams* p) {
   if (!(p->free_rolling_settle >= 0.0 && p->free_rolling_settle <= 10.0)) est.fail("free_rolling_settle_s", "expected a time from 0 to 10 s");
   p->free_rolling_dynamic_load = est.boolean_or("free_rolling_dynamic_load", p->free_rolling_dynamic_load);
   p->free_rolling_loaded_radius = est.boolean_or("free_rolling_loaded_radius", p->free_rolling_loaded_radius);
+  p->ay_lever_gyro_rdot = est.boolean_or("ay_lever_gyro_rdot", p->ay_lever_gyro_rdot);
+  p->gyro_rdot_filter = est.number_or("gyro_rdot_filter_s", p->gyro_rdot_filter);
+  if (!(p->gyro_rdot_filter >= 0.0 && p->gyro_rdot_filter <= 1.0)) est.fail("gyro_rdot_filter_s", "expected a time constant from 0 to 1 s");
   p->locked_hold = est.boolean_or("locked_hold", p->locked_hold);
   p->missing_reading_bound = est.boolean_or("missing_reading_bound", p->missing_reading_bound);
   p->locked_force_rate = est.number_or("locked_force_rate_per_s", p->locked_force_rate);

@@ -247,6 +247,15 @@ struct EstimatorParams {
   // radius (docs/estimation-journal.md, "The EKBF's lateral speed drift
   // under steering") [free_rolling_loaded_radius].
   bool free_rolling_loaded_radius = false;
+  // The ay channel's IMU lever term r-dot x_imu on the measured yaw rate's
+  // derivative (low-passed with gyro_rdot_filter) instead of the model's
+  // r-dot from the force states. The gyro holds r, but the model's r-dot can
+  // stay biased for seconds (yaw moments it lacks or lags), and the ay
+  // channel then moved the axle Fy states off the lateral balance: volvo_v40
+  // (IMU 0.4 m ahead of the CG), split friction, vy 1.8 m/s off
+  // (docs/estimation-journal.md, "volvo_v40's drift") [ay_lever_gyro_rdot].
+  bool ay_lever_gyro_rdot = false;
+  double gyro_rdot_filter = 0.05;  // s [gyro_rdot_filter_s]
   double rolling_radius_load_slope = 0.0;  // dR_e/dFz at rolling_radius_static_fz, m/N (from the tire file; 0 without)
   double rolling_radius_static_fz = 0.0;   // the load where R_e = wheel_radius: the mean of the axles' static loads, N
   // Locked-wheel hold: a wheel whose last speed reading was 0 (below
@@ -401,7 +410,7 @@ double rolling_radius_at(const MagicFormula& tire, double fz);
 //   reject_inflation [1], downweight_outliers (bool) [false],
 //   free_rolling (bool) [true], free_rolling_torque_Nm [20], free_slip [0.005]
 //   free_rolling_settled (bool) [false], free_rolling_settle_s [0.005], free_rolling_dynamic_load (bool) [true],
-//   free_rolling_loaded_radius (bool) [false]
+//   free_rolling_loaded_radius (bool) [false], ay_lever_gyro_rdot (bool) [false], gyro_rdot_filter_s [0.05]
 //   sensor_checks (bool) [true], repeat_false_alarm [1e-6], gyro_range_radps [0 = unknown],
 //   wheel_cusum_drift [2], wheel_cusum_threshold [10], health_min_speed_mps [5],
 //   fault_hold_s [0.05], intermittent_window_s [0.1]

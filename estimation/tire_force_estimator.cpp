@@ -142,6 +142,22 @@ const TireForceEstimate& TireForceEstimator::update(const SensorFrame& s) {
   const std::uint32_t mask = measurement(s, &z);
   EstInput u_new = input_from(s);
   u_new.x_bias = x_bias_;
+  // The ay lever term's yaw acceleration from the gyro (ay_lever_gyro_rdot):
+  // its reading's difference quotient, low-passed.
+  if (params_.ay_lever_gyro_rdot) {
+    if (s.has(kHasR) && std::isfinite(s.r)) {
+      if (gyro_prev_t_ >= 0.0 && s.t > gyro_prev_t_) {
+        const double dt = s.t - gyro_prev_t_;
+        const double raw = (s.r - gyro_prev_r_) / dt;
+        gyro_rdot_ = gyro_rdot_valid_ ? gyro_rdot_ + dt / (params_.gyro_rdot_filter + dt) * (raw - gyro_rdot_) : raw;
+        gyro_rdot_valid_ = true;
+      }
+      gyro_prev_r_ = s.r;
+      gyro_prev_t_ = s.t;
+    }
+    u_new.rdot_lever_given = gyro_rdot_valid_;
+    u_new.rdot_lever = gyro_rdot_;
+  }
   std::uint32_t start_unread = 0;  // wheel channels whose start-up reading of 0 is not a speed
   if (!started_) {
     // A tooth-wheel sensor reads 0 until its first edges: wait for a moving

@@ -140,6 +140,10 @@ class TireForceEstimator {
   static constexpr double kBiasDelta = 0.01;  // m/s^2: the shadow filter's step in b, over the mass
   Ekbf<EstimationModel> shadow_;  // the filter, started each step at x + delta V, with b + delta
   double x_bias_ = 0.0;      // b = EstInput::x_bias, N
+  // The gyro's yaw acceleration (ay_lever_gyro_rdot): last reading, its time,
+  // the low-passed derivative and whether it has one.
+  double gyro_prev_r_ = 0.0, gyro_prev_t_ = -1.0, gyro_rdot_ = 0.0;
+  bool gyro_rdot_valid_ = false;
   double x_bias_var_ = 0.0;  // its variance, N^2
   double x_bias_t_ = -1.0;   // time of its last update (< 0: none)
   bool x_bias_ok_ = false;   // this step's S and V are derivatives (the two filters gated alike)

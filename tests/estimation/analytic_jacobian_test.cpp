@@ -177,6 +177,12 @@ TEST(AnalyticJacobian, EqualsAutoDiffAtRandomStatesAndParameters) {
     // The free-rolling rows on per-wheel radii (free_rolling_loaded_radius),
     // one wheel left on wheel_radius (0), at a third of the points.
     if (k % 3 == 0) op.u.free_radius = {0.30 + 0.01 * U(rng), 0.31 + 0.01 * U(rng), 0.0, 0.32 + 0.01 * U(rng)};
+    // The ay lever term on a given yaw acceleration (ay_lever_gyro_rdot) at
+    // every fourth point.
+    if (k % 4 == 1) {
+      op.u.rdot_lever_given = true;
+      op.u.rdot_lever = 2.0 * U(rng);
+    }
     expect_analytic_equals_autodiff(Model(p), op, &worst);
   }
   std::printf("analytic vs AutoDiff at 300 random points, worst |difference| / row max: %.3g\n", worst);
@@ -208,6 +214,45 @@ TEST(AnalyticJacobian, FreeRollingRowsUseTheInputRadius) {
       EXPECT_EQ(H(ch, Model::kOmega + w), rw) << op.name << " wheel " << w;
     }
     for (int c = 0; c < kZFreeFL; ++c) EXPECT_EQ(z1(c), z0(c)) << op.name << " channel " << c;  // only the free rows move
+  }
+}
+
+// The ay lever term on a given yaw acceleration (EstInput::rdot_lever_given):
+// h(ay) moves by (rdot_lever - the model's r-dot) x_imu cos(phi), its force
+// columns lose x_imu times the r-dot gradient, and no other channel moves.
+TEST(AnalyticJacobian, AyLeverTermOnTheGivenYawAcceleration) {
+  EstimatorParams p = offset_params();
+  p.imu_x = 0.4;
+  p.imu_y = p.imu_z = 0.0;
+  const Model model(p);
+  Filter::Config cfg;
+  const Filter filter(model, cfg);
+  for (Point op : points()) {
+    Filter::StateVec f;
+    Filter::MeasVec z0, z1;
+    Filter::StateMat F;
+    Filter::MeasJac H0, H1;
+    model.evaluate(op.x, op.u, &f, &z0);
+    filter.jacobians(op.x, op.u, &F, &H0, nullptr, nullptr);
+    const double rdot_model = f(Model::kR);
+    op.u.rdot_lever_given = true;
+    op.u.rdot_lever = rdot_model + 1.5;
+    model.evaluate(op.x, op.u, &f, &z1);
+    filter.jacobians(op.x, op.u, &F, &H1, nullptr, nullptr);
+    const double cos_phi = std::cos(op.x(Model::kPhi));
+    EXPECT_NEAR(z1(kZAy) - z0(kZAy), 1.5 * p.imu_x * cos_phi, 1e-12 * (1.0 + std::abs(z0(kZAy)))) << op.name;
+    for (int c = 0; c < Model::kM; ++c) {
+      if (c == kZAy) continue;
+      EXPECT_EQ(z1(c), z0(c)) << op.name << " channel " << c;
+    }
+    // d ay / d state = (d ay_cg / d state) cos(phi) once the lever term no
+    // longer depends on the states: the r-dot row of F, times x_imu, is what
+    // the given yaw acceleration removes from the ay row.
+    for (int j = 0; j < Model::kN; ++j) {
+      if (j == Model::kPhi) continue;  // also d cos(phi) / d phi of the lever term
+      EXPECT_NEAR(H0(kZAy, j) - H1(kZAy, j), p.imu_x * F(Model::kR, j) * cos_phi, 1e-9 * (1.0 + std::abs(H0(kZAy, j))))
+          << op.name << " column " << j;
+    }
   }
 }
 

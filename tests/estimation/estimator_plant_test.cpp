@@ -1480,6 +1480,19 @@ TEST(EstimatorParams, FreeRollingLoadedRadiusFromTheTireFile) {
   expect_estimator_key_errors(nominal(), {Json{{"free_rolling_loaded_radius", 1.0}}});
 }
 
+TEST(EstimatorParams, AyLeverGyroRdotKeysParse) {
+  EXPECT_FALSE(EstimatorParams{}.ay_lever_gyro_rdot);
+  EXPECT_EQ(EstimatorParams{}.gyro_rdot_filter, 0.05);
+  Json j = {{"ay_lever_gyro_rdot", true}, {"gyro_rdot_filter_s", 0.1}};
+  JsonObject on(j, "s.json", "estimator");
+  EstimatorParams p = nominal();
+  parse_estimator_keys(on, &p);
+  EXPECT_TRUE(p.ay_lever_gyro_rdot);
+  EXPECT_EQ(p.gyro_rdot_filter, 0.1);
+  expect_estimator_key_errors(nominal(), {Json{{"ay_lever_gyro_rdot", 1.0}}, Json{{"gyro_rdot_filter_s", -0.1}},
+                                          Json{{"gyro_rdot_filter_s", 2.0}}});
+}
+
 }  // namespace
 }  // namespace griplab
 

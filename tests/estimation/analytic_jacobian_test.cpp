@@ -188,6 +188,20 @@ TEST(AnalyticJacobian, EqualsAutoDiffAtRandomStatesAndParameters) {
   std::printf("analytic vs AutoDiff at 300 random points, worst |difference| / row max: %.3g\n", worst);
 }
 
+// f, h and their Jacobians at one operating point.
+struct ModelAt {
+  Filter::StateVec f;
+  Filter::MeasVec z;
+  Filter::StateMat F;
+  Filter::MeasJac H;
+};
+ModelAt model_at(const Model& model, const Filter& filter, const Point& op) {
+  ModelAt m;
+  model.evaluate(op.x, op.u, &m.f, &m.z);
+  filter.jacobians(op.x, op.u, &m.F, &m.H, nullptr, nullptr);
+  return m;
+}
+
 // The free-rolling pseudo-measurement on a given per-wheel radius R_w
 // (EstInput::free_radius): omega_w R_w - v_wx, so against wheel_radius R it
 // moves by omega_w (R_w - R), and its omega column is R_w; 0 keeps R.
@@ -197,15 +211,12 @@ TEST(AnalyticJacobian, FreeRollingRowsUseTheInputRadius) {
   Filter::Config cfg;
   const Filter filter(model, cfg);
   for (Point op : points()) {
-    Filter::StateVec f;
-    Filter::MeasVec z0, z1;
-    Filter::StateMat F;
-    Filter::MeasJac H;
-    model.evaluate(op.x, op.u, &f, &z0);
+    const Filter::MeasVec z0 = model_at(model, filter, op).z;
     const PerWheel<double> radius{p.wheel_radius * 0.99, p.wheel_radius * 1.004, 0.0, p.wheel_radius * 1.01};
     op.u.free_radius = radius;
-    model.evaluate(op.x, op.u, &f, &z1);
-    filter.jacobians(op.x, op.u, &F, &H, nullptr, nullptr);
+    const ModelAt m1 = model_at(model, filter, op);
+    const Filter::MeasVec& z1 = m1.z;
+    const Filter::MeasJac& H = m1.H;
     for (int w = 0; w < kNumWheels; ++w) {
       const double rw = radius[w] > 0.0 ? radius[w] : p.wheel_radius;
       const int ch = kZFreeFL + w;
@@ -228,17 +239,15 @@ TEST(AnalyticJacobian, AyLeverTermOnTheGivenYawAcceleration) {
   Filter::Config cfg;
   const Filter filter(model, cfg);
   for (Point op : points()) {
-    Filter::StateVec f;
-    Filter::MeasVec z0, z1;
-    Filter::StateMat F;
-    Filter::MeasJac H0, H1;
-    model.evaluate(op.x, op.u, &f, &z0);
-    filter.jacobians(op.x, op.u, &F, &H0, nullptr, nullptr);
-    const double rdot_model = f(Model::kR);
+    const ModelAt m0 = model_at(model, filter, op);
+    const Filter::MeasVec& z0 = m0.z;
+    const Filter::MeasJac& H0 = m0.H;
+    const Filter::StateMat& F = m0.F;  // f does not depend on the given r-dot
     op.u.rdot_lever_given = true;
-    op.u.rdot_lever = rdot_model + 1.5;
-    model.evaluate(op.x, op.u, &f, &z1);
-    filter.jacobians(op.x, op.u, &F, &H1, nullptr, nullptr);
+    op.u.rdot_lever = m0.f(Model::kR) + 1.5;  // the model's r-dot + 1.5 rad/s^2
+    const ModelAt m1 = model_at(model, filter, op);
+    const Filter::MeasVec& z1 = m1.z;
+    const Filter::MeasJac& H1 = m1.H;
     const double cos_phi = std::cos(op.x(Model::kPhi));
     EXPECT_NEAR(z1(kZAy) - z0(kZAy), 1.5 * p.imu_x * cos_phi, 1e-12 * (1.0 + std::abs(z0(kZAy)))) << op.name;
     for (int c = 0; c < Model::kM; ++c) {
